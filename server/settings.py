@@ -1,0 +1,74 @@
+"""Server configuration: one pydantic-settings model read from ``POSETRACK_*`` env vars and ``.env``.
+
+``embedded=True`` (or ``--embedded`` on any command) means: SQLite file in ``data_dir`` and an
+in-process worker thread instead of Redis + Celery; no external service is needed.
+"""
+
+from __future__ import annotations
+
+from functools import cached_property
+from pathlib import Path
+
+from pydantic import Field
+from pydantic_settings import BaseSettings, SettingsConfigDict
+
+
+class Settings(BaseSettings):
+    model_config = SettingsConfigDict(env_prefix="POSETRACK_", env_file=".env", extra="ignore")
+
+    database_url: str | None = None  # default: sqlite file in data_dir
+    broker_url: str = "redis://127.0.0.1:6379/0"
+    result_backend_url: str | None = None  # chord bookkeeping; default: broker_url
+    data_dir: Path = Path("data")
+    embedded: bool = False
+
+    # Upload limits (413 / 422).
+    max_upload_bytes: int = 200 * 1024 * 1024
+    max_zip_members: int = 5000
+    max_uncompressed_bytes: int = 2 * 1024 * 1024 * 1024
+    max_compression_ratio: float = 200.0  # per member, uncompressed / compressed
+
+    # Default quotas of a new split, per team (admins override per team).
+    daily_quota: int = 5
+    total_quota: int = 100
+
+    # Worker limits; the broker visibility timeout must exceed the hard limit, or Redis would
+    # redeliver a message that is still being worked on.
+    task_soft_time_limit: int = 1800
+    task_hard_time_limit: int = 1900
+    broker_visibility_timeout: int = 3600
+    # Submissions with more sequences than this are evaluated as a chord over chunks.
+    chord_min_sequences: int = 64
+    chord_chunk_sequences: int = 32
+    # Outbox rows unpublished for this long are re-sent; running work older than the lease is
+    # re-queued by the sweeper.
+    outbox_retry_seconds: float = 10.0
+    sweep_interval_seconds: float = 15.0
+    running_lease_seconds: int = 2000
+
+    # Simple per-token request rate limit on write routes (requests per minute; 0 = off).
+    write_rate_per_minute: int = 60
+
+    demo_host: str = "127.0.0.1"
+    demo_port: int = 8000
+
+    token_bytes: int = Field(default=32, ge=16)  # API token entropy
+
+    @cached_property
+    def resolved_database_url(self) -> str:
+        if self.database_url and not self.embedded:
+            return self.database_url
+        return f"sqlite:///{(self.data_dir / 'posetrack.sqlite3').resolve()}"
+
+    @property
+    def resolved_result_backend(self) -> str:
+        return self.result_backend_url or self.broker_url
+
+    def ensure_dirs(self) -> None:
+        for sub in ("uploads", "submissions", "gt"):
+            (self.data_dir / sub).mkdir(parents=True, exist_ok=True)
+
+
+def get_settings(**overrides) -> Settings:
+    """Fresh settings from the environment, with command-line overrides applied."""
+    return Settings(**{k: v for k, v in overrides.items() if v is not None})
