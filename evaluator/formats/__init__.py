@@ -1,0 +1,163 @@
+"""File formats at the edge: read PoseTrack 2017/2018 folders or merged files into Sequences.
+
+``load_collection(path, role)`` accepts a folder of per-sequence ``*.json`` files or one file (a
+single sequence, or a merged file holding several sequences, split by the image folder names).
+The format of each file is detected from its content.
+"""
+
+from __future__ import annotations
+
+import posixpath
+from pathlib import Path
+from typing import Any, Callable, Iterator
+
+from ..errors import Report
+from ..model import Collection, Sequence
+from .jsonio import dumps, read_json, write_atomic
+from .posetrack17 import read_posetrack17, sequence_to_posetrack17
+from .posetrack18 import read_posetrack18, sequence_to_posetrack18
+
+__all__ = [
+    "detect_format",
+    "load_collection",
+    "read_sequence_document",
+    "write_sequence",
+    "sequence_document",
+    "sequence_files",
+]
+
+
+def detect_format(doc: Any) -> str | None:
+    if isinstance(doc, dict):
+        if "annolist" in doc:
+            return "posetrack17"
+        if "images" in doc or "annotations" in doc:
+            return "posetrack18"
+    return None
+
+
+def read_sequence_document(doc: Any, file: str, name: str, report: Report, *, role: str) -> Sequence | None:
+    fmt = detect_format(doc)
+    if fmt == "posetrack17":
+        return read_posetrack17(doc, file, name, report, role=role)
+    if fmt == "posetrack18":
+        return read_posetrack18(doc, file, name, report, role=role)
+    report.error(
+        file, "", describe_top(doc),
+        "a PoseTrack 2018 object ('images', 'annotations', 'categories') or a PoseTrack 2017 object ('annolist')",
+    )
+    return None
+
+
+def describe_top(doc: Any) -> str:
+    if isinstance(doc, dict):
+        keys = sorted(doc)[:6]
+        return f"an object with keys {keys}" if keys else "an empty object"
+    from .jsonio import describe
+
+    return describe(doc)
+
+
+def sequence_files(folder: Path) -> list[Path]:
+    """Per-sequence JSON files of a folder, in file-name order (the order every protocol uses)."""
+    return sorted((p for p in folder.iterdir() if p.suffix == ".json" and p.is_file()), key=lambda p: p.name)
+
+
+def _split_merged(doc: Any) -> dict[str, Any] | None:
+    """A merged document as {sequence name: document}, or None when it holds one sequence."""
+    fmt = detect_format(doc)
+    if fmt == "posetrack18" and isinstance(doc.get("images"), list):
+        folder_of = {}
+        for image in doc["images"]:
+            if isinstance(image, dict) and isinstance(image.get("file_name"), str):
+                folder_of[image.get("id")] = posixpath.basename(posixpath.dirname(image["file_name"].replace("\\", "/")))
+        names = sorted(set(folder_of.values()))
+        if len(names) <= 1 or not all(names):
+            return None
+        parts = {n: {**doc, "images": [], "annotations": []} for n in names}
+        for image in doc["images"]:
+            parts[folder_of[image.get("id")]]["images"].append(image)
+        for ann in doc.get("annotations") or []:
+            key = folder_of.get(ann.get("image_id")) if isinstance(ann, dict) else None
+            if key is None:
+                return None  # let the single-sequence reader report it precisely
+            parts[key]["annotations"].append(ann)
+        return parts
+    if fmt == "posetrack17" and isinstance(doc.get("annolist"), list):
+        parts: dict[str, Any] = {}
+        for frame in doc["annolist"]:
+            try:
+                image = frame["image"][0] if isinstance(frame["image"], list) else frame["image"]
+                name = posixpath.basename(posixpath.dirname(image["name"].replace("\\", "/")))
+            except (KeyError, TypeError, IndexError):
+                return None
+            parts.setdefault(name, {"annolist": []})["annolist"].append(frame)
+        if len(parts) <= 1 or not all(parts):
+            return None
+        return dict(sorted(parts.items()))
+    return None
+
+
+def iter_documents(path: Path, report: Report) -> Iterator[tuple[str, str, Any]]:
+    """(file, sequence name, parsed document) for each sequence under ``path``."""
+    if path.is_dir():
+        files = sequence_files(path)
+        if not files:
+            report.error(str(path), "", "a folder without *.json files", "one PoseTrack JSON file per sequence")
+        for file in files:
+            doc = read_json(file, report)
+            if doc is not None:
+                yield str(file), file.stem, doc
+    elif path.is_file():
+        doc = read_json(path, report)
+        if doc is None:
+            return
+        parts = _split_merged(doc)
+        if parts is None:
+            yield str(path), path.stem, doc
+        else:
+            for name, part in parts.items():
+                yield f"{path}#{name}", name, part
+    else:
+        report.error(str(path), "", "no such file or folder", "a PoseTrack JSON file or a folder of them")
+
+
+def load_collection(
+    path: str | Path,
+    role: str = "pred",
+    *,
+    progress: Callable[[Iterator], Iterator] | None = None,
+) -> tuple[Collection, Report]:
+    """Read every sequence under ``path``; problems are collected in the returned report.
+
+    ``role`` is "gt" (stricter: head boxes, track ids and categories required) or "pred".
+    Sequences that fail to read are left out of the collection and explained in the report.
+    """
+    if role not in ("gt", "pred"):
+        raise ValueError(f"role must be 'gt' or 'pred', not {role!r}")
+    report = Report()
+    collection: Collection = {}
+    documents = iter_documents(Path(path), report)
+    if progress is not None:
+        documents = progress(documents)
+    for file, name, doc in documents:
+        if name in collection:
+            report.error(file, "", f"a second file for sequence {name!r}", "one file per sequence")
+            continue
+        seq = read_sequence_document(doc, file, name, report, role=role)
+        if seq is not None:
+            collection[name] = seq
+    return dict(sorted(collection.items())), report
+
+
+def sequence_document(seq: Sequence, format: str = "posetrack18") -> dict:
+    if format == "posetrack18":
+        return sequence_to_posetrack18(seq)
+    if format == "posetrack17":
+        return sequence_to_posetrack17(seq)
+    raise ValueError(f"unknown format {format!r}; expected 'posetrack18' or 'posetrack17'")
+
+
+def write_sequence(seq: Sequence, path: str | Path, format: str = "posetrack18") -> None:
+    """Write one sequence file atomically (deterministic bytes for equal input)."""
+    write_atomic(Path(path), dumps(sequence_document(seq, format)))

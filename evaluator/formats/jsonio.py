@@ -1,0 +1,99 @@
+"""Fast, strict JSON reading and deterministic writing shared by every format module."""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import orjson
+
+from ..errors import Report
+
+MAX_JSON_BYTES = 2 * 1024**3  # a single file larger than this is refused, not parsed
+
+
+def read_json(path: Path, report: Report) -> Any | None:
+    """Parse ``path``; on failure record one problem and return None."""
+    try:
+        size = path.stat().st_size
+        if size > MAX_JSON_BYTES:
+            report.error(str(path), "", f"a file of {size} bytes", f"at most {MAX_JSON_BYTES} bytes")
+            return None
+        data = path.read_bytes()
+    except OSError as exc:
+        report.error(str(path), "", f"an unreadable file ({exc.strerror or exc})", "a readable JSON file")
+        return None
+    if not data.strip():
+        report.error(str(path), "", "an empty file", "a JSON document")
+        return None
+    try:
+        return orjson.loads(data)
+    except orjson.JSONDecodeError as exc:
+        found = "bytes that are not UTF-8" if "utf-8" in str(exc).lower() else f"invalid JSON ({exc})"
+        report.error(str(path), "", found, "a valid UTF-8 JSON document")
+        return None
+
+
+def dumps(document: Any) -> bytes:
+    """Deterministic compact JSON (NaN becomes null, numpy scalars and arrays allowed)."""
+    return orjson.dumps(document, option=orjson.OPT_SERIALIZE_NUMPY)
+
+
+def write_atomic(path: Path, data: bytes) -> None:
+    """Write via a temporary file and rename, so a reader never sees a half-written file."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as handle:
+            handle.write(data)
+        os.replace(tmp, path)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except OSError:
+            pass
+        raise
+
+
+def describe(value: Any) -> str:
+    """Short description of a JSON value for error messages."""
+    if value is None:
+        return "null"
+    if isinstance(value, bool):
+        return f"the boolean {str(value).lower()}"
+    if isinstance(value, (int, float)):
+        return f"the number {value!r}"
+    if isinstance(value, str):
+        text = value if len(value) <= 40 else value[:37] + "..."
+        return f"the string {text!r}"
+    if isinstance(value, list):
+        return f"a list of {len(value)} item(s)"
+    if isinstance(value, dict):
+        return "an object"
+    return type(value).__name__
+
+
+def is_number(value: Any) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
+
+
+def is_int(value: Any) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool)
+
+
+def numeric_matrix(rows: list, width: int) -> np.ndarray | None:
+    """``rows`` as a float64 (len(rows), width) array, or None when any row is not ``width``
+    numbers (the caller then runs its slow, precise per-item checks)."""
+    if not rows:
+        return np.zeros((0, width))
+    try:
+        array = np.array(rows)
+    except (ValueError, TypeError):
+        return None
+    if array.ndim != 2 or array.shape[1] != width or array.dtype.kind not in "fiu":
+        return None
+    return array.astype(np.float64, copy=False)

@@ -1,0 +1,451 @@
+"""PoseTrack 2018 JSON (``images`` / ``annotations`` / ``categories``): strict reader and writer.
+
+A fast path converts well-formed files with a few C-speed numpy calls; only when it fails does a
+slow path walk the file item by item to name every problem (file, JSON path, found, expected).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from ..errors import Report
+from ..joints import JOINT_INDEX, NUM_JOINTS, POSETRACK18_KEYPOINTS, POSETRACK18_SKELETON
+from ..model import Sequence
+from .jsonio import describe, is_int, is_number, numeric_matrix
+
+MAX_PROBLEMS_PER_FILE = 200
+
+
+class _FileProblems:
+    """Collects problems of one file, capped so a hostile file cannot flood the report."""
+
+    def __init__(self, file: str, report: Report):
+        self.file = file
+        self.report = report
+        self.count = 0
+
+    def error(self, path: str, found: str, expected: str) -> None:
+        self.count += 1
+        if self.count <= MAX_PROBLEMS_PER_FILE:
+            self.report.error(self.file, path, found, expected)
+
+    def finish(self) -> None:
+        if self.count > MAX_PROBLEMS_PER_FILE:
+            self.report.error(
+                self.file, "", f"{self.count - MAX_PROBLEMS_PER_FILE} further problems (not listed)",
+                "a file with fewer problems; fix the listed ones first",
+            )
+
+
+def keypoint_table(doc: dict, problems: _FileProblems, required: bool) -> np.ndarray | None:
+    """Map file keypoint positions to internal joint indices (-1 for ears and other unused)."""
+    categories = doc.get("categories")
+    if categories is None:
+        if required:
+            problems.error("categories", "no categories", "a list with one 'person' category naming its keypoints")
+            return None
+        names = list(POSETRACK18_KEYPOINTS)
+    else:
+        if not isinstance(categories, list) or len(categories) != 1 or not isinstance(categories[0], dict):
+            problems.error("categories", describe(categories), "a list with exactly one 'person' category")
+            return None
+        names = categories[0].get("keypoints")
+        if not isinstance(names, list) or not all(isinstance(n, str) for n in names):
+            problems.error("categories[0].keypoints", describe(names), "a list of keypoint names")
+            return None
+    unknown = [n for n in names if n not in JOINT_INDEX and n not in POSETRACK18_KEYPOINTS]
+    missing = [n for n in JOINT_INDEX if n not in names]
+    if unknown or missing or len(set(names)) != len(names):
+        found = []
+        if unknown:
+            found.append(f"unknown joint name(s) {unknown}")
+        if missing:
+            found.append(f"missing joint name(s) {missing}")
+        if len(set(names)) != len(names):
+            found.append("repeated names")
+        problems.error(
+            "categories[0].keypoints", "; ".join(found),
+            f"the PoseTrack keypoint names {list(POSETRACK18_KEYPOINTS)} (15 or 17 of them)",
+        )
+        return None
+    return np.array([JOINT_INDEX.get(n, -1) for n in names], dtype=np.intp)
+
+
+def _read_images(images: list, problems: _FileProblems) -> dict[str, Any] | None:
+    ids, frame_ids, file_names, labeled, regions = [], [], [], [], []
+    seen: dict[int, int] = {}
+    ok = True
+    for i, image in enumerate(images):
+        where = f"images[{i}]"
+        if not isinstance(image, dict):
+            problems.error(where, describe(image), "an image object")
+            ok = False
+            continue
+        image_id = image.get("id")
+        if not is_int(image_id):
+            problems.error(f"{where}.id", describe(image_id), "an integer image id")
+            ok = False
+        elif image_id in seen:
+            problems.error(f"{where}.id", f"id {image_id}, already used by images[{seen[image_id]}]", "unique image ids")
+            ok = False
+        else:
+            seen[image_id] = i
+        frame_id = image.get("frame_id", image_id)
+        if not is_int(frame_id):
+            problems.error(f"{where}.frame_id", describe(frame_id), "an integer frame id")
+            ok = False
+        file_name = image.get("file_name", "")
+        if not isinstance(file_name, str):
+            problems.error(f"{where}.file_name", describe(file_name), "a string")
+            ok = False
+        is_labeled = image.get("is_labeled", None)
+        if is_labeled is not None and not isinstance(is_labeled, (bool, int)):
+            problems.error(f"{where}.is_labeled", describe(is_labeled), "true or false")
+            ok = False
+        ids.append(image_id)
+        frame_ids.append(frame_id)
+        file_names.append(file_name)
+        labeled.append(is_labeled)
+        regions.append(_read_ignore_regions(image, where, problems))
+    if not ok:
+        return None
+    return {
+        "ids": ids, "frame_ids": frame_ids, "file_names": file_names,
+        "labeled": labeled, "regions": regions,
+    }
+
+
+def _read_ignore_regions(image: dict, where: str, problems: _FileProblems) -> tuple[np.ndarray, ...]:
+    xs, ys = image.get("ignore_regions_x"), image.get("ignore_regions_y")
+    if xs is None and ys is None:
+        return ()
+    if not isinstance(xs, list) or not isinstance(ys, list) or len(xs) != len(ys):
+        problems.error(
+            f"{where}.ignore_regions_x/_y", f"{describe(xs)} and {describe(ys)}",
+            "two lists with one coordinate list per polygon, of equal lengths",
+        )
+        return ()
+    polygons = []
+    for r, (px, py) in enumerate(zip(xs, ys)):
+        if (
+            not isinstance(px, list) or not isinstance(py, list) or len(px) != len(py)
+            or not all(is_number(v) for v in px) or not all(is_number(v) for v in py)
+        ):
+            problems.error(
+                f"{where}.ignore_regions_x[{r}]", f"{describe(px)} and {describe(py)}",
+                "equal-length lists of numbers (one polygon)",
+            )
+            continue
+        if px:
+            polygons.append(np.column_stack([np.asarray(px, float), np.asarray(py, float)]))
+    return tuple(polygons)
+
+
+def read_posetrack18(doc: Any, file: str, name: str, report: Report, *, role: str) -> Sequence | None:
+    """Convert a parsed PoseTrack 2018 document into a :class:`Sequence` (None on errors)."""
+    problems = _FileProblems(file, report)
+    try:
+        return _read(doc, file, name, problems, role)
+    finally:
+        problems.finish()
+
+
+def _read(doc: Any, file: str, name: str, problems: _FileProblems, role: str) -> Sequence | None:
+    is_gt = role == "gt"
+    if not isinstance(doc, dict):
+        problems.error("", describe(doc), "a PoseTrack 2018 object with 'images' and 'annotations'")
+        return None
+    images, annotations = doc.get("images"), doc.get("annotations")
+    if not isinstance(images, list):
+        problems.error("images", describe(images) if "images" in doc else "no 'images'", "a list of image objects")
+        return None
+    if not isinstance(annotations, list):
+        problems.error(
+            "annotations", describe(annotations) if "annotations" in doc else "no 'annotations'",
+            "a list of person annotations",
+        )
+        return None
+    table = keypoint_table(doc, problems, required=is_gt)
+    frames = _read_images(images, problems)
+    if table is None or frames is None:
+        return None
+    num_kp = len(table)
+    index_of_image = {image_id: i for i, image_id in enumerate(frames["ids"])}
+
+    persons = _fast_annotations(annotations, index_of_image, num_kp, is_gt)
+    if persons is None:
+        before = problems.count
+        _slow_annotation_problems(annotations, index_of_image, num_kp, is_gt, problems)
+        if problems.count == before:  # safety net: never fail silently
+            problems.error("annotations", "annotations that could not be converted", "PoseTrack 2018 person annotations")
+        return None
+    frame_of, raw_kp, track_ids, raw_scores, person_scores, head_boxes, boxes = persons
+
+    # File keypoint axis -> internal 15 joints.
+    used = table >= 0
+    internal = np.full((len(annotations), NUM_JOINTS, 3), 0.0)
+    internal[:, table[used], :] = raw_kp.reshape(-1, num_kp, 3)[:, used, :]
+    xy, flags = internal[:, :, :2], internal[:, :, 2]
+    # Official rule (poseval's converter): a keypoint is missing only when it is (0, 0, 0).
+    absent = (xy[:, :, 0] == 0) & (xy[:, :, 1] == 0) & (flags == 0)
+    keypoints = np.where(absent[:, :, None], np.nan, xy)
+    visibility = np.clip(np.rint(flags), 0, 2).astype(np.int8)
+    visibility[absent] = 0
+    joint_scores = np.full((len(annotations), NUM_JOINTS), np.nan)
+    if raw_scores is not None:
+        joint_scores[:, table[used]] = raw_scores[:, used]
+    joint_scores[absent] = np.nan
+
+    bad = ~np.isfinite(keypoints[~absent])
+    if bad.any() or not np.isfinite(joint_scores[~np.isnan(joint_scores)]).all():
+        _slow_annotation_problems(annotations, index_of_image, num_kp, is_gt, problems)
+        return None
+    if is_gt:
+        sizes = np.hypot(head_boxes[:, 2] - head_boxes[:, 0], head_boxes[:, 3] - head_boxes[:, 1])
+        needs_head = ~absent.all(axis=1)
+        for k in np.flatnonzero(needs_head & ~(sizes > 0)):
+            problems.error(
+                f"annotations[{k}].bbox_head", describe(annotations[k].get("bbox_head")),
+                "a head box [x, y, w, h] with a positive diagonal (it sets the PCKh scale)",
+            )
+        if problems.count:
+            return None
+
+    order = np.argsort(frame_of, kind="stable")
+    has_flags = bool(is_gt and (visibility == 2).any())
+    labeled = [bool(v) if v is not None else None for v in frames["labeled"]]
+    if any(v is None for v in labeled):
+        # No flag: a frame is labeled when it has annotations (PoseTrack 2017 semantics).
+        annotated = np.zeros(len(labeled), bool)
+        annotated[frame_of] = True
+        labeled = [annotated[i] if v is None else v for i, v in enumerate(labeled)]
+    vid_id = next((im.get("vid_id") for im in images if isinstance(im, dict) and "vid_id" in im), None)
+    return Sequence(
+        name=name,
+        source=file,
+        image_ids=np.asarray(frames["ids"], dtype=np.int64),
+        frame_ids=np.asarray(frames["frame_ids"], dtype=np.int64),
+        file_names=tuple(frames["file_names"]),
+        is_labeled=np.asarray(labeled, dtype=bool),
+        ignore_regions=tuple(frames["regions"]),
+        person_frame=frame_of[order].astype(np.intp),
+        track_ids=track_ids[order],
+        keypoints=keypoints[order],
+        visibility=visibility[order],
+        joint_scores=joint_scores[order],
+        person_scores=person_scores[order],
+        head_boxes=head_boxes[order],
+        boxes=boxes[order],
+        vid_id=str(vid_id) if vid_id is not None else None,
+        format="posetrack18",
+        has_occlusion_flags=has_flags,
+    )
+
+
+def _box_array(values: list, n: int) -> np.ndarray | None:
+    """[x, y, w, h] lists (or None) -> (n, 4) x1, y1, x2, y2 with NaN where absent."""
+    out = np.full((n, 4), np.nan)
+    present = [i for i, v in enumerate(values) if v is not None]
+    if present:
+        boxes = numeric_matrix([values[i] for i in present], 4)
+        if boxes is None:
+            return None
+        out[present, 0:2] = boxes[:, 0:2]
+        out[present, 2:4] = boxes[:, 0:2] + boxes[:, 2:4]
+    return out
+
+
+def _fast_annotations(annotations: list, index_of_image: dict, num_kp: int, is_gt: bool):
+    """All annotations as arrays, or None when anything is off (then the slow path explains)."""
+    n = len(annotations)
+    try:
+        frame_of = np.fromiter((index_of_image[a["image_id"]] for a in annotations), dtype=np.intp, count=n)
+        raw_kp = numeric_matrix([a["keypoints"] for a in annotations], 3 * num_kp)
+        track_list = [a.get("track_id") for a in annotations]
+        score_lists = [a.get("scores") for a in annotations]
+        person_list = [a.get("score") for a in annotations]
+        heads = _box_array([a.get("bbox_head") for a in annotations], n)
+        boxes = _box_array([a.get("bbox") for a in annotations], n)
+    except (KeyError, TypeError, AttributeError):
+        return None
+    if raw_kp is None or heads is None or boxes is None:
+        return None
+    if any(t is None for t in track_list):
+        if is_gt or not all(t is None for t in track_list):
+            return None
+        track_ids = np.full(n, -1, dtype=np.int64)  # predictions without tracking
+    else:
+        track_ids = np.array(track_list) if n else np.zeros(0, np.int64)
+        if track_ids.dtype.kind not in "iu" or (track_ids < 0).any():
+            return None
+        track_ids = track_ids.astype(np.int64)
+        pairs = frame_of.astype(np.int64) * (1 << 32) + track_ids
+        if np.unique(pairs).size != n:
+            return None  # duplicate track ids in a frame
+    # Scores: a list of num_kp numbers per person, or missing/empty (no scores; poseval's fallback).
+    given = [i for i, s in enumerate(score_lists) if s] if not is_gt else []
+    raw_scores = None
+    if given:
+        if len(given) != n:
+            return None
+        raw_scores = numeric_matrix(score_lists, num_kp)
+        if raw_scores is None:
+            return None
+    if is_gt and heads.shape[0] and np.isnan(heads).any(axis=1).any():
+        return None
+    person_scores = np.full(n, np.nan)
+    present = [i for i, s in enumerate(person_list) if s is not None]
+    if present:
+        values = [person_list[i] for i in present]
+        if not all(is_number(v) for v in values):
+            return None
+        person_scores[present] = values
+    return frame_of, raw_kp, track_ids, raw_scores, person_scores, heads, boxes
+
+
+def _check_numbers(value: Any, length: int, path: str, what: str, problems: _FileProblems) -> None:
+    if not isinstance(value, list) or len(value) != length:
+        problems.error(path, describe(value), f"a list of {length} numbers ({what})")
+        return
+    for j, v in enumerate(value):
+        if not is_number(v):
+            problems.error(f"{path}[{j}]", describe(v), "a number")
+        elif not np.isfinite(v):
+            problems.error(f"{path}[{j}]", f"the non-finite number {v!r}", "a finite number")
+
+
+def _slow_annotation_problems(annotations, index_of_image, num_kp, is_gt, problems: _FileProblems) -> None:
+    """Walk every annotation and record each problem precisely."""
+    seen: dict[tuple[Any, Any], int] = {}
+    with_ids = without_ids = 0
+    for k, ann in enumerate(annotations):
+        where = f"annotations[{k}]"
+        if not isinstance(ann, dict):
+            problems.error(where, describe(ann), "a person annotation object")
+            continue
+        image_id = ann.get("image_id")
+        if image_id not in index_of_image:
+            problems.error(
+                f"{where}.image_id", describe(image_id) if "image_id" in ann else "no image_id",
+                "the id of an image listed in 'images'",
+            )
+        _check_numbers(ann.get("keypoints"), 3 * num_kp, f"{where}.keypoints", f"{num_kp} x [x, y, v]", problems)
+        track_id = ann.get("track_id")
+        if track_id is None:
+            without_ids += 1
+            if is_gt:
+                problems.error(f"{where}.track_id", "no track_id", "a non-negative integer track id")
+        elif not is_int(track_id) or track_id < 0:
+            problems.error(f"{where}.track_id", describe(track_id), "a non-negative integer track id")
+        else:
+            with_ids += 1
+            key = (image_id, track_id)
+            if key in seen:
+                problems.error(
+                    f"{where}.track_id",
+                    f"track id {track_id} again in image {image_id} (also annotations[{seen[key]}])",
+                    "unique track ids within a frame",
+                )
+            else:
+                seen[key] = k
+        scores = ann.get("scores")
+        if scores is not None and scores != []:
+            _check_numbers(scores, num_kp, f"{where}.scores", "one confidence per keypoint", problems)
+        score = ann.get("score")
+        if score is not None and (not is_number(score) or not np.isfinite(score)):
+            problems.error(f"{where}.score", describe(score), "a finite number (person confidence)")
+        head = ann.get("bbox_head")
+        if head is None:
+            if is_gt:
+                problems.error(f"{where}.bbox_head", "no bbox_head", "a head box [x, y, w, h] (it sets the PCKh scale)")
+        else:
+            _check_numbers(head, 4, f"{where}.bbox_head", "[x, y, w, h]", problems)
+        box = ann.get("bbox")
+        if box is not None:
+            _check_numbers(box, 4, f"{where}.bbox", "[x, y, w, h]", problems)
+    if not is_gt and with_ids and without_ids:
+        problems.error(
+            "annotations", f"{without_ids} person(s) without track_id among {with_ids} with one",
+            "a track_id on every person (or on none, for pose estimation only)",
+        )
+    missing_scores = [k for k, a in enumerate(annotations) if isinstance(a, dict) and not a.get("scores")]
+    if not is_gt and missing_scores and len(missing_scores) != len(annotations):
+        problems.error(
+            f"annotations[{missing_scores[0]}].scores",
+            f"no keypoint scores on {len(missing_scores)} of {len(annotations)} persons",
+            "scores on every person (or on none)",
+        )
+
+
+def sequence_to_posetrack18(seq: Sequence) -> dict:
+    """The PoseTrack 2018 document of a sequence (official field layout)."""
+    from ..joints import POSETRACK18_FROM_INTERNAL
+
+    images = []
+    for f in range(seq.num_frames):
+        image = {
+            "id": int(seq.image_ids[f]),
+            "file_name": seq.file_names[f],
+            "frame_id": int(seq.frame_ids[f]),
+            "vid_id": seq.vid_id if seq.vid_id is not None else seq.name.split("_")[0],
+            "nframes": seq.num_frames,
+            "is_labeled": bool(seq.is_labeled[f]),
+        }
+        polygons = seq.ignore_regions[f]
+        if polygons:
+            image["ignore_regions_x"] = [p[:, 0].tolist() for p in polygons]
+            image["ignore_regions_y"] = [p[:, 1].tolist() for p in polygons]
+        images.append(image)
+
+    n = seq.num_persons
+    kp17 = np.zeros((n, len(POSETRACK18_KEYPOINTS), 3))
+    present = ~np.isnan(seq.keypoints[:, :, 0])
+    xy = np.where(present[:, :, None], seq.keypoints, 0.0)
+    flags = seq.visibility.astype(np.float64)
+    # A present keypoint must not read back as missing (0, 0, 0).
+    flags = np.where(present & (flags == 0) & (xy[:, :, 0] == 0) & (xy[:, :, 1] == 0), 1.0, flags)
+    flags[~present] = 0
+    kp17[:, POSETRACK18_FROM_INTERNAL, 0:2] = xy
+    kp17[:, POSETRACK18_FROM_INTERNAL, 2] = flags
+    scores17 = np.zeros((n, len(POSETRACK18_KEYPOINTS)))
+    scores17[:, POSETRACK18_FROM_INTERNAL] = np.nan_to_num(seq.joint_scores, nan=0.0)
+    has_scores = ~np.isnan(seq.joint_scores).all(axis=1)
+    keypoint_lists = kp17.reshape(n, -1).tolist()
+    for row in keypoint_lists:  # visibility flags as integers, like the official files
+        row[2::3] = [int(v) for v in row[2::3]]
+    score_lists = scores17.tolist()
+    annotations = []
+    for k in range(n):
+        f = int(seq.person_frame[k])
+        ann = {
+            "id": int(seq.image_ids[f]) * 100 + k,
+            "image_id": int(seq.image_ids[f]),
+            "track_id": int(seq.track_ids[k]),
+            "category_id": 1,
+            "keypoints": keypoint_lists[k],
+            "scores": score_lists[k] if has_scores[k] else [],
+        }
+        if not np.isnan(seq.person_scores[k]):
+            ann["score"] = float(seq.person_scores[k])
+        head = seq.head_boxes[k]
+        if not np.isnan(head).any():
+            ann["bbox_head"] = [float(head[0]), float(head[1]), float(head[2] - head[0]), float(head[3] - head[1])]
+        box = seq.boxes[k]
+        if not np.isnan(box).any():
+            ann["bbox"] = [float(box[0]), float(box[1]), float(box[2] - box[0]), float(box[3] - box[1])]
+        annotations.append(ann)
+    return {
+        "images": images,
+        "annotations": annotations,
+        "categories": [
+            {
+                "supercategory": "person",
+                "name": "person",
+                "skeleton": [list(edge) for edge in POSETRACK18_SKELETON],
+                "keypoints": list(POSETRACK18_KEYPOINTS),
+                "id": 1,
+            }
+        ],
+    }
