@@ -1,0 +1,545 @@
+"""Minimum cost multicut (correlation clustering) on an undirected graph with edge weights.
+
+Convention: weights are *attractive*, ``w_e = log(p_e / (1 - p_e))`` for the probability p_e that the
+two endpoints belong together. A labeling cuts edge e when its endpoints get different labels and
+
+    energy(labels) = sum_{e cut} w_e                                   (minimised)
+    edge term of the thesis ILP = sum_e c_e s_e with c_e = -w_e, s_e = 1 - x_e
+                                 = energy(labels) - sum_e w_e           (same minimiser; constant offset)
+
+Solvers:
+  * :func:`gaec` -- greedy additive edge contraction, dependency-free (heapq), pinned tie-breaking
+    (largest weight first, then smallest (u, v)); it is the test oracle and the fallback;
+  * :func:`kernighan_lin` -- Kernighan-Lin style improvement: sequences of single-node moves between
+    clusters keeping the best prefix, alternated with joins of clusters whose connecting weight is
+    positive (the KLj scheme of Keuper et al. 2015);
+  * ``solve(..., solver="bioimage")`` -- GAEC + KLj from the MIT-licensed ``bioimage-cpp`` package;
+  * :func:`solve_ilp` -- exact cutting-plane ILP with HiGHS (``scipy.optimize.milp``): LP phase with
+    shortest-path separation of violated cycle inequalities, then an integer phase adding cycle
+    inequalities violated by the integer solution, for small windows only.
+
+Fixed nodes (labels decided in an earlier window) are handled by contracting each fixed cluster to
+one node first and forbidding joins between different fixed clusters with a weight below minus the
+total absolute weight, so no solver ever profits from merging them.
+"""
+
+from __future__ import annotations
+
+import heapq
+import time
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.optimize import Bounds, LinearConstraint, milp
+from scipy.sparse.csgraph import connected_components, shortest_path
+
+SOLVERS = ("numpy", "bioimage")
+
+
+@dataclass(frozen=True, eq=False)
+class MulticutProblem:
+    """Graph with ``num_nodes`` nodes, edges ``(u, v)`` with u < v (unique) and attractive weights."""
+
+    num_nodes: int
+    edges: np.ndarray  # (E, 2) intp
+    weights: np.ndarray  # (E,) float64
+
+    def __post_init__(self) -> None:
+        edges = np.asarray(self.edges)
+        weights = np.asarray(self.weights)
+        if edges.ndim != 2 or edges.shape[1] != 2:
+            raise ValueError(f"edges: found shape {edges.shape}; expected (E, 2)")
+        if weights.shape != (edges.shape[0],):
+            raise ValueError(f"weights: found shape {weights.shape}; expected ({edges.shape[0]},)")
+        if edges.size and (edges.min() < 0 or edges.max() >= self.num_nodes):
+            raise ValueError(f"edges: found node ids outside 0..{self.num_nodes - 1}")
+        if edges.size and np.any(edges[:, 0] >= edges[:, 1]):
+            raise ValueError("edges: found (u, v) with u >= v; expected u < v")
+        if not np.all(np.isfinite(weights)):
+            raise ValueError("weights: found non-finite values; expected finite weights")
+
+    @staticmethod
+    def from_pairs(num_nodes: int, u: np.ndarray, v: np.ndarray, w: np.ndarray) -> "MulticutProblem":
+        """Build from arbitrary pairs: orders each pair, sums parallel edges, drops self loops."""
+        u = np.asarray(u, dtype=np.intp)
+        v = np.asarray(v, dtype=np.intp)
+        w = np.asarray(w, dtype=np.float64)
+        keep = u != v
+        lo, hi, w = np.minimum(u, v)[keep], np.maximum(u, v)[keep], w[keep]
+        key = lo.astype(np.int64) * num_nodes + hi
+        uniq, inverse = np.unique(key, return_inverse=True)
+        summed = np.bincount(inverse, weights=w, minlength=uniq.size)
+        edges = np.stack([uniq // num_nodes, uniq % num_nodes], axis=1).astype(np.intp)
+        return MulticutProblem(num_nodes, edges, summed)
+
+
+def energy(problem: MulticutProblem, labels: np.ndarray) -> float:
+    """``sum_{e cut} w_e`` (lower is better)."""
+    labels = np.asarray(labels)
+    cut = labels[problem.edges[:, 0]] != labels[problem.edges[:, 1]]
+    return float(problem.weights[cut].sum())
+
+
+def join_cost(problem: MulticutProblem, labels: np.ndarray) -> float:
+    """Edge term of the thesis ILP, ``sum_{e joined} c_e`` with ``c_e = -w_e`` (lower is better)."""
+    return energy(problem, labels) - float(problem.weights.sum())
+
+
+def connected_relabel(problem: MulticutProblem, labels: np.ndarray) -> np.ndarray:
+    """Split labels into connected components of joined edges; ids 0.. in order of first node.
+
+    Solvers may return a label whose nodes are not connected by joined edges; as a multicut that
+    label is several clusters (no edge between the parts, so the energy is unchanged).
+    """
+    labels = np.asarray(labels)
+    n = problem.num_nodes
+    e = problem.edges
+    joined = labels[e[:, 0]] == labels[e[:, 1]]
+    graph = sp.csr_matrix(
+        (np.ones(int(joined.sum())), (e[joined, 0], e[joined, 1])), shape=(n, n)
+    )
+    _, comp = connected_components(graph, directed=False)
+    return _first_occurrence_ids(comp)
+
+
+def _first_occurrence_ids(labels: np.ndarray) -> np.ndarray:
+    _, first, inverse = np.unique(labels, return_index=True, return_inverse=True)
+    rank = np.empty(first.size, dtype=np.intp)
+    rank[np.argsort(first, kind="stable")] = np.arange(first.size)
+    return rank[inverse.ravel()]
+
+
+# --------------------------------------------------------------------------- fixed clusters
+
+
+@dataclass(frozen=True, eq=False)
+class Contraction:
+    """A problem with every fixed cluster contracted to one node."""
+
+    problem: MulticutProblem
+    node_map: np.ndarray  # (n,) original node -> contracted node
+    fixed_id: np.ndarray  # (m,) fixed cluster id of each contracted node, -1 when free
+
+
+def contract_fixed(problem: MulticutProblem, fixed_labels: np.ndarray | None) -> Contraction:
+    """Contract fixed clusters (``fixed_labels >= 0``) and forbid joins between two of them.
+
+    Forbidden pairs get weight ``-(1 + sum |w|)``: joining them costs more than any labeling gains.
+    """
+    n = problem.num_nodes
+    if fixed_labels is None or not np.any(np.asarray(fixed_labels) >= 0):
+        return Contraction(problem, np.arange(n, dtype=np.intp), np.full(n, -1, dtype=np.int64))
+    fixed_labels = np.asarray(fixed_labels, dtype=np.int64)
+    if fixed_labels.shape != (n,):
+        raise ValueError(f"fixed_labels: found shape {fixed_labels.shape}; expected ({n},)")
+    fixed_ids = np.unique(fixed_labels[fixed_labels >= 0])
+    free = np.flatnonzero(fixed_labels < 0)
+    node_map = np.empty(n, dtype=np.intp)
+    node_map[fixed_labels >= 0] = np.searchsorted(fixed_ids, fixed_labels[fixed_labels >= 0])
+    node_map[free] = fixed_ids.size + np.arange(free.size)
+    m = fixed_ids.size + free.size
+    u, v = node_map[problem.edges[:, 0]], node_map[problem.edges[:, 1]]
+    big = 1.0 + float(np.abs(problem.weights).sum())
+    fu, fv = np.triu_indices(fixed_ids.size, k=1)
+    contracted = MulticutProblem.from_pairs(
+        m,
+        np.concatenate([u, fu]),
+        np.concatenate([v, fv]),
+        np.concatenate([problem.weights, np.zeros(fu.size)]),
+    )
+    weights = contracted.weights.copy()
+    both_fixed = (contracted.edges[:, 0] < fixed_ids.size) & (contracted.edges[:, 1] < fixed_ids.size)
+    weights[both_fixed] = -big
+    fixed_id = np.concatenate([fixed_ids, np.full(free.size, -1, dtype=np.int64)])
+    return Contraction(MulticutProblem(m, contracted.edges, weights), node_map, fixed_id)
+
+
+# --------------------------------------------------------------------------- GAEC
+
+
+def gaec(problem: MulticutProblem) -> np.ndarray:
+    """Greedy additive edge contraction: contract the heaviest positive edge until none is left.
+
+    After contracting (a, b), parallel edges are summed: ``w(ab, x) = w(a, x) + w(b, x)``.
+    Ties are broken by the smaller (u, v) pair (heap order), so runs are reproducible.
+    Returns labels 0.. in order of each cluster's first node.
+    """
+    n = problem.num_nodes
+    adjacency: list[dict[int, float]] = [dict() for _ in range(n)]
+    us = problem.edges[:, 0].tolist()
+    vs = problem.edges[:, 1].tolist()
+    ws = problem.weights.tolist()
+    heap = []
+    for u, v, w in zip(us, vs, ws):
+        adjacency[u][v] = w
+        adjacency[v][u] = w
+        if w > 0:
+            heap.append((-w, u, v))
+    heapq.heapify(heap)
+    parent = list(range(n))
+    while heap:
+        neg_w, u, v = heapq.heappop(heap)
+        # Stale entries: an endpoint was merged away or the weight changed since the push.
+        if parent[u] != u or parent[v] != v or adjacency[u].get(v) != -neg_w:
+            continue
+        # Merge the smaller adjacency into the larger one.
+        keep, gone = (u, v) if len(adjacency[u]) >= len(adjacency[v]) else (v, u)
+        parent[gone] = keep
+        keep_adj = adjacency[keep]
+        del keep_adj[gone]
+        gone_adj = adjacency[gone]
+        del gone_adj[keep]
+        for x, w in gone_adj.items():
+            x_adj = adjacency[x]
+            del x_adj[gone]
+            merged = keep_adj.get(x, 0.0) + w
+            keep_adj[x] = merged
+            x_adj[keep] = merged
+            if merged > 0:
+                heapq.heappush(heap, (-merged, min(keep, x), max(keep, x)))
+        adjacency[gone] = {}
+    roots = np.array(parent, dtype=np.intp)
+    # Path compression, vectorised: repeat until every node points at a root.
+    while True:
+        nxt = roots[roots]
+        if np.array_equal(nxt, roots):
+            break
+        roots = nxt
+    return _first_occurrence_ids(roots)
+
+
+# --------------------------------------------------------------------------- Kernighan-Lin
+
+
+def _adjacency_csr(problem: MulticutProblem) -> sp.csr_matrix:
+    n = problem.num_nodes
+    e, w = problem.edges, problem.weights
+    return sp.csr_matrix(
+        (np.concatenate([w, w]), (np.concatenate([e[:, 0], e[:, 1]]), np.concatenate([e[:, 1], e[:, 0]]))),
+        shape=(n, n),
+    )
+
+
+def _move_pass(adj: sp.csr_matrix, labels: np.ndarray, patience: int) -> tuple[np.ndarray, float]:
+    """One Kernighan-Lin pass of single-node moves; returns (labels, energy decrease >= 0).
+
+    Gains: with ``G[i, c] = sum_{j in c} w_ij``, moving i from a to b lowers the energy by
+    ``G[i, b] - G[i, a]``; moving it to a new cluster by ``-G[i, a]``. Each node moves at most once
+    per pass; the best move is taken even when it is negative, and the pass keeps the best prefix
+    (it stops after ``patience`` moves without a new best).
+    """
+    n = labels.size
+    k = int(labels.max()) + 1 if n else 0
+    spare = min(n, 64)  # empty clusters available for moves to a new cluster
+    width = k + spare
+    onehot = sp.csr_matrix((np.ones(n), (np.arange(n), labels)), shape=(n, width))
+    gains = (adj @ onehot).toarray()
+    labels = labels.copy()
+    sizes = np.bincount(labels, minlength=width)
+    empty = list(range(width - 1, k - 1, -1))
+    indptr, indices, data = adj.indptr, adj.indices, adj.data
+
+    def row_best(rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        block = gains[rows]
+        own = block[np.arange(rows.size), labels[rows]]
+        block[np.arange(rows.size), labels[rows]] = -np.inf
+        # Empty columns stand for "new cluster"; only the next one is offered (they are equal).
+        if empty:
+            mask = sizes == 0
+            mask[empty[-1]] = False
+            block[:, mask] = -np.inf
+        else:
+            block[:, sizes == 0] = -np.inf
+        target = np.argmax(block, axis=1)
+        best = block[np.arange(rows.size), target] - own
+        # A node alone in its cluster gains nothing by moving to a new one.
+        alone_new = (sizes[labels[rows]] == 1) & (sizes[target] == 0)
+        best[alone_new] = -np.inf
+        return best, target
+
+    best_gain, best_target = row_best(np.arange(n))
+    moved = np.zeros(n, dtype=bool)
+    history: list[tuple[int, int, int]] = []
+    total = 0.0
+    best_total = 0.0
+    best_len = 0
+    while len(history) - best_len < patience:
+        candidates = np.where(moved, -np.inf, best_gain)
+        i = int(np.argmax(candidates))
+        if not np.isfinite(candidates[i]):
+            break
+        a, b = int(labels[i]), int(best_target[i])
+        total += float(candidates[i])
+        history.append((i, a, b))
+        moved[i] = True
+        labels[i] = b
+        sizes[a] -= 1
+        sizes[b] += 1
+        if sizes[b] == 1 and empty and empty[-1] == b:
+            empty.pop()
+        if sizes[a] == 0:
+            empty.append(a)
+        nbrs = indices[indptr[i] : indptr[i + 1]]
+        w = data[indptr[i] : indptr[i + 1]]
+        gains[nbrs, a] -= w
+        gains[nbrs, b] += w
+        if total > best_total + 1e-9:
+            best_total, best_len = total, len(history)
+        refresh = np.union1d(nbrs, [i])
+        if sizes[a] == 1 or sizes[b] == 1:
+            # Singleton status changed: the "alone" rule of members of a and b may flip.
+            refresh = np.union1d(refresh, np.flatnonzero((labels == a) | (labels == b)))
+        refresh = refresh[~moved[refresh]]
+        if refresh.size:
+            best_gain[refresh], best_target[refresh] = row_best(refresh)
+        if not empty:
+            # A new empty column became the "new cluster" column for every row.
+            best_gain[~moved], best_target[~moved] = row_best(np.flatnonzero(~moved))
+    for i, a, _ in reversed(history[best_len:]):
+        labels[i] = a
+    return labels, best_total
+
+
+def _join_pass(problem: MulticutProblem, labels: np.ndarray) -> np.ndarray:
+    """Join clusters greedily while some pair is connected by positive total weight (GAEC on clusters)."""
+    k = int(labels.max()) + 1
+    lu, lv = labels[problem.edges[:, 0]], labels[problem.edges[:, 1]]
+    between = lu != lv
+    cluster_problem = MulticutProblem.from_pairs(k, lu[between], lv[between], problem.weights[between])
+    return gaec(cluster_problem)[labels]
+
+
+def kernighan_lin(
+    problem: MulticutProblem, labels: np.ndarray, *, max_outer: int = 20, patience: int = 16
+) -> np.ndarray:
+    """Improve ``labels`` by alternating node-move passes and cluster joins until neither helps.
+
+    The energy never increases; the result is relabelled by connected components.
+    """
+    if problem.num_nodes == 0:
+        return np.zeros(0, dtype=np.intp)
+    adj = _adjacency_csr(problem)
+    labels = connected_relabel(problem, labels)
+    current = energy(problem, labels)
+    for _ in range(max_outer):
+        moved, _ = _move_pass(adj, labels, patience)
+        moved = connected_relabel(problem, _join_pass(problem, _first_occurrence_ids(moved)))
+        new = energy(problem, moved)
+        if new >= current - 1e-9:
+            break
+        labels, current = moved, new
+    return labels
+
+
+# --------------------------------------------------------------------------- bioimage-cpp
+
+
+def bioimage_available() -> bool:
+    try:
+        import bioimage_cpp.graph  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+def _solve_bioimage(problem: MulticutProblem) -> np.ndarray:
+    from bioimage_cpp import graph as bgraph
+    from bioimage_cpp.graph import multicut as bmc
+
+    g = bgraph.undirected_graph(problem.num_nodes)
+    if problem.edges.shape[0]:
+        g.insert_edges(problem.edges.astype(np.uint64))
+    objective = bmc.MulticutObjective(g, problem.weights)
+    # Pinned settings (no noise, fixed seed) so reference runs are reproducible.
+    bmc.GreedyAdditiveMulticut(add_noise=False, seed=42).optimize(objective)
+    labels = bmc.KernighanLinMulticut(number_of_outer_iterations=100).optimize(objective)
+    return np.asarray(labels, dtype=np.int64)
+
+
+# --------------------------------------------------------------------------- public entry
+
+
+def solve(
+    problem: MulticutProblem,
+    *,
+    solver: str = "numpy",
+    fixed_labels: np.ndarray | None = None,
+) -> np.ndarray:
+    """Heuristic multicut: GAEC then Kernighan-Lin, with fixed clusters contracted first.
+
+    ``fixed_labels`` (n,) holds a cluster id >= 0 for nodes decided earlier and -1 for free nodes;
+    a node keeps the cluster of the fixed node it joins, two fixed clusters never merge. Returns
+    (n,) labels: for a node joined to fixed cluster f the label is f; other clusters get ids
+    ``max(fixed) + 1, ...`` in order of first node.
+    """
+    if solver not in SOLVERS:
+        raise ValueError(f"solver: found {solver!r}; expected one of {SOLVERS}")
+    contraction = contract_fixed(problem, fixed_labels)
+    small = contraction.problem
+    if small.num_nodes == 0:
+        return np.zeros(0, dtype=np.int64)
+    if solver == "bioimage":
+        if not bioimage_available():
+            raise RuntimeError("solver 'bioimage' needs the bioimage-cpp package (pip install bioimage-cpp)")
+        labels = connected_relabel(small, _solve_bioimage(small))
+    else:
+        labels = kernighan_lin(small, gaec(small))
+    labels = _first_occurrence_ids(labels[contraction.node_map])
+    return _assign_ids(labels, contraction.fixed_id[contraction.node_map])
+
+
+def _assign_ids(labels: np.ndarray, fixed_of_node: np.ndarray) -> np.ndarray:
+    """Map cluster labels to output ids: the fixed id of the cluster's fixed member, else fresh ids."""
+    out = np.full(labels.size, -1, dtype=np.int64)
+    has_fixed = fixed_of_node >= 0
+    k = int(labels.max()) + 1 if labels.size else 0
+    cluster_fixed = np.full(k, -1, dtype=np.int64)
+    cluster_fixed[labels[has_fixed]] = fixed_of_node[has_fixed]
+    free_clusters = np.flatnonzero(cluster_fixed < 0)
+    start = int(fixed_of_node.max()) + 1 if has_fixed.any() else 0
+    # Fresh ids follow the clusters' first node (labels are already in first-node order).
+    cluster_fixed[free_clusters] = start + np.arange(free_clusters.size)
+    out[:] = cluster_fixed[labels]
+    return out
+
+
+# --------------------------------------------------------------------------- exact ILP
+
+
+@dataclass(frozen=True)
+class IlpResult:
+    labels: np.ndarray  # best feasible labeling found (None-equivalent: empty when none)
+    energy: float  # energy of ``labels``
+    bound: float  # proven lower bound on the optimal energy
+    optimal: bool
+    seconds: float
+    num_cycle_constraints: int
+    rounds: int
+
+
+def _cycle_rows(paths: list[list[int]], cut_edges: list[int], num_edges: int) -> sp.csr_matrix:
+    """Rows ``sum_{f in path} x_f - x_e >= 0`` for cycles made of a path plus the edge e."""
+    rows, cols, vals = [], [], []
+    for r, (path, e) in enumerate(zip(paths, cut_edges)):
+        rows.extend([r] * (len(path) + 1))
+        cols.extend(path)
+        cols.append(e)
+        vals.extend([1.0] * len(path))
+        vals.append(-1.0)
+    return sp.csr_matrix((vals, (rows, cols)), shape=(len(paths), num_edges))
+
+
+def _paths_from_predecessors(pred: np.ndarray, sources: np.ndarray, targets: np.ndarray, eid) -> list[list[int]]:
+    paths = []
+    for row, t in zip(range(len(sources)), targets):
+        path = []
+        node = int(t)
+        while pred[row, node] >= 0:
+            prev = int(pred[row, node])
+            path.append(eid[(min(prev, node), max(prev, node))])
+            node = prev
+        paths.append(path)
+    return paths
+
+
+def solve_ilp(
+    problem: MulticutProblem,
+    *,
+    time_limit: float = 60.0,
+    lp_rounds: int = 30,
+    tolerance: float = 1e-6,
+) -> IlpResult:
+    """Exact multicut by cutting planes: ``min sum_e w_e x_e`` s.t. cycle inequalities, x binary.
+
+    Cycle inequality for a cycle C and e in C: ``x_e <= sum_{f in C minus e} x_f``. Phase 1 solves
+    LP relaxations and adds, for every edge (u, v) whose shortest u-v path under lengths x is shorter
+    than x_uv, the inequality of that path. Phase 2 solves the MILP (relative gap 0, so HiGHS stops
+    on its absolute gap 1e-6: the relative gap is meaningless with the objective's constant offset),
+    and adds the cycles closed by every cut edge inside a component of joined edges, until the integer
+    solution is a valid multicut, which is then optimal. On time-out the bound is the last
+    relaxation's dual bound.
+    """
+    start = time.perf_counter()
+    n, e, w = problem.num_nodes, problem.edges, problem.weights
+    m = e.shape[0]
+    if m == 0:
+        labels = np.arange(n, dtype=np.int64)
+        return IlpResult(labels, 0.0, 0.0, True, time.perf_counter() - start, 0, 0)
+    eid = {(int(a), int(b)): i for i, (a, b) in enumerate(e.tolist())}
+    blocks: list[sp.csr_matrix] = []
+    bounds = Bounds(np.zeros(m), np.ones(m))
+
+    def constraints():
+        if not blocks:
+            return []
+        return [LinearConstraint(sp.vstack(blocks).tocsr(), lb=0.0, ub=np.inf)]
+
+    rounds = 0
+    for _ in range(lp_rounds):
+        rounds += 1
+        res = milp(w, constraints=constraints(), bounds=bounds, integrality=np.zeros(m))
+        if res.x is None:
+            break
+        x = np.clip(res.x, 0.0, 1.0)
+        # Shortest paths under lengths x (tiny epsilon keeps zero-length edges in the sparse graph).
+        graph = sp.csr_matrix((x + 1e-12, (e[:, 0], e[:, 1])), shape=(n, n))
+        active = np.flatnonzero(x > tolerance)
+        if active.size == 0:
+            break
+        sources = np.unique(e[active, 0])
+        dist, pred = shortest_path(graph, directed=False, indices=sources, return_predecessors=True)
+        row_of = np.searchsorted(sources, e[active, 0])
+        violated = active[dist[row_of, e[active, 1]] < x[active] - tolerance]
+        if violated.size == 0:
+            break
+        rows = np.searchsorted(sources, e[violated, 0])
+        paths = _paths_from_predecessors(pred[rows], sources[rows], e[violated, 1], eid)
+        blocks.append(_cycle_rows(paths, violated.tolist(), m))
+        if time.perf_counter() - start > time_limit:
+            break
+
+    bound = -np.inf
+    best_labels = np.arange(n, dtype=np.int64)
+    best_energy = energy(problem, best_labels)
+    optimal = False
+    while True:
+        rounds += 1
+        remaining = time_limit - (time.perf_counter() - start)
+        if remaining <= 0:
+            break
+        res = milp(
+            w,
+            constraints=constraints(),
+            bounds=bounds,
+            integrality=np.ones(m),
+            options={"mip_rel_gap": 0.0, "time_limit": remaining},
+        )
+        if res.x is None:
+            break
+        dual = getattr(res, "mip_dual_bound", None)
+        if res.status == 0:
+            bound = max(bound, float(res.fun))
+        elif dual is not None and np.isfinite(dual):
+            bound = max(bound, float(dual))
+        x = np.round(res.x)
+        joined = x < 0.5
+        graph = sp.csr_matrix((np.ones(int(joined.sum())), (e[joined, 0], e[joined, 1])), shape=(n, n))
+        _, comp = connected_components(graph, directed=False)
+        labels = _first_occurrence_ids(comp)
+        candidate = energy(problem, labels)
+        if candidate < best_energy:
+            best_labels, best_energy = labels, candidate
+        violated = np.flatnonzero(~joined & (comp[e[:, 0]] == comp[e[:, 1]]))
+        if violated.size == 0:
+            optimal = res.status == 0
+            break
+        sources = np.unique(e[violated, 0])
+        _, pred = shortest_path(graph, directed=False, unweighted=True, indices=sources, return_predecessors=True)
+        rows = np.searchsorted(sources, e[violated, 0])
+        paths = _paths_from_predecessors(pred[rows], sources[rows], e[violated, 1], eid)
+        blocks.append(_cycle_rows(paths, violated.tolist(), m))
+    num_rows = int(sum(b.shape[0] for b in blocks))
+    if optimal:
+        bound = best_energy
+    return IlpResult(best_labels, best_energy, bound, optimal, time.perf_counter() - start, num_rows, rounds)
