@@ -1,0 +1,50 @@
+"""Terminal and JSON output of the `pose3d` and `hand3d` commands: exit codes, problem printing, tables."""
+
+from __future__ import annotations
+
+import sys
+import traceback
+from pathlib import Path
+from typing import Callable
+
+import click
+import orjson
+
+from evaluator.errors import InvalidInput
+
+EXIT_OK, EXIT_INTERNAL, EXIT_INVALID = 0, 1, 2
+
+
+def run_evaluation(compute: Callable[[], dict], output_json: Path | None, render: Callable[[dict], str]) -> None:
+    """Run ``compute``; print the table, write JSON; exit 2 on invalid input, 1 on internal errors."""
+    try:
+        result = compute()
+    except InvalidInput as exc:
+        for problem in exc.report.problems:
+            click.echo(str(problem), err=True)
+        click.echo(f"{len(exc.report.errors)} error(s): input is invalid", err=True)
+        sys.exit(EXIT_INVALID)
+    except Exception as exc:  # noqa: BLE001 - the exit code contract: anything else is internal
+        traceback.print_exc(file=sys.stderr)
+        click.echo(f"internal error: {exc}", err=True)
+        sys.exit(EXIT_INTERNAL)
+    for warning in result.get("warnings", []):
+        click.echo(warning, err=True)
+    click.echo(render(result))
+    if output_json is not None:
+        output_json.write_bytes(orjson.dumps(result, option=orjson.OPT_INDENT_2 | orjson.OPT_SERIALIZE_NUMPY))
+
+
+def table(rows: list[tuple[str, dict]], names: tuple[str, ...], digits: int = 2) -> str:
+    """Rows of per-joint dictionaries as a fixed-width text table (joints as rows, metrics as columns)."""
+    width = max(len(n) for n in (*names, "total")) + 2
+    header = "".ljust(width) + "".join(label.rjust(max(12, len(label) + 2)) for label, _ in rows)
+    lines = [header]
+    for joint in (*names, "total"):
+        cells = []
+        for label, values in rows:
+            v = values.get(joint)
+            text = "nan" if v is None or v != v else f"{v:.{digits}f}"
+            cells.append(text.rjust(max(12, len(label) + 2)))
+        lines.append(joint.ljust(width) + "".join(cells))
+    return "\n".join(lines)
