@@ -1,0 +1,275 @@
+"""Keypoint HOTA per joint (Luiten et al. 2021, TrackEval's procedure, PoseTrack21's combination).
+
+Similarity of a gated (GT, prediction) pair of the same frame and joint, d the normalised distance:
+
+    S = max(0, 1 - d / 0.5)            (0 for every non-gated pair)
+
+Per sequence and joint, with TrackEval's two passes:
+
+1. Soft alignment. In each frame, sim_iou = S / (sum of S over the GT entry's pairs + sum of S over
+   the prediction entry's pairs - S). Over the sequence, for GT id g and predicted id h,
+   pmc[g, h] = sum of sim_iou, and the global alignment score is
+   A[g, h] = pmc[g, h] / (n_g + n_h - pmc[g, h]), n_g / n_h the id's number of entries.
+2. Matching. In each frame one assignment maximises sum A * S (Hungarian). For each
+   alpha in {0.05, 0.10, ..., 0.95} a matched pair with S >= alpha - eps is a true positive;
+   the rest of the frame's GT entries are FN and of its predictions FP. mc_alpha[g, h] counts the
+   frames where (g, h) is such a TP.
+
+Frames where no GT entry and no prediction entry lies in more than one gated pair need no solver
+(every pair with S > 0 is in the optimal assignment); only those (joint, frame) groups with a
+conflict go to ``linear_sum_assignment``, on the group's full GT x prediction matrix as TrackEval does.
+
+Per joint and alpha, the mergeable statistics (summed over sequences) are
+
+    TP, FN, FP,
+    AssA_sum = sum_{g,h} mc^2 / max(1, n_g + n_h - mc)    (= AssA * TP of the sequence)
+    AssRe_sum = sum mc^2 / max(1, n_g), AssPr_sum = sum mc^2 / max(1, n_h)
+    LocA_sum = sum of S over the TPs                    (= LocA * TP of the sequence)
+
+and the result (``hota_result``) is
+
+    DetA = TP / max(1, TP + FN + FP),  DetRe = TP / max(1, TP + FN),  DetPr = TP / max(1, TP + FP)
+    AssA = AssA_sum / max(1, TP),      LocA = max(1e-10, LocA_sum) / max(1e-10, TP)
+    HOTA_alpha = sqrt(DetA * AssA),    HOTA = mean over the 19 alphas (same for DetA, AssA, LocA)
+
+which is TrackEval's ``combine_sequences`` (counts summed, AssA/LocA weighted by TP). The Total
+column combines the 15 joints the same way (counts pooled over joints, AssA and LocA TP-weighted).
+
+Empty-frame fix: the PoseTrack21 kit (``hota_pose.py``) adds the whole sequence's GT joint count to
+FN for every frame without predictions (and the sequence's predicted joint count to FP for every
+frame without GT). Here such a frame adds its own counts: over a sequence FN = #GT entries - TP and
+FP = #prediction entries - TP, exactly.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Iterable
+
+import numpy as np
+from scipy.optimize import linear_sum_assignment
+
+from ..joints import JOINT_NAMES, NUM_JOINTS
+from .inputs import TrackingInput
+
+GATE = 0.5
+# TrackEval's alpha grid, kept bit-identical (np.arange gives e.g. 0.15000000000000002).
+ALPHAS = np.arange(0.05, 0.99, 0.05)
+NUM_ALPHAS = ALPHAS.size
+_EPS = np.finfo(float).eps
+_FIELDS = ("tp", "fn", "fp", "assa_sum", "assre_sum", "asspr_sum", "loca_sum")
+
+
+@dataclass(frozen=True, eq=False)
+class HotaStats:
+    """Per (joint, alpha) HOTA statistics, each (15, 19); sequences merge by addition."""
+
+    tp: np.ndarray
+    fn: np.ndarray
+    fp: np.ndarray
+    assa_sum: np.ndarray
+    assre_sum: np.ndarray
+    asspr_sum: np.ndarray
+    loca_sum: np.ndarray
+
+    def __add__(self, other: "HotaStats") -> "HotaStats":
+        return HotaStats(*(getattr(self, f) + getattr(other, f) for f in _FIELDS))
+
+    def to_array(self) -> np.ndarray:
+        """(7, 15, 19) float64 in the order tp, fn, fp, assa_sum, assre_sum, asspr_sum, loca_sum."""
+        return np.stack([getattr(self, f).astype(np.float64) for f in _FIELDS])
+
+    @classmethod
+    def from_array(cls, values: np.ndarray) -> "HotaStats":
+        return cls(*(np.array(values[i], dtype=np.float64) for i in range(len(_FIELDS))))
+
+    @classmethod
+    def zeros(cls) -> "HotaStats":
+        return cls.from_array(np.zeros((len(_FIELDS), NUM_JOINTS, NUM_ALPHAS)))
+
+
+def merge_hota_stats(stats: Iterable[HotaStats]) -> HotaStats:
+    total = HotaStats.zeros()
+    for item in stats:
+        total = total + item
+    return total
+
+
+def similarity(dist: np.ndarray) -> np.ndarray:
+    """S = max(0, 1 - d / 0.5)."""
+    return np.maximum(0.0, 1.0 - np.asarray(dist, dtype=np.float64) / GATE)
+
+
+def _dense_index(joint: np.ndarray, track_id: np.ndarray) -> tuple[np.ndarray, int]:
+    """Index of each entry's (joint, track id) key among the sequence's keys, and the key count."""
+    _, id_rank = np.unique(track_id, return_inverse=True)
+    num_ids = int(id_rank.max()) + 1 if id_rank.size else 1
+    keys, key_index = np.unique(joint.astype(np.int64) * num_ids + id_rank, return_inverse=True)
+    return key_index.reshape(-1), keys.size
+
+
+def _group_positions(group: np.ndarray) -> np.ndarray:
+    """Position of each entry among the entries of its group, in entry order."""
+    order = np.argsort(group, kind="stable")
+    sorted_group = group[order]
+    starts = np.searchsorted(sorted_group, sorted_group, side="left")
+    positions = np.empty(group.size, dtype=np.intp)
+    positions[order] = np.arange(group.size) - starts
+    return positions
+
+
+def _match(inp: TrackingInput, gt: np.ndarray, pred: np.ndarray, score: np.ndarray) -> np.ndarray:
+    """Mask of the pairs in the per-frame assignment maximising sum A * S (pairs with score > 0)."""
+    gt_uses = np.bincount(gt, minlength=inp.gt_joint.size)[gt]
+    pred_uses = np.bincount(pred, minlength=inp.pred_joint.size)[pred]
+    group = inp.gt_joint[gt].astype(np.int64) * max(inp.num_frames, 1) + inp.gt_frame[gt]
+    conflicted_groups = np.unique(group[(gt_uses > 1) | (pred_uses > 1)])
+    matched = ~np.isin(group, conflicted_groups)
+    if conflicted_groups.size == 0:
+        return matched
+    # Full GT x prediction matrices of the conflicted (joint, frame) groups, in entry order.
+    gt_group = inp.gt_joint.astype(np.int64) * max(inp.num_frames, 1) + inp.gt_frame
+    pred_group = inp.pred_joint.astype(np.int64) * max(inp.num_frames, 1) + inp.pred_frame
+    gt_pos = _group_positions(gt_group)
+    pred_pos = _group_positions(pred_group)
+    gt_sizes = dict(zip(*np.unique(gt_group[np.isin(gt_group, conflicted_groups)], return_counts=True)))
+    pred_sizes = dict(
+        zip(*np.unique(pred_group[np.isin(pred_group, conflicted_groups)], return_counts=True))
+    )
+    in_conflict = np.flatnonzero(~matched)
+    in_conflict = in_conflict[np.argsort(group[in_conflict], kind="stable")]
+    bounds = np.searchsorted(group[in_conflict], conflicted_groups, side="left").tolist()
+    bounds.append(in_conflict.size)
+    for k, key in enumerate(conflicted_groups.tolist()):
+        pairs = in_conflict[bounds[k] : bounds[k + 1]]
+        rows, cols = gt_pos[gt[pairs]], pred_pos[pred[pairs]]
+        scores = np.zeros((gt_sizes[key], pred_sizes[key]))
+        scores[rows, cols] = score[pairs]
+        pair_at = np.full(scores.shape, -1, dtype=np.intp)
+        pair_at[rows, cols] = pairs
+        r, c = linear_sum_assignment(-scores)
+        chosen = pair_at[r, c]
+        matched[chosen[chosen >= 0]] = True
+    return matched
+
+
+def hota_stats(inp: TrackingInput) -> HotaStats:
+    """HOTA statistics of one sequence for the 15 joints and 19 alphas (see the module docstring)."""
+    num_gt = np.bincount(inp.gt_joint, minlength=NUM_JOINTS).astype(np.float64)
+    num_pred = np.bincount(inp.pred_joint, minlength=NUM_JOINTS).astype(np.float64)
+    shape = (NUM_JOINTS, NUM_ALPHAS)
+    sims = similarity(inp.pair_dist)
+    # Pairs at exactly d = 0.5 have S = 0: they add nothing to any sum and never match.
+    keep = sims > 0
+    gt, pred, sims = inp.pair_gt[keep], inp.pair_pred[keep], sims[keep]
+    if sims.size == 0:
+        zeros = np.zeros(shape)
+        tp = np.zeros(shape)
+        return HotaStats(tp, num_gt[:, None] - tp, num_pred[:, None] - tp, zeros, zeros, zeros, zeros)
+
+    # Pass 1: soft alignment of ids.
+    gt_sim_sum = np.bincount(gt, weights=sims, minlength=inp.gt_joint.size)
+    pred_sim_sum = np.bincount(pred, weights=sims, minlength=inp.pred_joint.size)
+    denom = gt_sim_sum[gt] + pred_sim_sum[pred] - sims
+    sim_iou = np.where(denom > _EPS, sims / np.where(denom > _EPS, denom, 1.0), 0.0)
+    gt_key, num_gt_keys = _dense_index(inp.gt_joint, inp.gt_id)
+    pred_key, num_pred_keys = _dense_index(inp.pred_joint, inp.pred_id)
+    gt_key_count = np.bincount(gt_key, minlength=num_gt_keys).astype(np.float64)
+    pred_key_count = np.bincount(pred_key, minlength=num_pred_keys).astype(np.float64)
+    pair_gk, pair_pk = gt_key[gt], pred_key[pred]
+    id_pair, id_pair_index = np.unique(pair_gk.astype(np.int64) * num_pred_keys + pair_pk, return_inverse=True)
+    id_pair_index = id_pair_index.reshape(-1)
+    potential = np.bincount(id_pair_index, weights=sim_iou, minlength=id_pair.size)
+    id_pair_gk, id_pair_pk = id_pair // num_pred_keys, id_pair % num_pred_keys
+    union = gt_key_count[id_pair_gk] + pred_key_count[id_pair_pk] - potential
+    alignment = potential / union
+    score = alignment[id_pair_index] * sims
+
+    # Pass 2: per-frame assignment, then counts per alpha.
+    matched = _match(inp, gt, pred, score)
+    m_sim = sims[matched]
+    m_joint = inp.gt_joint[gt[matched]].astype(np.intp)
+    m_id_pair = id_pair_index[matched]
+    # Number of alphas each match passes (S >= alpha - eps), as TrackEval tests it.
+    passes = np.searchsorted(ALPHAS - _EPS, m_sim, side="right")
+
+    def per_alpha(index: np.ndarray, size: int, weights: np.ndarray | None = None) -> np.ndarray:
+        hist = np.bincount(index * (NUM_ALPHAS + 1) + passes, weights=weights, minlength=size * (NUM_ALPHAS + 1))
+        hist = hist.reshape(size, NUM_ALPHAS + 1)
+        # Column a counts matches with passes > a: reverse cumulative sum, shifted by one.
+        return np.cumsum(hist[:, ::-1], axis=1)[:, ::-1][:, 1:].astype(np.float64)
+
+    tp = per_alpha(m_joint, NUM_JOINTS)
+    loca_sum = per_alpha(m_joint, NUM_JOINTS, m_sim)
+    matches = per_alpha(m_id_pair, id_pair.size)  # (id pairs, alphas): mc_alpha[g, h]
+    gk_count = gt_key_count[id_pair_gk][:, None]
+    pk_count = pred_key_count[id_pair_pk][:, None]
+    squared = matches * matches
+    id_pair_joint = inp.gt_joint[gt][np.unique(id_pair_index, return_index=True)[1]].astype(np.intp)
+
+    def per_joint(values: np.ndarray) -> np.ndarray:
+        out = np.zeros(shape)
+        np.add.at(out, id_pair_joint, values)
+        return out
+
+    assa_sum = per_joint(squared / np.maximum(1.0, gk_count + pk_count - matches))
+    assre_sum = per_joint(squared / np.maximum(1.0, gk_count))
+    asspr_sum = per_joint(squared / np.maximum(1.0, pk_count))
+    return HotaStats(
+        tp=tp,
+        fn=num_gt[:, None] - tp,
+        fp=num_pred[:, None] - tp,
+        assa_sum=assa_sum,
+        assre_sum=assre_sum,
+        asspr_sum=asspr_sum,
+        loca_sum=loca_sum,
+    )
+
+
+def hota_values(counts: np.ndarray) -> dict[str, np.ndarray]:
+    """HOTA, DetA, DetRe, DetPr, AssA, AssRe, AssPr, LocA per alpha from stacked stats (7, ..., 19).
+
+    Fractions in [0, 1]; the leading axes beyond the first are kept (e.g. joints, resamples).
+    """
+    tp, fn, fp, assa_sum, assre_sum, asspr_sum, loca_sum = counts
+    det_a = tp / np.maximum(1.0, tp + fn + fp)
+    ass_a = assa_sum / np.maximum(1.0, tp)
+    return {
+        "hota": np.sqrt(det_a * ass_a),
+        "deta": det_a,
+        "detre": tp / np.maximum(1.0, tp + fn),
+        "detpr": tp / np.maximum(1.0, tp + fp),
+        "assa": ass_a,
+        "assre": assre_sum / np.maximum(1.0, tp),
+        "asspr": asspr_sum / np.maximum(1.0, tp),
+        "loca": np.maximum(1e-10, loca_sum) / np.maximum(1e-10, tp),
+    }
+
+
+def hota_result(stats: HotaStats) -> dict:
+    """Per-joint and Total HOTA, DetA, DetRe, DetPr, AssA, AssRe, AssPr, LocA in percent.
+
+    Each value is the mean over the 19 alphas; ``per_alpha`` gives the Total curves and the pooled
+    TP / FN / FP counts at each alpha. Total pools
+    the counts of the 15 joints (TP, FN, FP summed; AssA, AssRe, AssPr and LocA TP-weighted, i.e.
+    their sums added), as the PoseTrack21 kit combines sequences. A joint with neither GT nor
+    predictions is NaN (JSON null); Total ignores it (it has no counts).
+    """
+    counts = stats.to_array()  # (7, 15, 19)
+    per_joint = hota_values(counts)
+    totals = hota_values(counts.sum(axis=1))
+    empty = (counts[0] + counts[1] + counts[2]).sum(axis=1) == 0  # (15,) nothing to score
+    result: dict = {}
+    for name, values in per_joint.items():
+        means = 100.0 * values.mean(axis=1)
+        means[empty] = np.nan
+        table = {joint: float(means[j]) for j, joint in enumerate(JOINT_NAMES)}
+        total_empty = bool(empty.all())
+        table["total"] = float("nan") if total_empty else float(100.0 * totals[name].mean())
+        result[name] = table
+    result["per_alpha"] = {
+        "alphas": [float(a) for a in ALPHAS],
+        **{name: [float(100.0 * v) for v in totals[name]] for name in ("hota", "deta", "assa", "loca")},
+        **{name: [int(round(v)) for v in getattr(stats, name).sum(axis=0)] for name in ("tp", "fn", "fp")},
+    }
+    return result
