@@ -17,6 +17,7 @@ _METRICS = (
     ("AUC3D 20-50", "auc3d_20_50"),
 )
 _PROTOCOLS = ("absolute", "root_relative")
+_SHORT = {"absolute": "abs", "root_relative": "rel"}
 
 
 def _render(result: dict) -> str:
@@ -29,7 +30,7 @@ def _render(result: dict) -> str:
     if "per_sequence" in result:
         lines.append("")
         header = "per sequence (total)".ljust(28)
-        header += "".join(f"{label} {p[:3]}".rjust(18) for p in _PROTOCOLS for label, _ in _METRICS[::2])
+        header += "".join(f"{label} {_SHORT[p]}".rjust(18) for p in _PROTOCOLS for label, _ in _METRICS[::2])
         lines.append(header)
         for name, seq in result["per_sequence"].items():
             cells = "".join(f"{seq[key][p]['total']:18.3f}" for p in _PROTOCOLS for _, key in _METRICS[::2])

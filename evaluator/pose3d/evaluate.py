@@ -47,6 +47,13 @@ HAND_CURVE_2D_THRESHOLDS = np.arange(0.0, 31.0, 2.5)
 HAND_CURVE_3D_THRESHOLDS = np.arange(20.0, 51.0, 2.5)
 
 
+def _pair_single_files(gt: dict, pred: dict, gt_path, pred_path) -> dict:
+    """One GT file against one prediction file pairs them whatever their names."""
+    if Path(gt_path).is_file() and Path(pred_path).is_file() and len(gt) == 1 and len(pred) == 1:
+        return {next(iter(gt)): next(iter(pred.values()))}
+    return pred
+
+
 def _per_joint(values_total: float, values_joint: np.ndarray, names: tuple[str, ...]) -> dict[str, float]:
     out = {"total": float(values_total)}
     out.update({name: float(v) for name, v in zip(names, values_joint)})
@@ -124,6 +131,7 @@ def evaluate_body3d(gt_path: str | Path, pred_path: str | Path, *, per_sequence:
     pred, pred_report = read_body3d(pred_path, require=("joints_3d",))
     report.extend(pred_report.problems)
     report.raise_if_errors()
+    pred = _pair_single_files(gt, pred, gt_path, pred_path)
     skeleton = _skeleton_of(gt, pred, report)
     pairs = pair_sequences(gt, pred, body_keys, "person", str(pred_path), report)
     if gt and not any(s.num_persons for s in gt.values()):
@@ -201,6 +209,7 @@ def evaluate_hand3d(gt_path: str | Path, pred_path: str | Path, *, per_sequence:
     pred, pred_report = read_hand3d(pred_path, require=required)
     report.extend(pred_report.problems)
     report.raise_if_errors()
+    pred = _pair_single_files(gt, pred, gt_path, pred_path)
     pairs = pair_sequences(gt, pred, hand_keys, "hand", str(pred_path), report)
     if gt and not any(s.num_hands for s in gt.values()):
         report.error(str(gt_path), "frames", "no hands", "at least one GT hand")
