@@ -49,3 +49,6 @@ class TrackingInput:
     pair_gt: np.ndarray  # (M,) intp, index into the gt_* arrays
     pair_pred: np.ndarray  # (M,) intp, index into the pred_* arrays
     pair_dist: np.ndarray  # (M,) float64 normalised distance d = ||gt - pred|| / head_size, <= 0.5
+    # poseval protocol only: frames with no GT or no predicted person, which poseval scores as
+    # one miss plus one false positive per joint (their real entries are left out above).
+    dummy_frames: int = 0

@@ -1,0 +1,117 @@
+"""Per-joint average precision of scored joint detections (PoseTrack mAP).
+
+For one joint with detections sorted by descending score, TP_k / FP_k the cumulative counts:
+precision_k = TP_k / k, recall_k = TP_k / N_gt, and (VOC all-points interpolation)
+
+    AP = sum_i (r_i - r_{i-1}) * max_{k >= i} p_k
+
+over the points where recall changes. Returned in percent: AP, and precision and recall at the
+lowest score (all detections kept).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..joints import NUM_JOINTS
+from .inputs import DetectionInput
+
+
+@dataclass(frozen=True)
+class APResult:
+    ap: np.ndarray  # (15,) percent, NaN where undefined
+    precision: np.ndarray  # (15,)
+    recall: np.ndarray  # (15,)
+    num_gt: np.ndarray  # (15,)
+    num_detections: np.ndarray  # (15,)
+
+
+def merge_detections(inputs: list[DetectionInput]) -> DetectionInput:
+    """Concatenate in the given (sequence) order; counts add up."""
+    if not inputs:
+        return DetectionInput(np.zeros(0, np.intp), np.zeros(0), np.zeros(0, bool), np.zeros(NUM_JOINTS, np.int64))
+    return DetectionInput(
+        joint=np.concatenate([d.joint for d in inputs]),
+        score=np.concatenate([d.score for d in inputs]),
+        is_tp=np.concatenate([d.is_tp for d in inputs]),
+        num_gt=np.sum([d.num_gt for d in inputs], axis=0),
+    )
+
+
+def voc_ap(recall: np.ndarray, precision: np.ndarray) -> float:
+    """VOC all-points interpolated AP (a fraction), as poseval's ``VOCap`` computes it."""
+    mrec = np.concatenate([[0.0], recall, [1.0]])
+    mpre = np.concatenate([[0.0], precision, [0.0]])
+    mpre = np.maximum.accumulate(mpre[::-1])[::-1]
+    i = np.flatnonzero(mrec[1:] != mrec[:-1]) + 1
+    return float(np.sum((mrec[i] - mrec[i - 1]) * mpre[i]))
+
+
+def _poseval_curve(scores: np.ndarray, labels: np.ndarray, num_gt: float) -> tuple[np.ndarray, np.ndarray]:
+    # Exactly poseval's computeRPC: its (unstable) argsort, reversed; ties follow that order.
+    order = np.array(scores).argsort()[::-1]
+    tp = np.cumsum(labels[order] == 1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        recall = 1.0 * tp / np.float64(num_gt)
+    precision = 1.0 * tp / np.arange(1, len(order) + 1)
+    return precision, recall
+
+
+def _grouped_curve(scores: np.ndarray, labels: np.ndarray, num_gt: float) -> tuple[np.ndarray, np.ndarray]:
+    # Equal scores are one threshold: keep only the last point of each tied run.
+    order = np.argsort(-scores, kind="stable")
+    sorted_scores = scores[order]
+    tp = np.cumsum(labels[order])
+    last = np.flatnonzero(np.append(sorted_scores[1:] != sorted_scores[:-1], True))
+    tp = tp[last]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        recall = tp / np.float64(num_gt)
+    precision = tp / (last + 1.0)
+    return precision, recall
+
+
+def average_precision(detections: DetectionInput, *, ties: str = "grouped") -> APResult:
+    """Per-joint AP, precision and recall in percent.
+
+    ``ties="argsort"`` reproduces poseval (order-dependent ties; a joint without detections has
+    AP = precision = recall = 0 even without GT); ``ties="grouped"`` is order-free and leaves
+    undefined values NaN: AP and recall without GT, precision without detections.
+    """
+    ap = np.full(NUM_JOINTS, np.nan)
+    precision = np.full(NUM_JOINTS, np.nan)
+    recall = np.full(NUM_JOINTS, np.nan)
+    order = np.argsort(detections.joint, kind="stable")
+    joints = detections.joint[order]
+    bounds = np.searchsorted(joints, np.arange(NUM_JOINTS + 1))
+    counts = np.diff(bounds)
+    for j in range(NUM_JOINTS):
+        rows = order[bounds[j] : bounds[j + 1]]
+        n_gt = detections.num_gt[j]
+        if ties == "argsort":
+            if rows.size == 0:
+                ap[j] = precision[j] = recall[j] = 0.0
+                continue
+            prec, rec = _poseval_curve(detections.score[rows], detections.is_tp[rows].astype(np.int8), n_gt)
+            with np.errstate(invalid="ignore"):
+                ap[j] = voc_ap(rec, prec) * 100
+            precision[j] = prec[-1] * 100
+            recall[j] = rec[-1] * 100
+            continue
+        if rows.size == 0:
+            if n_gt > 0:
+                ap[j], recall[j] = 0.0, 0.0
+            continue
+        prec, rec = _grouped_curve(detections.score[rows], detections.is_tp[rows], n_gt)
+        precision[j] = prec[-1] * 100
+        if n_gt > 0:
+            ap[j] = voc_ap(rec, prec) * 100
+            recall[j] = rec[-1] * 100
+    return APResult(ap, precision, recall, detections.num_gt.copy(), counts.astype(np.int64))
+
+
+def nanmean_total(values: np.ndarray) -> float:
+    """Total = mean over joints with a defined value (NaN when none), as poseval does."""
+    finite = values[~np.isnan(values)]
+    return float(finite.mean()) if finite.size else float("nan")
