@@ -1,5 +1,10 @@
-"""Engine and session factory. SQLite gets WAL, a busy timeout and foreign keys, so an API process
-and an embedded worker thread can share one file."""
+"""Engine and session factory.
+
+SQLite gets WAL, a busy timeout and foreign keys so an API process and worker threads can share
+one file. Its transactions are begun explicitly: ``session()`` (for work that writes) starts with
+``BEGIN IMMEDIATE`` so a read-then-write transaction never fails to upgrade its lock, while
+``read_session()`` uses a plain deferred ``BEGIN`` and never blocks on writers (WAL).
+"""
 
 from __future__ import annotations
 
@@ -12,20 +17,23 @@ from sqlalchemy.orm import Session, sessionmaker
 
 
 def make_engine(url: str) -> Engine:
-    if url.startswith("sqlite"):
-        engine = create_engine(url, connect_args={"check_same_thread": False, "timeout": 30})
+    if not url.startswith("sqlite"):
+        return create_engine(url, pool_size=10, max_overflow=20, pool_pre_ping=True)
+    engine = create_engine(url, connect_args={"check_same_thread": False, "timeout": 30})
 
-        @event.listens_for(engine, "connect")
-        def _sqlite_pragmas(dbapi_connection, _record):  # pragma: no cover - trivial
-            cursor = dbapi_connection.cursor()
-            cursor.execute("PRAGMA journal_mode=WAL")
-            cursor.execute("PRAGMA foreign_keys=ON")
-            cursor.execute("PRAGMA busy_timeout=30000")
-            cursor.execute("PRAGMA synchronous=NORMAL")
-            cursor.close()
+    @event.listens_for(engine, "connect")
+    def _sqlite_connect(dbapi_connection, _record):
+        dbapi_connection.isolation_level = None  # we emit BEGIN ourselves (below)
+        cursor = dbapi_connection.cursor()
+        for pragma in ("journal_mode=WAL", "foreign_keys=ON", "busy_timeout=30000", "synchronous=NORMAL"):
+            cursor.execute(f"PRAGMA {pragma}")
+        cursor.close()
 
-        return engine
-    return create_engine(url, pool_size=10, max_overflow=20, pool_pre_ping=True)
+    @event.listens_for(engine, "begin")
+    def _sqlite_begin(connection):
+        connection.exec_driver_sql(connection.get_execution_options().get("sqlite_begin", "BEGIN"))
+
+    return engine
 
 
 def is_sqlite(engine: Engine) -> bool:
@@ -33,16 +41,18 @@ def is_sqlite(engine: Engine) -> bool:
 
 
 class Database:
-    """An engine plus its session factory; one per process and URL."""
+    """An engine plus its session factories; one per process and URL."""
 
     def __init__(self, url: str):
         self.url = url
         self.engine = make_engine(url)
-        self.sessions = sessionmaker(self.engine, expire_on_commit=False)
+        write_bind = self.engine.execution_options(sqlite_begin="BEGIN IMMEDIATE") if is_sqlite(self.engine) else self.engine
+        self.sessions = sessionmaker(write_bind, expire_on_commit=False)
+        self.read_sessions = sessionmaker(self.engine, expire_on_commit=False)
 
     @contextmanager
     def session(self) -> Iterator[Session]:
-        """A session committed on success and rolled back on error."""
+        """A writing session, committed on success and rolled back on error."""
         with self.sessions() as session:
             try:
                 yield session
@@ -50,6 +60,15 @@ class Database:
             except BaseException:
                 session.rollback()
                 raise
+
+    @contextmanager
+    def read_session(self) -> Iterator[Session]:
+        """A read-only session (never commits)."""
+        with self.read_sessions() as session:
+            try:
+                yield session
+            finally:
+                session.rollback()
 
     def dispose(self) -> None:
         self.engine.dispose()

@@ -6,7 +6,6 @@ in-process worker thread instead of Redis + Celery; no external service is neede
 
 from __future__ import annotations
 
-from functools import cached_property
 from pathlib import Path
 
 from pydantic import Field
@@ -54,7 +53,7 @@ class Settings(BaseSettings):
 
     token_bytes: int = Field(default=32, ge=16)  # API token entropy
 
-    @cached_property
+    @property
     def resolved_database_url(self) -> str:
         if self.database_url and not self.embedded:
             return self.database_url

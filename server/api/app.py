@@ -1,0 +1,96 @@
+"""The FastAPI app factory. ``create_app(settings)`` wires the database, the dispatcher (Celery,
+or the embedded in-process worker) and the routes; HTML pages join via ``server.web.routes``."""
+
+from __future__ import annotations
+
+import importlib
+import importlib.util
+import logging
+from contextlib import asynccontextmanager
+
+from fastapi import FastAPI
+
+import evaluator
+
+from ..db import Database
+from ..settings import Settings, get_settings
+from . import admin, errors, routes
+from .runtime import Runtime
+
+log = logging.getLogger(__name__)
+
+
+class BodySizeLimit:
+    """413 before reading a body whose declared Content-Length exceeds the upload limit
+    (undeclared lengths are caught while the upload is streamed to disk)."""
+
+    def __init__(self, app, max_bytes: int):
+        self.app, self.max_bytes = app, max_bytes
+
+    async def __call__(self, scope, receive, send):
+        if scope["type"] == "http":
+            for name, value in scope.get("headers", ()):
+                if name == b"content-length" and value.isdigit() and int(value) > self.max_bytes:
+                    response = errors.json_response(
+                        {"detail": f"request body exceeds the limit of {self.max_bytes} bytes",
+                         "errors": [{"file": "request", "path": "", "found": f"{int(value)} bytes",
+                                     "expected": f"at most {self.max_bytes} bytes"}]}, 413)
+                    await response(scope, receive, send)
+                    return
+        await self.app(scope, receive, send)
+
+
+def make_runtime(settings: Settings) -> Runtime:
+    settings.ensure_dirs()
+    db = Database(settings.resolved_database_url)
+    if settings.embedded:
+        from ..worker.embedded import EmbeddedDispatcher
+
+        dispatcher = EmbeddedDispatcher()
+    else:
+        from ..worker.celery_app import CeleryDispatcher, make_celery
+
+        dispatcher = CeleryDispatcher(make_celery(settings))
+    return Runtime(settings=settings, db=db, dispatcher=dispatcher)
+
+
+def create_app(settings: Settings | None = None, *, runtime: Runtime | None = None,
+               start_worker: bool = True, worker_threads: int = 1) -> FastAPI:
+    settings = settings or (runtime.settings if runtime else get_settings())
+    rt = runtime or make_runtime(settings)
+
+    @asynccontextmanager
+    async def lifespan(_app: FastAPI):
+        if settings.embedded and start_worker and rt.worker is None:
+            from ..worker.embedded import EmbeddedWorker
+
+            rt.worker = EmbeddedWorker(rt.db, settings, rt.dispatcher, threads=worker_threads).start()
+        try:
+            yield
+        finally:
+            if rt.worker is not None:
+                rt.worker.stop()
+                rt.worker = None
+
+    app = FastAPI(title="posetrack-bench evaluation server", version=evaluator.__version__, lifespan=lifespan,
+                  description="Submit pose estimation and tracking results, read evaluations and leaderboards.")
+    app.state.runtime = rt
+    errors.install(app)
+    app.include_router(routes.router)
+    app.include_router(routes.api)
+    app.include_router(admin.router)
+    web = _web_router()
+    if web is not None:
+        app.include_router(web)
+    app.add_middleware(BodySizeLimit, max_bytes=settings.max_upload_bytes + 64 * 1024)  # multipart overhead
+    return app
+
+
+def _web_router():
+    """``server.web.routes:router`` (the HTML leaderboard pages), when that module exists."""
+    try:
+        if importlib.util.find_spec("server.web.routes") is None:
+            return None
+    except ModuleNotFoundError:
+        return None
+    return importlib.import_module("server.web.routes").router

@@ -1,0 +1,111 @@
+"""Public and participant routes under ``/api/v1`` plus ``/health``."""
+
+from __future__ import annotations
+
+from typing import Annotated
+
+from fastapi import APIRouter, Depends, File, Form, Query, UploadFile
+from fastapi.responses import Response
+
+from ..services import catalog, quotas, submissions
+from ..services.accounts import Principal
+from ..services.leaderboard import available_tasks
+from ..services.errors import NotFound
+from .deps import optional_principal, principal, runtime
+from .errors import json_response
+from .runtime import Runtime
+
+router = APIRouter()
+api = APIRouter(prefix="/api/v1")
+
+
+@router.get("/health", summary="Database and broker reachability")
+def health(rt: Annotated[Runtime, Depends(runtime)]):
+    from sqlalchemy import text
+
+    body, healthy = {"status": "ok"}, True
+    try:
+        with rt.db.read_session() as session:
+            session.execute(text("SELECT 1"))
+        body["database"] = "ok"
+    except Exception as exc:  # noqa: BLE001 - health reports, it does not raise
+        body["database"], healthy = f"error: {type(exc).__name__}", False
+    try:
+        body["broker"] = rt.dispatcher.ping()
+    except Exception as exc:  # noqa: BLE001
+        body["broker"], healthy = f"error: {type(exc).__name__}", False
+    if not healthy:
+        body["status"] = "error"
+    return json_response(body, 200 if healthy else 503)
+
+
+@api.get("/challenges", summary="Challenges with their tasks and splits")
+def list_challenges(rt: Annotated[Runtime, Depends(runtime)]):
+    with rt.db.read_session() as session:
+        return json_response(catalog.list_challenges(session))
+
+
+@api.get("/challenges/{challenge}/tasks/{task}/splits/{split}/gt", summary="Download val GT (test GT is withheld)")
+def download_gt(challenge: str, task: str, split: str, rt: Annotated[Runtime, Depends(runtime)]):
+    with rt.db.read_session() as session:
+        ref = catalog.find_split(session, challenge, task, split)
+        body = catalog.gt_archive(session, rt.settings, ref)
+    return Response(body, media_type="application/zip",
+                    headers={"Content-Disposition": f'attachment; filename="{challenge}-{task}-{split}-gt.zip"'})
+
+
+@api.get("/challenges/{challenge}/tasks/{task}/splits/{split}/quota", summary="The caller's team quota")
+def quota(challenge: str, task: str, split: str, rt: Annotated[Runtime, Depends(runtime)],
+          caller: Annotated[Principal, Depends(principal)]):
+    with rt.db.read_session() as session:
+        ref = catalog.find_split(session, challenge, task, split)
+        return json_response(quotas.quota_state(session, caller.team_id, ref.split_id).as_dict())
+
+
+@api.post("/challenges/{challenge}/tasks/{task}/splits/{split}/submissions", status_code=202,
+          summary="Upload a submission (.zip of per-sequence JSON files, or one JSON file)")
+def submit(challenge: str, task: str, split: str, rt: Annotated[Runtime, Depends(runtime)],
+           caller: Annotated[Principal, Depends(principal)],
+           file: Annotated[UploadFile, File(description=".zip of per-sequence JSON files, or one .json")],
+           method_name: Annotated[str, Form()],
+           description: Annotated[str, Form()] = "", paper_url: Annotated[str, Form()] = "",
+           code_url: Annotated[str, Form()] = "", extra_data: Annotated[str, Form()] = "",
+           public: Annotated[bool, Form()] = True, is_baseline: Annotated[bool, Form()] = False):
+    rt.limiter.check(f"user:{caller.user_id}")
+    with rt.db.read_session() as session:
+        ref = catalog.find_split(session, challenge, task, split)
+    card = submissions.MethodCard(method_name, description, paper_url, code_url, extra_data, public)
+    submission_id = submissions.create_submission(rt.db, rt.settings, rt.dispatcher, caller, ref, file.file,
+                                                  file.filename or "upload", card, is_baseline=is_baseline)
+    return json_response({"id": submission_id, "status": "queued"}, 202)
+
+
+@api.get("/submissions/{submission_id}", summary="Status and results of a submission")
+def get_submission(submission_id: int, rt: Annotated[Runtime, Depends(runtime)],
+                   caller: Annotated[Principal | None, Depends(optional_principal)]):
+    return json_response(submissions.submission_view(rt.db, submission_id, caller))
+
+
+@api.delete("/submissions/{submission_id}", summary="Cancel a queued or running submission")
+def cancel_submission(submission_id: int, rt: Annotated[Runtime, Depends(runtime)],
+                      caller: Annotated[Principal, Depends(principal)]):
+    rt.limiter.check(f"user:{caller.user_id}")
+    return json_response(submissions.cancel(rt.db, submission_id, caller))
+
+
+@api.get("/challenges/{challenge}/leaderboard", summary="Ranked public results (JSON or CSV)")
+async def leaderboard(challenge: str, rt: Annotated[Runtime, Depends(runtime)],
+                      task: str | None = None, split: str = "test", sort: str | None = None,
+                      format: Annotated[str, Query(pattern="^(json|csv)$")] = "json"):
+    # async on purpose: a cache hit is one indexed lookup, cheaper than a thread-pool hop.
+    if task is None:
+        with rt.db.read_session() as session:
+            kinds = sorted({kind for kind, _ in available_tasks(session, challenge)})
+        if not kinds:
+            raise NotFound(f"no challenge {challenge!r} with tasks")
+        task = kinds[0]
+    body = rt.leaderboards.render(rt.db, challenge, task, split, sort, format)
+    if format == "csv":
+        return Response(body, media_type="text/csv",
+                        headers={"Content-Disposition": f'attachment; filename="{challenge}-{task}-{split}.csv"'})
+    return Response(body, media_type="application/json")

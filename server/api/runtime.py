@@ -1,0 +1,48 @@
+"""What the API routes share in a process: settings, database, dispatcher, caches, rate limiter."""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections import defaultdict, deque
+from dataclasses import dataclass, field
+
+from ..db import Database
+from ..services.errors import RateLimited
+from ..services.leaderboard import LeaderboardCache
+from ..settings import Settings
+
+
+class RateLimiter:
+    """Sliding one-minute window per key; ``limit`` requests per minute (0 disables it)."""
+
+    def __init__(self, limit: int):
+        self.limit = limit
+        self._hits: dict[str, deque] = defaultdict(deque)
+        self._lock = threading.Lock()
+
+    def check(self, key: str) -> None:
+        if self.limit <= 0:
+            return
+        now = time.monotonic()
+        with self._lock:
+            hits = self._hits[key]
+            while hits and now - hits[0] > 60.0:
+                hits.popleft()
+            if len(hits) >= self.limit:
+                raise RateLimited(f"rate limit of {self.limit} write requests per minute exceeded; retry later")
+            hits.append(now)
+
+
+@dataclass
+class Runtime:
+    settings: Settings
+    db: Database
+    dispatcher: object
+    leaderboards: LeaderboardCache = field(default_factory=LeaderboardCache)
+    limiter: RateLimiter | None = None
+    worker: object | None = None  # the embedded worker, when running in this process
+
+    def __post_init__(self):
+        if self.limiter is None:
+            self.limiter = RateLimiter(self.settings.write_rate_per_minute)

@@ -1,0 +1,203 @@
+"""``posetrack-server``: serve, worker, migrate, create-user, load-gt, demo.
+
+Every command takes ``--embedded``: SQLite in ``POSETRACK_DATA_DIR`` and an in-process worker,
+no Redis or PostgreSQL needed. Exit codes: 0 ok, 1 error, 2 invalid input (every problem printed).
+"""
+
+from __future__ import annotations
+
+import functools
+import logging
+import sys
+from pathlib import Path
+
+import click
+
+from .settings import Settings, get_settings
+
+
+def common(command):
+    """``--embedded`` and ``--data-dir`` on every command; passes ``settings`` to it."""
+
+    @click.option("--embedded", is_flag=True, default=None,
+                  help="SQLite in the data dir + in-process worker (no Redis/PostgreSQL).")
+    @click.option("--data-dir", type=click.Path(path_type=Path), default=None,
+                  help="Overrides POSETRACK_DATA_DIR.")
+    @functools.wraps(command)
+    def wrapper(*args, embedded, data_dir, **kwargs):
+        settings = get_settings(embedded=embedded, data_dir=data_dir)
+        settings.ensure_dirs()
+        return command(*args, settings=settings, **kwargs)
+
+    return wrapper
+
+
+def _fail_on_service_error(function):
+    @functools.wraps(function)
+    def wrapper(*args, **kwargs):
+        from .services.errors import InvalidUpload, ServiceError
+
+        try:
+            return function(*args, **kwargs)
+        except InvalidUpload as exc:
+            click.echo(f"error: {exc.detail}", err=True)
+            for problem in exc.errors:
+                click.echo(f"  {problem}", err=True)
+            sys.exit(2)
+        except ServiceError as exc:
+            click.echo(f"error: {exc.detail}", err=True)
+            sys.exit(1)
+
+    return wrapper
+
+
+@click.group(context_settings={"help_option_names": ["-h", "--help"]})
+@click.option("-v", "--verbose", is_flag=True, help="Log at INFO level.")
+def cli(verbose: bool) -> None:
+    """posetrack-bench evaluation server."""
+    logging.basicConfig(level=logging.INFO if verbose else logging.WARNING,
+                        format="%(asctime)s %(levelname)s %(name)s: %(message)s")
+
+
+def _database(settings: Settings):
+    from .db import Database
+
+    return Database(settings.resolved_database_url)
+
+
+@cli.command()
+@click.option("--revision", default="head", show_default=True, help="Target revision for upgrade.")
+@click.option("--downgrade", "downgrade_to", default=None, help="Downgrade to this revision instead (e.g. base).")
+@common
+def migrate(settings: Settings, revision: str, downgrade_to: str | None) -> None:
+    """Apply (or roll back) database migrations."""
+    from . import migrate as migrations
+
+    url = settings.resolved_database_url
+    if downgrade_to:
+        migrations.downgrade(url, downgrade_to)
+    else:
+        migrations.upgrade(url, revision)
+    from .db import make_engine
+
+    engine = make_engine(url)
+    click.echo(f"database at revision {migrations.current_revision(engine) or 'base'}")
+    engine.dispose()
+
+
+def _require_schema(settings: Settings) -> None:
+    from . import migrate as migrations
+    from .db import make_engine
+
+    engine = make_engine(settings.resolved_database_url)
+    try:
+        if settings.embedded:
+            migrations.upgrade(settings.resolved_database_url)
+        elif not migrations.is_up_to_date(engine):
+            raise click.ClickException("database schema is not at the latest revision; run `posetrack-server migrate`")
+    finally:
+        engine.dispose()
+
+
+@cli.command("create-user")
+@click.argument("name")
+@click.option("--team", required=True, help="Team name (created when new).")
+@click.option("--admin", is_flag=True, help="Give admin rights.")
+@common
+@_fail_on_service_error
+def create_user(settings: Settings, name: str, team: str, admin: bool) -> None:
+    """Create a user; the new API token is printed alone on the last line."""
+    from .services import accounts
+
+    _require_schema(settings)
+    db = _database(settings)
+    with db.session() as session:
+        _, token = accounts.create_user(session, name, team, admin=admin, nbytes=settings.token_bytes)
+    click.echo(f"created user {name!r} in team {team!r}{' (admin)' if admin else ''}; the token is shown once:")
+    click.echo(token)
+
+
+@cli.command("load-gt")
+@click.option("--challenge", required=True)
+@click.option("--task", required=True, type=click.Choice(["pose-estimation", "pose-tracking", "body-3d", "hand-3d"]))
+@click.option("--split", required=True, type=click.Choice(["val", "test"]))
+@click.option("--protocol", default="posetrack", show_default=True, type=click.Choice(["posetrack", "poseval"]))
+@click.option("--title", default=None, help="Challenge title (when creating it).")
+@click.argument("gt_dir", type=click.Path(exists=True, file_okay=False, path_type=Path))
+@common
+@_fail_on_service_error
+def load_gt(settings: Settings, challenge: str, task: str, split: str, protocol: str, title: str | None, gt_dir: Path) -> None:
+    """Load a GT folder as the current GT of a split (creating challenge, task and split)."""
+    from .services import catalog
+
+    _require_schema(settings)
+    db = _database(settings)
+    with db.session() as session:
+        gt = catalog.load_gt(session, settings, challenge, task, split, gt_dir, protocol=protocol, title=title)
+        click.echo(f"{challenge}/{task}/{split}: GT {gt.content_hash[:12]} ({gt.num_sequences} sequences, "
+                   f"protocol {protocol})")
+
+
+@cli.command()
+@click.option("--host", default="127.0.0.1", show_default=True)
+@click.option("--port", default=8000, show_default=True, type=int)
+@click.option("--workers", "worker_threads", default=1, show_default=True, help="Embedded worker threads.")
+@common
+def serve(settings: Settings, host: str, port: int, worker_threads: int) -> None:
+    """Serve the API (and, with --embedded, run the worker in-process; migrations applied)."""
+    import uvicorn
+
+    from .api.app import create_app
+
+    _require_schema(settings)
+    click.echo(f"posetrack-server on http://{host}:{port}/ (API docs at /docs)"
+               f"{' [embedded: SQLite + in-process worker]' if settings.embedded else ''}")
+    uvicorn.run(create_app(settings, worker_threads=worker_threads), host=host, port=port, log_level="warning")
+
+
+@cli.command()
+@click.option("--concurrency", default=1, show_default=True, type=int)
+@click.option("--beat/--no-beat", default=True, show_default=True,
+              help="Run the periodic outbox/stale-work sweep in this worker (exactly one worker should).")
+@click.option("--loglevel", default="info", show_default=True)
+@common
+def worker(settings: Settings, concurrency: int, beat: bool, loglevel: str) -> None:
+    """Run a Celery worker (or, with --embedded, a polling in-process worker on the SQLite file)."""
+    _require_schema(settings)
+    if settings.embedded:
+        from .worker.embedded import EmbeddedDispatcher, EmbeddedWorker
+
+        click.echo(f"embedded worker on {settings.resolved_database_url} (Ctrl-C to stop)")
+        runner = EmbeddedWorker(_database(settings), settings, EmbeddedDispatcher(), threads=concurrency,
+                                poll_seconds=1.0).start()
+        try:
+            runner.join()
+        except KeyboardInterrupt:
+            runner.stop()
+        return
+    from .worker.celery_app import app
+
+    argv = ["worker", f"--loglevel={loglevel}", f"--concurrency={concurrency}", "-Q", "posetrack"]
+    if beat:
+        argv.append("--beat")
+    app.worker_main(argv)
+
+
+@cli.command()
+@click.option("--host", default="127.0.0.1", show_default=True)
+@click.option("--port", default=8000, show_default=True, type=int)
+@click.option("--no-serve", is_flag=True, help="Prepare the demo and exit (for scripts and tests).")
+@common
+def demo(settings: Settings, host: str, port: int, no_serve: bool) -> None:
+    """Synthetic benchmark + baselines as reference submissions, served on 127.0.0.1:8000."""
+    from .demo import run_demo
+
+    run_demo(settings.model_copy(update={"embedded": True}), host=host, port=port, serve=not no_serve)
+
+
+def main() -> None:
+    cli(prog_name="posetrack-server")
+
+
+if __name__ == "__main__":
+    main()

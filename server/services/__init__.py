@@ -1,0 +1,1 @@
+"""Business rules shared by the REST API, the web pages, the CLI and the workers."""

@@ -1,0 +1,328 @@
+"""Evaluating a submission: claim, compute with the evaluator library, record exactly once.
+
+Idempotency: an :class:`Evaluation` is unique on (submission, GT version, evaluator version).
+A delivery claims it with one conditional UPDATE (queued -> running, or a redelivery of the same
+message, or a running claim whose lease expired); results are written by another conditional
+UPDATE (running and still claimed by this delivery -> finished) in the same transaction as the
+result rows, so duplicate or late deliveries compute at most in vain and never write twice.
+
+Large submissions are split into chunks of sequences; each chunk reduces to the evaluator's
+mergeable :class:`SequenceStats` (``sequence_stats`` per sequence, ``merge_stats`` per chunk) and
+the reduce step merges the chunks in sequence-name order and calls ``finalize`` -- the same
+per-sequence statistics the single-process ``evaluate`` is built from.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+from collections import OrderedDict
+from dataclasses import dataclass
+from datetime import timedelta
+from pathlib import Path
+
+import orjson
+from sqlalchemy import or_, select, update
+from sqlalchemy.orm import Session
+
+import evaluator
+from evaluator.errors import InvalidInput
+
+from ..db import Database
+from ..models import (
+    Evaluation,
+    GtVersion,
+    OutboxMessage,
+    ResultRow,
+    Split,
+    Submission,
+    Task,
+    utcnow,
+)
+from ..settings import Settings
+from .errors import Conflict, NotFound
+
+log = logging.getLogger(__name__)
+
+EVALUATOR_VERSION = evaluator.__version__
+TERMINAL = ("finished", "failed", "cancelled")
+MAX_ATTEMPTS = 3
+
+
+class CollectionCache:
+    """A small thread-safe LRU of parsed collections keyed by folder. GT folders are content
+    addressed and submission folders are written once, so entries never go stale."""
+
+    def __init__(self, size: int = 4):
+        self.size = size
+        self._items: OrderedDict[str, object] = OrderedDict()
+        self._lock = threading.Lock()
+
+    def get(self, folder: Path, role: str):
+        from evaluator.formats import load_collection
+
+        key = f"{role}:{Path(folder).resolve()}"
+        with self._lock:
+            if key in self._items:
+                self._items.move_to_end(key)
+                return self._items[key]
+        collection, report = load_collection(Path(folder), role=role)
+        report.raise_if_errors()
+        self.put(folder, role, collection)
+        return collection
+
+    def put(self, folder: Path, role: str, collection) -> None:
+        key = f"{role}:{Path(folder).resolve()}"
+        with self._lock:
+            self._items[key] = collection
+            self._items.move_to_end(key)
+            while len(self._items) > self.size:
+                self._items.popitem(last=False)
+
+
+COLLECTIONS = CollectionCache()
+
+
+@dataclass(frozen=True)
+class Plan:
+    """Everything a worker needs to compute one claimed evaluation."""
+
+    evaluation_id: int
+    submission_id: int
+    delivery_id: str
+    gt_dir: Path
+    pred_dir: Path
+    protocol: str
+    task: str
+    num_sequences: int
+
+
+# --- queueing ---------------------------------------------------------------------------------
+
+def enqueue(session: Session, submission: Submission, gt: GtVersion, *, force: bool = False) -> OutboxMessage | None:
+    """Get or create the evaluation of ``submission`` on ``gt`` and add its outbox message.
+
+    Returns ``None`` (nothing to do) when that evaluation already finished and ``force`` is off.
+    The caller commits; the message is published only after that commit.
+    """
+    evaluation = session.scalar(select(Evaluation).where(
+        Evaluation.submission_id == submission.id, Evaluation.gt_version_id == gt.id,
+        Evaluation.evaluator_version == EVALUATOR_VERSION))
+    if evaluation is None:
+        evaluation = Evaluation(submission_id=submission.id, gt_version_id=gt.id,
+                                evaluator_version=EVALUATOR_VERSION, status="queued", attempts=0)
+        session.add(evaluation)
+        session.flush()
+    elif evaluation.status in ("queued", "running") and not force:
+        return None  # already on its way
+    elif evaluation.status == "finished" and not force:
+        return None
+    else:
+        # A forced re-run or a retry after failure/cancellation: start over, results included.
+        session.query(ResultRow).filter(ResultRow.evaluation_id == evaluation.id).delete()
+        evaluation.status, evaluation.error, evaluation.claimed_by = "queued", None, None
+        evaluation.results_json, evaluation.finished_at, evaluation.attempts = None, None, 0
+        if submission.current_evaluation_id == evaluation.id:
+            submission.current_evaluation_id = None
+            bump_leaderboard(session, submission.split_id)
+    if submission.current_evaluation_id is None:
+        submission.status, submission.error = "queued", None
+    submission.updated_at = utcnow()
+    message = OutboxMessage(evaluation_id=evaluation.id, attempts=0)
+    session.add(message)
+    session.flush()
+    return message
+
+
+def delivery_id(message: OutboxMessage) -> str:
+    """The queue message id: a republished outbox row reuses it, so a redelivery can reclaim."""
+    return f"outbox-{message.id}"
+
+
+def bump_leaderboard(session: Session, split_id: int) -> None:
+    session.execute(update(Split).where(Split.id == split_id).values(leaderboard_version=Split.leaderboard_version + 1))
+
+
+# --- claiming and recording -------------------------------------------------------------------
+
+def claim(db: Database, settings: Settings, evaluation_id: int, delivery: str) -> Plan | None:
+    """Atomically mark the evaluation running for this delivery; ``None`` when someone else owns
+    it or it is already terminal."""
+    now = utcnow()
+    with db.session() as session:
+        claimed = session.execute(
+            update(Evaluation)
+            .where(
+                Evaluation.id == evaluation_id,
+                or_(
+                    Evaluation.status == "queued",
+                    (Evaluation.status == "running") & (Evaluation.claimed_by == delivery),
+                    (Evaluation.status == "running") & (Evaluation.lease_expires_at < now),
+                ),
+            )
+            .values(status="running", claimed_by=delivery, attempts=Evaluation.attempts + 1, started_at=now,
+                    lease_expires_at=now + timedelta(seconds=settings.running_lease_seconds))
+        ).rowcount
+        if claimed != 1:
+            return None
+        row = session.execute(
+            select(Evaluation.submission_id, GtVersion.storage_dir, GtVersion.protocol, Task.kind,
+                   Submission.upload_dir, Submission.num_sequences)
+            .join(Submission, Submission.id == Evaluation.submission_id)
+            .join(GtVersion, GtVersion.id == Evaluation.gt_version_id)
+            .join(Split, Split.id == Submission.split_id)
+            .join(Task, Task.id == Split.task_id)
+            .where(Evaluation.id == evaluation_id)
+        ).one()
+        session.execute(update(Submission).where(Submission.id == row[0], Submission.status == "queued")
+                        .values(status="running", updated_at=now))
+    return Plan(evaluation_id, row[0], delivery, settings.data_dir / row[1], settings.data_dir / row[4],
+                row[2], row[3], row[5])
+
+
+def record_success(db: Database, plan: Plan, results: dict) -> bool:
+    """Store the results once; False when the claim was lost (cancelled, taken over, done)."""
+    now = utcnow()
+    with db.session() as session:
+        done = session.execute(
+            update(Evaluation)
+            .where(Evaluation.id == plan.evaluation_id, Evaluation.status == "running",
+                   Evaluation.claimed_by == plan.delivery_id)
+            .values(status="finished", finished_at=now, lease_expires_at=None, error=None,
+                    results_json=orjson.dumps(results, option=orjson.OPT_SERIALIZE_NUMPY).decode())
+        ).rowcount
+        if done != 1:
+            return False
+        session.add_all(ResultRow(evaluation_id=plan.evaluation_id, metric=m, joint=j, value=v)
+                        for m, j, v in flatten_results(results))
+        submission = session.get(Submission, plan.submission_id)
+        submission.status, submission.error = "finished", None
+        submission.current_evaluation_id = plan.evaluation_id
+        submission.updated_at = now
+        bump_leaderboard(session, submission.split_id)
+    return True
+
+
+def record_failure(db: Database, plan: Plan, message: str) -> bool:
+    now = utcnow()
+    with db.session() as session:
+        done = session.execute(
+            update(Evaluation)
+            .where(Evaluation.id == plan.evaluation_id, Evaluation.status == "running",
+                   Evaluation.claimed_by == plan.delivery_id)
+            .values(status="failed", finished_at=now, lease_expires_at=None, error=message)
+        ).rowcount
+        if done != 1:
+            return False
+        submission = session.get(Submission, plan.submission_id)
+        if submission.current_evaluation_id is None:  # a failed rescore keeps the old result
+            submission.status, submission.error, submission.updated_at = "failed", message, now
+    return True
+
+
+# --- computing ----------------------------------------------------------------------------------
+
+def _collections(plan: Plan):
+    return COLLECTIONS.get(plan.gt_dir, "gt"), COLLECTIONS.get(plan.pred_dir, "pred")
+
+
+def evaluate_whole(plan: Plan) -> dict:
+    """Single-process evaluation: exactly what ``posetrack-eval`` computes on the same files."""
+    from evaluator.evaluate import evaluate
+
+    gt, pred = _collections(plan)
+    return evaluate(gt, pred, protocol=plan.protocol, tasks=(plan.task,), per_sequence=True)
+
+
+def chunks_of(plan: Plan, settings: Settings) -> list[list[str]] | None:
+    """Sequence-name chunks for a chord, or ``None`` when the submission is small."""
+    if plan.num_sequences < settings.chord_min_sequences:
+        return None
+    names = sorted(COLLECTIONS.get(plan.gt_dir, "gt"))
+    size = max(1, settings.chord_chunk_sequences)
+    return [names[i:i + size] for i in range(0, len(names), size)]
+
+
+def evaluate_chunk(plan: Plan, names: list[str]) -> bytes:
+    """Map step: merged statistics of the given sequences, serialised."""
+    from evaluator.evaluate import merge_stats, sequence_stats
+
+    gt, pred = _collections(plan)
+    stats = [sequence_stats(gt[name], pred.get(name), protocol=plan.protocol, tasks=(plan.task,)) for name in names]
+    return merge_stats(stats).to_bytes()
+
+
+def finish_chunks(plan: Plan, blobs: list[bytes]) -> dict:
+    """Reduce step: merge the chunk statistics (in chunk = sequence-name order) and finalize."""
+    from evaluator.evaluate import SequenceStats, finalize, merge_stats
+
+    return finalize(merge_stats([SequenceStats.from_bytes(blob) for blob in blobs]))
+
+
+def failure_message(exc: BaseException) -> str:
+    if isinstance(exc, InvalidInput):
+        return f"invalid input: {exc}"
+    return f"evaluation error: {type(exc).__name__}: {exc}"
+
+
+def run_in_process(db: Database, settings: Settings, evaluation_id: int, delivery: str) -> str:
+    """Claim and evaluate in this process (embedded worker); chunked exactly like the chord."""
+    plan = claim(db, settings, evaluation_id, delivery)
+    if plan is None:
+        return "skipped"
+    try:
+        chunks = chunks_of(plan, settings)
+        results = evaluate_whole(plan) if chunks is None else finish_chunks(plan, [evaluate_chunk(plan, c) for c in chunks])
+    except Exception as exc:  # noqa: BLE001 - any evaluator failure becomes the submission's error
+        log.exception("evaluation %s failed", evaluation_id)
+        record_failure(db, plan, failure_message(exc))
+        return "failed"
+    return "finished" if record_success(db, plan, results) else "discarded"
+
+
+# --- results as rows ------------------------------------------------------------------------------
+
+def _joint_names() -> set[str]:
+    from evaluator.joints import JOINT_NAMES
+
+    return set(JOINT_NAMES) | {"total"}
+
+
+def flatten_results(results: dict) -> list[tuple[str, str, float | None]]:
+    """(metric, joint, value) rows: ``{"pose_estimation": {"ap": {"nose": 70.1, "total": 75}}}``
+    gives ("pose_estimation.ap", "nose", 70.1), ...; a scalar leaf gets joint "total".
+    ``per_sequence`` and non-numeric leaves stay in the JSON only."""
+    joints = _joint_names()
+    rows: list[tuple[str, str, float | None]] = []
+
+    def number(value) -> float | None:
+        value = float(value)
+        return None if value != value else value  # NaN is stored as NULL
+
+    def walk(prefix: str, node) -> None:
+        for key, value in node.items():
+            if isinstance(value, dict):
+                walk(f"{prefix}.{key}" if prefix else key, value)
+            elif isinstance(value, (int, float)) and not isinstance(value, bool) or value is None:
+                if not prefix:
+                    continue
+                if key in joints:
+                    rows.append((prefix, key, None if value is None else number(value)))
+                else:
+                    rows.append((f"{prefix}.{key}", "total", None if value is None else number(value)))
+
+    walk("", {k: v for k, v in results.items() if k != "per_sequence" and isinstance(v, dict)})
+    return rows
+
+
+# --- admin operations -------------------------------------------------------------------------------
+
+def reevaluate(session: Session, submission_id: int, *, force: bool = False) -> OutboxMessage | None:
+    from .catalog import current_gt
+
+    submission = session.get(Submission, submission_id)
+    if submission is None:
+        raise NotFound(f"no submission {submission_id}")
+    if submission.status == "cancelled" and not force:
+        raise Conflict("submission is cancelled; use force to evaluate it anyway")
+    return enqueue(session, submission, current_gt(session, submission.split_id), force=force)

@@ -1,0 +1,179 @@
+"""Leaderboards: public, visible, evaluated submissions of one split, ranked by a headline metric.
+
+Rows carry the method card, team, baseline flag, headline metrics (joint "total") and per-joint
+metrics. Responses are cached per process and keyed by the split's ``leaderboard_version``, which
+every change that can alter a row bumps, so a cache hit costs one indexed lookup.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import threading
+from dataclasses import dataclass
+
+import orjson
+from sqlalchemy import select
+from sqlalchemy.orm import Session
+
+from evaluator.errors import Problem
+from evaluator.joints import JOINT_NAMES
+
+from ..db import Database
+from ..models import Challenge, ResultRow, Split, Submission, Task, Team
+from .catalog import find_split
+from .errors import InvalidUpload
+
+# Headline metric -> stored metric name, per task.
+HEADLINES: dict[str, dict[str, str]] = {
+    "pose-estimation": {"ap": "pose_estimation.ap", "precision": "pose_estimation.precision",
+                        "recall": "pose_estimation.recall"},
+    "pose-tracking": {"mota": "pose_tracking.mota", "motp": "pose_tracking.motp",
+                      "precision": "pose_tracking.precision", "recall": "pose_tracking.recall"},
+}
+DEFAULT_SORT = {"pose-estimation": "ap", "pose-tracking": "mota"}
+PER_JOINT = {"pose-estimation": ("ap",), "pose-tracking": ("mota",)}
+CARD_FIELDS = ("submission_id", "method_name", "team", "is_baseline", "description", "paper_url",
+               "code_url", "extra_data", "submitted_at")
+
+
+@dataclass(frozen=True)
+class SortKey:
+    metric: str
+    descending: bool
+
+    @staticmethod
+    def parse(task: str, sort: str | None) -> "SortKey":
+        """``sort=mota`` (descending, the default direction), ``sort=mota:asc``, ``sort=submitted_at``."""
+        text = (sort or DEFAULT_SORT.get(task, "submitted_at")).strip()
+        name, _, direction = text.partition(":")
+        allowed = set(HEADLINES.get(task, {})) | {"submitted_at", "method_name"}
+        problems = []
+        if name not in allowed:
+            problems.append(Problem("query", "sort", repr(name), f"one of {', '.join(sorted(allowed))}"))
+        if direction not in ("", "asc", "desc"):
+            problems.append(Problem("query", "sort", repr(direction), "'asc' or 'desc' after ':'"))
+        if problems:
+            raise InvalidUpload("invalid sort", problems)
+        default_desc = name in HEADLINES.get(task, {})
+        return SortKey(name, default_desc if not direction else direction == "desc")
+
+
+def build_rows(session: Session, split_id: int, task: str) -> list[dict]:
+    submissions = session.execute(
+        select(Submission, Team.name)
+        .join(Team, Team.id == Submission.team_id)
+        .where(Submission.split_id == split_id, Submission.is_public.is_(True), Submission.hidden.is_(False),
+               Submission.status != "cancelled", Submission.current_evaluation_id.is_not(None))
+    ).all()
+    by_evaluation = {s.current_evaluation_id: (s, team) for s, team in submissions}
+    headlines = HEADLINES.get(task, {})
+    stored_to_short = {v: k for k, v in headlines.items()}
+    metrics: dict[int, dict] = {e: {} for e in by_evaluation}
+    per_joint: dict[int, dict] = {e: {} for e in by_evaluation}
+    wanted = {headlines[m] for m in PER_JOINT.get(task, ()) if m in headlines}
+    if by_evaluation:
+        results = session.execute(
+            select(ResultRow.evaluation_id, ResultRow.metric, ResultRow.joint, ResultRow.value)
+            .where(ResultRow.evaluation_id.in_(list(by_evaluation)), ResultRow.metric.in_(list(headlines.values())))
+        ).all()
+        for evaluation_id, metric, joint, value in results:
+            short = stored_to_short[metric]
+            if joint == "total":
+                metrics[evaluation_id][short] = value
+            if metric in wanted and joint != "total":
+                per_joint[evaluation_id].setdefault(short, {})[joint] = value
+    rows = []
+    for evaluation_id, (s, team) in by_evaluation.items():
+        rows.append({
+            "submission_id": s.id, "method_name": s.method_name, "team": team, "is_baseline": s.is_baseline,
+            "description": s.description, "paper_url": s.paper_url, "code_url": s.code_url,
+            "extra_data": s.extra_data, "submitted_at": s.created_at.isoformat(),
+            "metrics": {name: metrics[evaluation_id].get(name) for name in headlines},
+            "per_joint": {name: {j: per_joint[evaluation_id].get(name, {}).get(j) for j in JOINT_NAMES}
+                          for name in PER_JOINT.get(task, ())},
+        })
+    return rows
+
+
+def sort_rows(rows: list[dict], key: SortKey) -> list[dict]:
+    """Stable sort; missing (NaN) metrics go last whatever the direction; ties share a rank."""
+    def value(row):
+        if key.metric in ("submitted_at", "method_name"):
+            return row[key.metric]
+        return row["metrics"].get(key.metric)
+
+    present = [r for r in rows if value(r) is not None]
+    missing = [r for r in rows if value(r) is None]
+    present.sort(key=lambda r: (r["submitted_at"], r["submission_id"]))  # earlier wins ties
+    present.sort(key=value, reverse=key.descending)
+    ordered = present + missing
+    rank, previous = 0, object()
+    for position, row in enumerate(ordered, start=1):
+        current = value(row)
+        if current != previous or current is None:
+            rank, previous = position, current
+        row["rank"] = rank
+    return ordered
+
+
+def to_csv(rows: list[dict], task: str) -> str:
+    headline = list(HEADLINES.get(task, {}))
+    joint_columns = [(m, j) for m in PER_JOINT.get(task, ()) for j in JOINT_NAMES]
+    buffer = io.StringIO()
+    writer = csv.writer(buffer, lineterminator="\n")
+    writer.writerow(["rank", *CARD_FIELDS, *headline, *(f"{m}.{j}" for m, j in joint_columns)])
+    for row in rows:
+        def fmt(v):
+            return "" if v is None else repr(v) if isinstance(v, float) else v
+        writer.writerow([row["rank"], *(fmt(row[f]) for f in CARD_FIELDS),
+                         *(fmt(row["metrics"].get(m)) for m in headline),
+                         *(fmt(row["per_joint"][m].get(j)) for m, j in joint_columns)])
+    return buffer.getvalue()
+
+
+class LeaderboardCache:
+    """Per-process cache of rendered leaderboards, valid while the split's version is unchanged."""
+
+    def __init__(self):
+        self._splits: dict[tuple[str, str, str], int] = {}  # splits are never deleted
+        self._bodies: dict[tuple, tuple[int, bytes]] = {}
+        self._lock = threading.Lock()
+
+    def render(self, db: Database, challenge: str, task: str, split: str, sort: str | None, fmt: str) -> bytes:
+        if fmt not in ("json", "csv"):
+            raise InvalidUpload("invalid format", [Problem("query", "format", repr(fmt), "'json' or 'csv'")])
+        key_sort = SortKey.parse(task, sort)
+        with db.read_session() as session:
+            split_id = self._splits.get((challenge, task, split))
+            if split_id is None:
+                split_id = find_split(session, challenge, task, split).split_id
+                self._splits[(challenge, task, split)] = split_id
+            version = session.scalar(select(Split.leaderboard_version).where(Split.id == split_id))
+            key = (split_id, key_sort, fmt)
+            cached = self._bodies.get(key)
+            if cached is not None and cached[0] == version:
+                return cached[1]
+            rows = sort_rows(build_rows(session, split_id, task), key_sort)
+        if fmt == "csv":
+            body = to_csv(rows, task).encode()
+        else:
+            body = orjson.dumps({"challenge": challenge, "task": task, "split": split,
+                                 "sort": f"{key_sort.metric}:{'desc' if key_sort.descending else 'asc'}",
+                                 "headline": list(HEADLINES.get(task, {})), "rows": rows})
+        with self._lock:
+            self._bodies[key] = (version, body)
+        return body
+
+
+def leaderboard_rows(db: Database, challenge: str, task: str, split: str, sort: str | None = None) -> list[dict]:
+    """Uncached rows, for web pages and scripts."""
+    with db.read_session() as session:
+        ref = find_split(session, challenge, task, split)
+        return sort_rows(build_rows(session, ref.split_id, task), SortKey.parse(task, sort))
+
+
+def available_tasks(session: Session, challenge: str) -> list[tuple[str, str]]:
+    return [tuple(r) for r in session.execute(
+        select(Task.kind, Split.name).join(Split, Split.task_id == Task.id)
+        .join(Challenge, Challenge.id == Task.challenge_id).where(Challenge.slug == challenge)).all()]

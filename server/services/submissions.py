@@ -1,0 +1,208 @@
+"""Submitting, reading and cancelling submissions.
+
+Upload order (nothing is queued and no quota is spent before the upload is valid):
+quota pre-check (cheap 429) -> store and unpack (413 / 422 on the archive) -> parse with the
+evaluator and ``validate_submission`` against the current GT (422 with every problem) ->
+one transaction: quota re-check under a team lock, submission + evaluation + outbox rows ->
+commit -> publish the outbox message.
+"""
+
+from __future__ import annotations
+
+import threading
+from dataclasses import dataclass
+from pathlib import Path
+from typing import BinaryIO
+from urllib.parse import urlparse
+
+import orjson
+from sqlalchemy import select, update
+
+from evaluator.errors import Problem
+
+from .. import storage
+from ..db import Database, is_sqlite
+from ..models import ACTIVE_STATUSES, Evaluation, Submission, Team, utcnow
+from ..settings import Settings
+from . import audit, evaluation, outbox, quotas
+from .accounts import Principal
+from .catalog import SplitRef, current_gt, split_ref
+from .errors import Conflict, Forbidden, InvalidUpload, NotFound
+
+# SQLite has no row locks; one process-wide lock serialises quota re-check + insert instead.
+_SQLITE_QUOTA_LOCK = threading.Lock()
+
+
+@dataclass(frozen=True)
+class MethodCard:
+    method_name: str
+    description: str = ""
+    paper_url: str = ""
+    code_url: str = ""
+    extra_data: str = ""
+    public: bool = True
+
+    def problems(self) -> list[Problem]:
+        found = []
+        if not self.method_name.strip():
+            found.append(Problem("form", "method_name", "an empty name", "a method name (1-200 characters)"))
+        elif len(self.method_name) > 200:
+            found.append(Problem("form", "method_name", f"{len(self.method_name)} characters", "at most 200"))
+        for field in ("paper_url", "code_url"):
+            value = getattr(self, field)
+            if value and urlparse(value).scheme not in ("http", "https"):
+                found.append(Problem("form", field, repr(value), "an http(s) URL or nothing"))
+            elif len(value) > 500:
+                found.append(Problem("form", field, f"{len(value)} characters", "at most 500"))
+        return found
+
+
+def _limits(settings: Settings) -> storage.UploadLimits:
+    return storage.UploadLimits(settings.max_upload_bytes, settings.max_zip_members,
+                                settings.max_uncompressed_bytes, settings.max_compression_ratio)
+
+
+def _relative_problems(problems: list[Problem], folder: Path) -> list[Problem]:
+    """Problems name the uploaded member (``000100.json``), not where the server stored it."""
+    prefix = str(folder.resolve())
+    out = []
+    for p in problems:
+        file = p.file
+        for root in (prefix, str(folder)):
+            if file.startswith(root):
+                file = file[len(root):].lstrip("/\\") or "upload"
+                break
+        out.append(Problem(file, p.path, p.found, p.expected, p.severity))
+    return out
+
+
+def validate_upload(gt_dir: Path, files_dir: Path):
+    """Parse the upload and check it against the GT; raises InvalidUpload with every error."""
+    from evaluator.formats import load_collection
+    from evaluator.validation import validate_submission
+
+    pred, report = load_collection(files_dir, role="pred")
+    problems = list(report.errors)
+    if not problems:
+        gt = evaluation.COLLECTIONS.get(gt_dir, "gt")
+        problems = validate_submission(gt, pred).errors
+    if problems:
+        problems = _relative_problems(problems, files_dir)
+        raise InvalidUpload(f"{len(problems)} validation error(s) in the submission", problems)
+    return pred
+
+
+def create_submission(db: Database, settings: Settings, dispatcher, principal: Principal, ref: SplitRef,
+                      upload: BinaryIO, filename: str, card: MethodCard, *, is_baseline: bool = False) -> int:
+    """Validate, store and queue a submission; returns its id."""
+    if problems := card.problems():
+        raise InvalidUpload(f"{len(problems)} problem(s) in the method card", problems)
+    if is_baseline and not principal.is_admin:
+        raise Forbidden("only admins can submit baselines")
+    with db.read_session() as session:
+        quotas.check_quota(session, principal.team_id, ref.split_id)
+        gt = current_gt(session, ref.split_id)
+    stored = storage.store_upload(upload, filename, settings.data_dir, _limits(settings))
+    try:
+        pred = validate_upload(settings.data_dir / gt.storage_dir, stored.files_dir)
+        # Hand the parsed predictions to an in-process worker, which then skips re-parsing.
+        evaluation.COLLECTIONS.put(stored.files_dir, "pred", pred)
+        lock = _SQLITE_QUOTA_LOCK if is_sqlite(db.engine) else None
+        if lock:
+            lock.acquire()
+        try:
+            with db.session() as session:
+                session.execute(select(Team.id).where(Team.id == principal.team_id).with_for_update())
+                quotas.check_quota(session, principal.team_id, ref.split_id)
+                submission = Submission(
+                    split_id=ref.split_id, team_id=principal.team_id, user_id=principal.user_id,
+                    method_name=card.method_name.strip(), description=card.description, paper_url=card.paper_url,
+                    code_url=card.code_url, extra_data=card.extra_data, is_baseline=is_baseline,
+                    is_public=card.public, hidden=False, status="queued",
+                    upload_dir=str(stored.files_dir.relative_to(settings.data_dir)),
+                    upload_sha256=stored.sha256, num_sequences=len(pred))
+                session.add(submission)
+                session.flush()
+                message = evaluation.enqueue(session, submission, gt)
+                audit.record(session, principal.user_id, "submission.create", f"submission:{submission.id}",
+                             split=f"{ref.challenge}/{ref.task}/{ref.split}", sha256=stored.sha256, bytes=stored.size)
+                submission_id, message_id = submission.id, message.id
+        finally:
+            if lock:
+                lock.release()
+    except BaseException:
+        storage.discard(stored.upload_path, stored.files_dir)
+        raise
+    outbox.publish(db, dispatcher, [message_id])
+    return submission_id
+
+
+def _visible(submission: Submission, principal: Principal | None) -> bool:
+    if principal is not None and (principal.is_admin or principal.team_id == submission.team_id):
+        return True
+    return submission.is_public and not submission.hidden
+
+
+def submission_view(db: Database, submission_id: int, principal: Principal | None) -> dict:
+    """``{"id", "status", "error", "results", ...}``; results once finished (the evaluator's JSON)."""
+    with db.read_session() as session:
+        submission = session.get(Submission, submission_id)
+        if submission is None or not _visible(submission, principal):
+            raise NotFound(f"no submission {submission_id}")
+        results = None
+        if submission.current_evaluation_id is not None:
+            results_json = session.scalar(select(Evaluation.results_json).where(Evaluation.id == submission.current_evaluation_id))
+            results = orjson.loads(results_json) if results_json else None
+        ref = split_ref(session, submission.split_id)
+        return {
+            "id": submission.id,
+            "status": submission.status,
+            "error": submission.error,
+            "results": results if submission.status == "finished" or results is not None else None,
+            "challenge": ref.challenge, "task": ref.task, "split": ref.split,
+            "method_name": submission.method_name, "team": submission.team.name,
+            "is_baseline": submission.is_baseline, "public": submission.is_public,
+            "created_at": submission.created_at.isoformat(),
+        }
+
+
+def cancel(db: Database, submission_id: int, principal: Principal) -> dict:
+    with db.session() as session:
+        submission = session.get(Submission, submission_id)
+        if submission is None or not _visible(submission, principal):
+            raise NotFound(f"no submission {submission_id}")
+        if not (principal.is_admin or principal.team_id == submission.team_id):
+            raise Forbidden("only the submitting team or an admin can cancel a submission")
+        if submission.status not in ACTIVE_STATUSES:
+            raise Conflict(f"submission {submission_id} is {submission.status}; only queued or running ones can be cancelled")
+        now = utcnow()
+        session.execute(update(Evaluation).where(Evaluation.submission_id == submission_id,
+                                                 Evaluation.status.in_(ACTIVE_STATUSES))
+                        .values(status="cancelled", finished_at=now, lease_expires_at=None))
+        submission.status, submission.updated_at = "cancelled", now
+        evaluation.bump_leaderboard(session, submission.split_id)
+        audit.record(session, principal.user_id, "submission.cancel", f"submission:{submission_id}")
+    return {"id": submission_id, "status": "cancelled"}
+
+
+def set_hidden(db: Database, submission_id: int, hidden: bool, principal: Principal) -> dict:
+    with db.session() as session:
+        submission = session.get(Submission, submission_id)
+        if submission is None:
+            raise NotFound(f"no submission {submission_id}")
+        submission.hidden = hidden
+        evaluation.bump_leaderboard(session, submission.split_id)
+        audit.record(session, principal.user_id, "submission.hide" if hidden else "submission.unhide",
+                     f"submission:{submission_id}")
+    return {"id": submission_id, "hidden": hidden}
+
+
+def reevaluate(db: Database, dispatcher, submission_id: int, principal: Principal, *, force: bool = False) -> dict:
+    with db.session() as session:
+        message = evaluation.reevaluate(session, submission_id, force=force)
+        audit.record(session, principal.user_id, "submission.reevaluate", f"submission:{submission_id}", force=force)
+        message_id = message.id if message is not None else None
+        status = session.get(Submission, submission_id).status
+    if message_id is not None:
+        outbox.publish(db, dispatcher, [message_id])
+    return {"id": submission_id, "status": status, "queued": message_id is not None}

@@ -1,0 +1,1 @@
+"""Queue side: the Celery app (Redis broker) and the embedded in-process worker (no broker)."""

@@ -1,0 +1,152 @@
+"""The Celery app and its tasks (``celery -A server.worker.celery_app worker``).
+
+Delivery guarantees: ``acks_late`` + ``task_reject_on_worker_lost`` (a message is acknowledged only
+after its task returned, and requeued when the worker process dies), prefetch 1 (a busy worker
+holds no backlog), soft/hard time limits, and a Redis visibility timeout above the hard limit
+(otherwise Redis would hand a still-running message to a second worker). Tasks are idempotent:
+the claim/record protocol in ``server.services.evaluation`` makes redeliveries harmless.
+
+One message type per job: ``server.evaluate(evaluation_id)``. Large submissions fan out into a
+chord ``server.evaluate_chunk`` x N -> ``server.merge_chunks``; ``server.sweep`` runs periodically
+(beat) to publish outbox rows and re-queue stale work.
+"""
+
+from __future__ import annotations
+
+import base64
+import logging
+
+from celery import Celery, chord
+from celery.exceptions import SoftTimeLimitExceeded
+from celery.signals import worker_process_init
+from sqlalchemy.exc import OperationalError
+
+from ..db import Database
+from ..services import evaluation, outbox
+from ..settings import Settings, get_settings
+
+log = logging.getLogger(__name__)
+
+
+def make_celery(settings: Settings) -> Celery:
+    app = Celery("posetrack", broker=settings.broker_url, backend=settings.resolved_result_backend)
+    app.conf.update(
+        task_acks_late=True,
+        task_reject_on_worker_lost=True,
+        worker_prefetch_multiplier=1,
+        task_soft_time_limit=settings.task_soft_time_limit,
+        task_time_limit=settings.task_hard_time_limit,
+        broker_transport_options={"visibility_timeout": settings.broker_visibility_timeout},
+        result_backend_transport_options={"visibility_timeout": settings.broker_visibility_timeout},
+        result_expires=24 * 3600,
+        task_serializer="json",
+        result_serializer="json",
+        accept_content=["json"],
+        broker_connection_retry_on_startup=True,
+        task_default_queue="posetrack",
+        beat_schedule={"sweep": {"task": "server.sweep", "schedule": settings.sweep_interval_seconds}},
+        worker_hijack_root_logger=False,
+    )
+    return app
+
+
+settings = get_settings()
+app = make_celery(settings)
+_db: Database | None = None
+
+
+@worker_process_init.connect
+def _fresh_connections(**_kwargs) -> None:
+    # Connections must not be shared across fork.
+    global _db
+    _db = None
+
+
+def database() -> Database:
+    global _db
+    if _db is None:
+        _db = Database(settings.resolved_database_url)
+    return _db
+
+
+class CeleryDispatcher:
+    """Publishes ``server.evaluate`` with the outbox delivery id as the task id."""
+
+    name = "celery"
+
+    def __init__(self, celery: Celery | None = None):
+        self.celery = celery or app
+
+    def publish(self, evaluation_id: int, delivery: str) -> None:
+        self.celery.send_task("server.evaluate", args=[evaluation_id], task_id=delivery,
+                              retry=True, retry_policy={"max_retries": 2, "interval_start": 0.2,
+                                                        "interval_step": 0.5, "interval_max": 1.0})
+
+    def ping(self) -> str:
+        import redis
+
+        redis.Redis.from_url(settings.broker_url, socket_timeout=1, socket_connect_timeout=1).ping()
+        return "ok"
+
+
+def _plan_args(plan: evaluation.Plan) -> dict:
+    return {"evaluation_id": plan.evaluation_id, "submission_id": plan.submission_id,
+            "delivery_id": plan.delivery_id, "gt_dir": str(plan.gt_dir), "pred_dir": str(plan.pred_dir),
+            "protocol": plan.protocol, "task": plan.task, "num_sequences": plan.num_sequences}
+
+
+def _plan(args: dict) -> evaluation.Plan:
+    from pathlib import Path
+
+    return evaluation.Plan(**{**args, "gt_dir": Path(args["gt_dir"]), "pred_dir": Path(args["pred_dir"])})
+
+
+@app.task(name="server.evaluate", bind=True, autoretry_for=(OperationalError,), retry_backoff=True, max_retries=5)
+def evaluate_task(self, evaluation_id: int) -> str:
+    plan = evaluation.claim(database(), settings, evaluation_id, self.request.id)
+    if plan is None:
+        return "skipped"
+    try:
+        chunks = evaluation.chunks_of(plan, settings)
+        if chunks is not None:
+            args = _plan_args(plan)
+            chord(evaluate_chunk_task.s(args, names) for names in chunks)(merge_chunks_task.s(args))
+            return f"chord of {len(chunks)} chunks"
+        results = evaluation.evaluate_whole(plan)
+    except OperationalError:
+        raise
+    except (Exception, SoftTimeLimitExceeded) as exc:  # noqa: BLE001
+        log.exception("evaluation %s failed", evaluation_id)
+        evaluation.record_failure(database(), plan, evaluation.failure_message(exc))
+        return "failed"
+    return "finished" if evaluation.record_success(database(), plan, results) else "discarded"
+
+
+@app.task(name="server.evaluate_chunk")
+def evaluate_chunk_task(args: dict, names: list[str]) -> dict:
+    # Errors travel as values: a raising header task would leave the chord body never called.
+    try:
+        return {"stats": base64.b64encode(evaluation.evaluate_chunk(_plan(args), names)).decode()}
+    except (Exception, SoftTimeLimitExceeded) as exc:  # noqa: BLE001
+        log.exception("chunk of evaluation %s failed", args["evaluation_id"])
+        return {"error": evaluation.failure_message(exc)}
+
+
+@app.task(name="server.merge_chunks")
+def merge_chunks_task(chunks: list[dict], args: dict) -> str:
+    plan = _plan(args)
+    errors = [c["error"] for c in chunks if "error" in c]
+    if errors:
+        evaluation.record_failure(database(), plan, errors[0])
+        return "failed"
+    try:
+        results = evaluation.finish_chunks(plan, [base64.b64decode(c["stats"]) for c in chunks])
+    except (Exception, SoftTimeLimitExceeded) as exc:  # noqa: BLE001
+        evaluation.record_failure(database(), plan, evaluation.failure_message(exc))
+        return "failed"
+    return "finished" if evaluation.record_success(database(), plan, results) else "discarded"
+
+
+@app.task(name="server.sweep")
+def sweep_task() -> dict:
+    return outbox.sweep(database(), CeleryDispatcher(), settings)
