@@ -1,0 +1,75 @@
+"""``posetrack-eval evaluate GT PRED``: mAP and per-joint MOT tables, JSON and CSV files."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import click
+
+from ..errors import Report
+from ..evaluate import TASKS, evaluate, normalise_tasks
+from ..formats import load_collection
+from ..protocols import PROTOCOLS
+from ..report import format_tables, write_csv, write_json
+from ..validation import validate_submission
+from .common import EXIT_INVALID, guarded, print_problems, progress_factory, progress_option, want_progress
+
+
+def load_pair(gt_path: Path, pred_path: Path, protocol: str, tasks, progress: bool):
+    """Read and validate GT and predictions; exit 2 after printing every problem."""
+    gt, gt_report = load_collection(gt_path, "gt", progress=progress_factory(progress, "reading GT"))
+    pred, pred_report = load_collection(pred_path, "pred", progress=progress_factory(progress, "reading predictions"))
+    report = Report()
+    report.extend(gt_report.problems)
+    report.extend(pred_report.problems)
+    if gt_report.ok:
+        report.extend(
+            validate_submission(gt, pred, protocol=protocol, tasks=tasks, pred_root=str(pred_path), read_report=pred_report).problems
+        )
+    if not gt and gt_report.ok:
+        report.error(str(gt_path), "", "no GT sequences", "at least one GT sequence")
+    print_problems(report)
+    if not report.ok:
+        sys.exit(EXIT_INVALID)
+    return gt, pred
+
+
+def parse_tasks(ctx, param, value):
+    try:
+        return normalise_tasks(value)
+    except ValueError as exc:
+        raise click.BadParameter(str(exc)) from None
+
+
+@click.command("evaluate")
+@click.argument("gt", type=click.Path(exists=True, path_type=Path))
+@click.argument("pred", type=click.Path(exists=True, path_type=Path))
+@click.option("--protocol", type=click.Choice(sorted(PROTOCOLS)), default="posetrack", show_default=True,
+              help="posetrack: defects of the official evaluator fixed; poseval: bit-compatible with it.")
+@click.option("--tasks", default=",".join(TASKS), show_default=True, callback=parse_tasks,
+              help="Comma-separated subset of pose-estimation,pose-tracking.")
+@click.option("--per-sequence", is_flag=True, help="Also evaluate each sequence on its own.")
+@click.option("--output-json", type=click.Path(dir_okay=False, path_type=Path), help="Write the full result as JSON.")
+@click.option("--output-csv", type=click.Path(dir_okay=False, path_type=Path), help="Write every table as CSV rows.")
+@click.option("--quiet", "-q", is_flag=True, help="Do not print the tables.")
+@progress_option
+@guarded
+def evaluate_command(gt, pred, protocol, tasks, per_sequence, output_json, output_csv, quiet, progress):
+    """Evaluate predictions PRED against ground truth GT (folders of per-sequence PoseTrack
+    2017/2018 JSON files, or single files).
+
+    Exit codes: 0 success, 2 invalid input (every problem printed), 1 internal error.
+    """
+    show = want_progress(progress)
+    gt_seqs, pred_seqs = load_pair(gt, pred, protocol, tasks, show)
+    result = evaluate(
+        gt_seqs, pred_seqs, protocol=protocol, tasks=tasks, per_sequence=per_sequence,
+        progress=progress_factory(show, "evaluating"),
+    )
+    if output_json:
+        write_json(result, output_json)
+    if output_csv:
+        write_csv(result, output_csv)
+    if not quiet:
+        click.echo(format_tables(result))

@@ -1,0 +1,95 @@
+"""Human and machine outputs of a result document: terminal tables, CSV rows, JSON files."""
+
+from __future__ import annotations
+
+import csv
+import io
+import math
+from pathlib import Path
+from typing import Iterator
+
+from .formats.jsonio import write_atomic
+from .joints import COLUMN_GROUPS, JOINT_NAMES
+
+COLUMNS = list(COLUMN_GROUPS)  # Head, Shou, Elb, Wri, Hip, Knee, Ankl
+
+
+def _value(v) -> float:
+    return float("nan") if v is None else float(v)
+
+
+def column_values(per_joint: dict) -> list[float]:
+    """The seven table columns (mean over their joints, ignoring undefined ones) and Total."""
+    out = []
+    for joints in COLUMN_GROUPS.values():
+        vals = [_value(per_joint[JOINT_NAMES[j]]) for j in joints]
+        vals = [v for v in vals if not math.isnan(v)]
+        out.append(sum(vals) / len(vals) if vals else float("nan"))
+    out.append(_value(per_joint["total"]))
+    return out
+
+
+def _cell(v: float) -> str:
+    return "  n/a" if math.isnan(v) else f"{v:5.1f}"
+
+
+def _table(title: str, header: list[str], rows: list[tuple[str, list[float]]]) -> str:
+    label_width = max([len(r[0]) for r in rows] + [6])
+    lines = [title, " " * label_width + " | " + " | ".join(f"{h:>5}" for h in header)]
+    lines.append("-" * len(lines[-1]))
+    for label, values in rows:
+        lines.append(f"{label:<{label_width}} | " + " | ".join(_cell(v) for v in values))
+    return "\n".join(lines)
+
+
+def format_tables(result: dict) -> str:
+    """The familiar PoseTrack tables (columns Head .. Ankl, Total) for every task present."""
+    parts = []
+    header = COLUMNS + ["Total"]
+    for key, title in (("pose_estimation", "Pose estimation"), ("pose_estimation_occlusion", "Pose estimation, occlusion-aware")):
+        if key in result:
+            pe = result[key]
+            rows = [(name, column_values(pe[metric])) for name, metric in (("AP", "ap"), ("Prec", "precision"), ("Rec", "recall"))]
+            parts.append(_table(f"{title} ({result['protocol']} protocol)", header, rows))
+    for key, title in (("pose_tracking", "Pose tracking"), ("pose_tracking_occlusion", "Pose tracking, occlusion-aware")):
+        if key in result:
+            pt = result[key]
+            rows = [
+                (name, column_values(pt[metric]))
+                for name, metric in (("MOTA", "mota"), ("MOTP", "motp"), ("Prec", "precision"), ("Rec", "recall"))
+            ]
+            parts.append(_table(f"{title} ({result['protocol']} protocol)", header, rows))
+    return "\n\n".join(parts)
+
+
+def _metric_tables(result: dict) -> Iterator[tuple[str, str, dict]]:
+    for task, block in result.items():
+        if not isinstance(block, dict) or not task.startswith("pose_"):
+            continue
+        for metric, values in block.items():
+            if isinstance(values, dict) and "total" in values and not isinstance(values["total"], dict):
+                yield task, metric, values
+
+
+def csv_text(result: dict) -> str:
+    """One row per (scope, task, metric): scope is 'total' or a sequence name; joints as columns."""
+    buffer = io.StringIO()
+    writer = csv.writer(buffer, lineterminator="\n")
+    writer.writerow(["scope", "task", "metric", *JOINT_NAMES, "total", *[c.lower() for c in COLUMNS]])
+    scopes = [("total", result)] + sorted((result.get("per_sequence") or {}).items())
+    for scope, block in scopes:
+        for task, metric, values in _metric_tables(block):
+            cols = column_values(values)[:-1]
+            row = [values[n] for n in JOINT_NAMES] + [values["total"]] + cols
+            writer.writerow([scope, task, metric, *["" if v is None or (isinstance(v, float) and math.isnan(v)) else repr(float(v)) for v in row]])
+    return buffer.getvalue()
+
+
+def write_json(result: dict, path: str | Path) -> None:
+    import orjson
+
+    write_atomic(Path(path), orjson.dumps(result, option=orjson.OPT_INDENT_2 | orjson.OPT_SERIALIZE_NUMPY))
+
+
+def write_csv(result: dict, path: str | Path) -> None:
+    write_atomic(Path(path), csv_text(result).encode())
