@@ -1,0 +1,362 @@
+"""Unary, spatial and temporal probability models trained on the train split's detector evidence.
+
+Three logistic regressions (scikit-learn, lbfgs, deterministic), stored as plain coefficient
+arrays so every query is one vectorised expression ``p = sigmoid(b + w . phi)``:
+
+* **unary** p(candidate is a true joint): per joint type on ``phi = (logit s, s)`` of the detector
+  score s (calibration; the simulated detector's scores are not probabilities);
+* **spatial** p(two candidates of one frame belong to the same person): one model per unordered
+  joint-type pair (120 of them). With the offset ``(dx, dy) = (x_b - x_a, y_b - y_a) / scale``
+  (a of the lower joint type, scale ~ person height from the person boxes), ``r = |(dx, dy)|``:
+  different types ``phi = (dx, dy, r, dx/r, dy/r, dx^2, dy^2, dx dy, r^2)`` (offset, angle, length;
+  the squares let the log-odds peak at the typical limb offset); same type ``phi = (r, r^2, |dx|,
+  |dy|)`` (offset only);
+* **temporal** p(two same-type candidates in frames f < f' <= f + 3 are the same joint): one model
+  on ``phi = (m, m^2, r, r^2, min(s_a, s_b), s_a s_b, m r, [f' - f == 1], [== 2], [== 3])`` with m the
+  dense-correspondence cue and r the displacement over the scale.
+
+Labels come from the train GT only: a candidate matches the GT person whose joint of its type is
+nearest in head-normalised distance, if within the PCKh threshold 0.5 (head size = 0.6 x head-box
+diagonal); a pair is positive when both candidates match the same track id.
+
+Models are trained deterministically on demand from the benchmark's train split (a few seconds),
+not shipped: they belong to the generator version and seed that made the evidence, and a shipped
+file would silently go stale when the generator changes. ``to_dict``/``from_dict`` allow caching.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from evaluator.joints import NUM_JOINTS
+
+PCKH_THRESHOLD = 0.5
+TRAIN_TAU = 0.2  # train on the candidates the baselines keep
+MAX_SAMPLES = 40_000  # per model; larger sets are subsampled with a fixed seed
+SPATIAL_DIM = 9
+TEMPORAL_DIM = 10
+UNARY_DIM = 2
+
+
+def _sigmoid(z: np.ndarray) -> np.ndarray:
+    return 0.5 * (1.0 + np.tanh(0.5 * z))
+
+
+def _logit(p: np.ndarray) -> np.ndarray:
+    p = np.clip(p, 1e-6, 1 - 1e-6)
+    return np.log(p) - np.log1p(-p)
+
+
+# --------------------------------------------------------------------------- features
+
+
+def unary_features(score: np.ndarray) -> np.ndarray:
+    score = np.asarray(score, dtype=np.float64)
+    return np.stack([_logit(score), score], axis=-1)
+
+
+def spatial_features(
+    joint_a: np.ndarray, xy_a: np.ndarray, joint_b: np.ndarray, xy_b: np.ndarray, scale: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(low type, high type, (P, 9) features); the offset points from the lower type to the higher."""
+    joint_a = np.asarray(joint_a, dtype=np.intp)
+    joint_b = np.asarray(joint_b, dtype=np.intp)
+    swap = joint_a > joint_b
+    lo = np.where(swap, joint_b, joint_a)
+    hi = np.where(swap, joint_a, joint_b)
+    sign = np.where(swap, -1.0, 1.0)
+    d = (np.asarray(xy_b) - np.asarray(xy_a)) * (sign / np.asarray(scale, dtype=np.float64))[:, None]
+    dx, dy = d[:, 0], d[:, 1]
+    r = np.hypot(dx, dy)
+    safe = np.maximum(r, 1e-9)
+    same = lo == hi
+    feats = np.stack([dx, dy, r, dx / safe, dy / safe, dx * dx, dy * dy, dx * dy, r * r], axis=1)
+    # Same type: offset magnitude only (its direction carries no meaning), padded to 9 columns.
+    same_feats = np.stack([r, r * r, np.abs(dx), np.abs(dy)], axis=1)
+    feats[same] = 0.0
+    feats[same, :4] = same_feats[same]
+    return lo, hi, feats
+
+
+def temporal_features(
+    corr: np.ndarray, gap: np.ndarray, xy_a: np.ndarray, xy_b: np.ndarray, score_a: np.ndarray,
+    score_b: np.ndarray, scale: np.ndarray,
+) -> np.ndarray:
+    m = np.asarray(corr, dtype=np.float64)
+    r = np.hypot(*((np.asarray(xy_b) - np.asarray(xy_a)) / np.asarray(scale)[:, None]).T)
+    gap = np.asarray(gap)
+    return np.stack(
+        [m, m * m, r, r * r, np.minimum(score_a, score_b), score_a * score_b, m * r,
+         (gap == 1).astype(float), (gap == 2).astype(float), (gap == 3).astype(float)],
+        axis=1,
+    )
+
+
+def candidate_scales(evidence) -> np.ndarray:
+    """Person-height proxy per candidate (px), from the simulated person boxes only.
+
+    The height of the highest-scoring box containing the candidate; else the median box height of
+    its frame; else of the sequence; else a third of the image height.
+    """
+    c = evidence.cand_xy.shape[0]
+    fallback = evidence.image_size[1] / 3.0
+    if evidence.box_xyxy.shape[0] == 0:
+        return np.full(c, fallback)
+    heights = evidence.box_xyxy[:, 3] - evidence.box_xyxy[:, 1]
+    seq_median = float(np.median(heights))
+    num_frames = int(evidence.image_ids.shape[0])
+    frame_median = np.full(num_frames, seq_median)
+    order = np.argsort(evidence.box_frame, kind="stable")
+    bf = evidence.box_frame[order]
+    starts = np.searchsorted(bf, np.arange(num_frames + 1))
+    scale = np.empty(c)
+    cand_starts = np.searchsorted(evidence.cand_frame, np.arange(num_frames + 1))
+    for f in range(num_frames):
+        boxes = order[starts[f] : starts[f + 1]]
+        lo, hi = cand_starts[f], cand_starts[f + 1]
+        if hi == lo:
+            continue
+        if boxes.size == 0:
+            scale[lo:hi] = seq_median
+            continue
+        frame_median[f] = np.median(heights[boxes])
+        xy = evidence.cand_xy[lo:hi]
+        b = evidence.box_xyxy[boxes]
+        inside = (
+            (xy[:, None, 0] >= b[None, :, 0]) & (xy[:, None, 0] <= b[None, :, 2])
+            & (xy[:, None, 1] >= b[None, :, 1]) & (xy[:, None, 1] <= b[None, :, 3])
+        )
+        ranked = np.where(inside, evidence.box_score[boxes][None, :], -np.inf)
+        best = np.argmax(ranked, axis=1)
+        has = inside.any(axis=1)
+        scale[lo:hi] = np.where(has, heights[boxes][best], frame_median[f])
+    return np.maximum(scale, 1.0) if seq_median > 0 else np.full(c, fallback)
+
+
+# --------------------------------------------------------------------------- models
+
+
+@dataclass(frozen=True, eq=False)
+class PairwiseModels:
+    unary_coef: np.ndarray  # (15, 2)
+    unary_intercept: np.ndarray  # (15,)
+    spatial_coef: np.ndarray  # (15, 15, 9), used at [lo, hi] with lo <= hi
+    spatial_intercept: np.ndarray  # (15, 15)
+    temporal_coef: np.ndarray  # (10,)
+    temporal_intercept: float
+    info: dict  # training-set sizes and the benchmark it came from
+
+    def unary_probability(self, joint: np.ndarray, score: np.ndarray) -> np.ndarray:
+        joint = np.asarray(joint, dtype=np.intp)
+        z = self.unary_intercept[joint] + np.einsum("nk,nk->n", self.unary_coef[joint], unary_features(score))
+        return _sigmoid(z)
+
+    def spatial_probability(self, joint_a, xy_a, joint_b, xy_b, scale) -> np.ndarray:
+        lo, hi, feats = spatial_features(joint_a, xy_a, joint_b, xy_b, scale)
+        z = self.spatial_intercept[lo, hi] + np.einsum("nk,nk->n", self.spatial_coef[lo, hi], feats)
+        return _sigmoid(z)
+
+    def temporal_probability(self, corr, gap, xy_a, xy_b, score_a, score_b, scale) -> np.ndarray:
+        feats = temporal_features(corr, gap, xy_a, xy_b, score_a, score_b, scale)
+        return _sigmoid(self.temporal_intercept + feats @ self.temporal_coef)
+
+    def to_dict(self) -> dict:
+        return {
+            "unary_coef": self.unary_coef.tolist(),
+            "unary_intercept": self.unary_intercept.tolist(),
+            "spatial_coef": self.spatial_coef.tolist(),
+            "spatial_intercept": self.spatial_intercept.tolist(),
+            "temporal_coef": self.temporal_coef.tolist(),
+            "temporal_intercept": self.temporal_intercept,
+            "info": self.info,
+        }
+
+    @staticmethod
+    def from_dict(doc: dict) -> "PairwiseModels":
+        return PairwiseModels(
+            np.asarray(doc["unary_coef"], dtype=np.float64),
+            np.asarray(doc["unary_intercept"], dtype=np.float64),
+            np.asarray(doc["spatial_coef"], dtype=np.float64),
+            np.asarray(doc["spatial_intercept"], dtype=np.float64),
+            np.asarray(doc["temporal_coef"], dtype=np.float64),
+            float(doc["temporal_intercept"]),
+            dict(doc["info"]),
+        )
+
+
+def _fit_logistic(x: np.ndarray, y: np.ndarray, seed: int) -> tuple[np.ndarray, float]:
+    """Standardised L2 logistic regression (C = 1), scaling folded back into the coefficients.
+
+    A set with one class only yields a constant model at the smoothed rate (n+ + 1) / (n + 2).
+    """
+    from sklearn.linear_model import LogisticRegression
+
+    if x.shape[0] > MAX_SAMPLES:
+        keep = np.sort(np.random.default_rng(seed).choice(x.shape[0], MAX_SAMPLES, replace=False))
+        x, y = x[keep], y[keep]
+    positives = int(y.sum())
+    if x.shape[0] == 0 or positives == 0 or positives == x.shape[0]:
+        rate = (positives + 1.0) / (x.shape[0] + 2.0)
+        return np.zeros(x.shape[1]), float(_logit(np.array(rate)))
+    mean = x.mean(axis=0)
+    std = x.std(axis=0)
+    std[std < 1e-12] = 1.0
+    model = LogisticRegression(C=1.0, max_iter=1000, solver="lbfgs")
+    model.fit((x - mean) / std, y.astype(int))
+    coef = model.coef_[0] / std
+    intercept = float(model.intercept_[0] - coef @ mean)
+    return coef, intercept
+
+
+# --------------------------------------------------------------------------- training labels
+
+
+def match_candidates(evidence, gt) -> np.ndarray:
+    """(C,) GT track id matched to each candidate, -1 when none (or its frame is unlabeled).
+
+    A candidate of type j in frame f matches the GT person of that frame minimising
+    ``d = ||x - gt_j|| / h`` over persons annotating j, when ``d <= 0.5``; h = 0.6 x head diagonal.
+    """
+    labels = np.full(evidence.cand_xy.shape[0], -1, dtype=np.int64)
+    frame_of_image = {int(i): f for f, i in enumerate(gt.image_ids.tolist())}
+    gt_frame_of = np.array([frame_of_image.get(int(i), -1) for i in evidence.image_ids.tolist()])
+    hb = gt.head_boxes
+    head = 0.6 * np.hypot(hb[:, 2] - hb[:, 0], hb[:, 3] - hb[:, 1])
+    slices = gt.frame_slices()
+    cand_starts = np.searchsorted(evidence.cand_frame, np.arange(evidence.image_ids.shape[0] + 1))
+    for f in range(evidence.image_ids.shape[0]):
+        g = gt_frame_of[f]
+        lo, hi = cand_starts[f], cand_starts[f + 1]
+        if g < 0 or hi == lo or not gt.is_labeled[g]:
+            continue
+        persons = np.arange(slices[g], slices[g + 1])
+        if persons.size == 0:
+            continue
+        joints = evidence.cand_joint[lo:hi].astype(np.intp)
+        gt_xy = gt.keypoints[persons][:, joints, :]  # (P, c, 2)
+        dist = np.linalg.norm(gt_xy - evidence.cand_xy[lo:hi][None], axis=2) / head[persons][:, None]
+        dist = np.where(np.isfinite(dist), dist, np.inf)
+        best = np.argmin(dist, axis=0)
+        ok = dist[best, np.arange(hi - lo)] <= PCKH_THRESHOLD
+        labels[lo:hi] = np.where(ok, gt.track_ids[persons][best], -1)
+    return labels
+
+
+def _frame_pairs(cand_frame: np.ndarray, keep: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """All pairs (a < b) of kept candidates sharing a frame."""
+    idx = np.flatnonzero(keep)
+    frames = cand_frame[idx]
+    starts = np.searchsorted(frames, np.unique(frames))
+    ends = np.r_[starts[1:], idx.size]
+    ia, ib = [], []
+    for s, e in zip(starts, ends):
+        a, b = np.triu_indices(e - s, k=1)
+        ia.append(idx[s + a])
+        ib.append(idx[s + b])
+    if not ia:
+        return np.zeros(0, dtype=np.intp), np.zeros(0, dtype=np.intp)
+    return np.concatenate(ia), np.concatenate(ib)
+
+
+def train_models(pairs_of_evidence_and_gt, *, seed: int = 0, info: dict | None = None) -> PairwiseModels:
+    """Fit the three models on ``[(evidence, gt_sequence), ...]`` (the train split)."""
+    ux, uy, uj = [], [], []
+    sx, sy, slo, shi = [], [], [], []
+    tx, ty = [], []
+    for evidence, gt in pairs_of_evidence_and_gt:
+        labels = match_candidates(evidence, gt)
+        labeled_frame = np.zeros(evidence.image_ids.shape[0], dtype=bool)
+        labeled_ids = set(gt.image_ids[gt.is_labeled].tolist())
+        labeled_frame[[i for i, v in enumerate(evidence.image_ids.tolist()) if v in labeled_ids]] = True
+        usable = labeled_frame[evidence.cand_frame] & (evidence.cand_score >= TRAIN_TAU)
+        scale = candidate_scales(evidence)
+        ux.append(unary_features(evidence.cand_score[usable]))
+        uy.append(labels[usable] >= 0)
+        uj.append(evidence.cand_joint[usable].astype(np.intp))
+        a, b = _frame_pairs(evidence.cand_frame, usable)
+        lo, hi, feats = spatial_features(
+            evidence.cand_joint[a], evidence.cand_xy[a], evidence.cand_joint[b], evidence.cand_xy[b],
+            0.5 * (scale[a] + scale[b]),
+        )
+        sx.append(feats)
+        sy.append((labels[a] >= 0) & (labels[a] == labels[b]))
+        slo.append(lo)
+        shi.append(hi)
+        ca, cb = evidence.corr_a, evidence.corr_b
+        both = usable[ca] & usable[cb]
+        ca, cb = ca[both], cb[both]
+        tx.append(temporal_features(
+            evidence.corr_value[both], evidence.cand_frame[cb] - evidence.cand_frame[ca],
+            evidence.cand_xy[ca], evidence.cand_xy[cb], evidence.cand_score[ca], evidence.cand_score[cb],
+            0.5 * (scale[ca] + scale[cb]),
+        ))
+        ty.append((labels[ca] >= 0) & (labels[ca] == labels[cb]))
+    ux, uy, uj = np.concatenate(ux), np.concatenate(uy), np.concatenate(uj)
+    sx, sy = np.concatenate(sx), np.concatenate(sy)
+    slo, shi = np.concatenate(slo), np.concatenate(shi)
+    tx, ty = np.concatenate(tx), np.concatenate(ty)
+
+    unary_coef = np.zeros((NUM_JOINTS, UNARY_DIM))
+    unary_intercept = np.zeros(NUM_JOINTS)
+    for j in range(NUM_JOINTS):
+        sel = uj == j
+        unary_coef[j], unary_intercept[j] = _fit_logistic(ux[sel], uy[sel], seed + j)
+    spatial_coef = np.zeros((NUM_JOINTS, NUM_JOINTS, SPATIAL_DIM))
+    spatial_intercept = np.zeros((NUM_JOINTS, NUM_JOINTS))
+    key = slo * NUM_JOINTS + shi
+    order = np.argsort(key, kind="stable")
+    bounds = np.searchsorted(key[order], np.arange(NUM_JOINTS * NUM_JOINTS + 1))
+    for lo_j in range(NUM_JOINTS):
+        for hi_j in range(lo_j, NUM_JOINTS):
+            k = lo_j * NUM_JOINTS + hi_j
+            sel = order[bounds[k] : bounds[k + 1]]
+            dims = 4 if lo_j == hi_j else SPATIAL_DIM
+            coef, intercept = _fit_logistic(sx[sel, :dims], sy[sel], seed + 100 + k)
+            spatial_coef[lo_j, hi_j, :dims] = coef
+            spatial_intercept[lo_j, hi_j] = intercept
+    temporal_coef, temporal_intercept = _fit_logistic(tx, ty, seed + 1000)
+    details = dict(info or {})
+    details.update(
+        unary_samples=int(uy.size), unary_positive_rate=float(uy.mean()) if uy.size else 0.0,
+        spatial_samples=int(sy.size), spatial_positive_rate=float(sy.mean()) if sy.size else 0.0,
+        temporal_samples=int(ty.size), temporal_positive_rate=float(ty.mean()) if ty.size else 0.0,
+    )
+    return PairwiseModels(unary_coef, unary_intercept, spatial_coef, spatial_intercept,
+                          temporal_coef, temporal_intercept, details)
+
+
+def train_from_benchmark(benchmark_dir: Path, *, progress: bool = False) -> PairwiseModels:
+    """Train on ``DIR/train``: its evidence plus its GT (the only GT a baseline ever reads)."""
+    from evaluator.formats import load_collection
+
+    from .evidence import evidence_path, read_evidence
+
+    benchmark_dir = Path(benchmark_dir)
+    gt, report = load_collection(benchmark_dir / "train" / "gt", role="gt")
+    report.raise_if_errors()
+    meta = _benchmark_meta(benchmark_dir)
+    names = sorted(gt)
+    if progress:
+        from tqdm import tqdm
+
+        names = tqdm(names, desc="pairwise: train split", unit="seq")
+    data = [(read_evidence(evidence_path(benchmark_dir, "train", name)), gt[name]) for name in names]
+    if not data:
+        raise ValueError(f"{benchmark_dir / 'train' / 'gt'}: found no sequences; expected the train split's GT files")
+    return train_models(data, seed=int(meta.get("seed", 0)), info={
+        "benchmark_seed": meta.get("seed"), "benchmark_size": meta.get("size"),
+        "generator_version": meta.get("generator_version"), "train_sequences": len(data),
+    })
+
+
+def _benchmark_meta(benchmark_dir: Path) -> dict:
+    import orjson
+
+    path = Path(benchmark_dir) / "benchmark.json"
+    try:
+        return orjson.loads(path.read_bytes())
+    except (OSError, orjson.JSONDecodeError) as exc:
+        raise ValueError(f"{path}: found {exc}; expected the benchmark.json written by 'posetrack-baselines synth'") from exc

@@ -1,0 +1,162 @@
+"""L-JPA (local joint-to-person association): formulations, constraints, decoding, argmax-only."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from baselines.ljpa import (
+    LjpaProblem,
+    argmax_pose,
+    associate_box,
+    cost_from_probability,
+    merge_by_joint,
+    objective,
+    select_in_box,
+    solve_full,
+    solve_reduced,
+)
+from baselines.pairwise import SPATIAL_DIM, TEMPORAL_DIM, PairwiseModels
+from evaluator.joints import JOINT_INDEX, NUM_JOINTS
+
+# A standing person in units of its height, y down, origin at the body centre (internal joint order).
+TEMPLATE = np.array([
+    [-0.08, 0.50], [-0.08, 0.27], [-0.08, 0.03], [0.08, 0.03], [0.08, 0.27], [0.08, 0.50],
+    [-0.20, 0.05], [-0.18, -0.12], [-0.12, -0.30], [0.12, -0.30], [0.18, -0.12], [0.20, 0.05],
+    [0.00, -0.33], [0.00, -0.40], [0.00, -0.50],
+])
+
+
+def template_models(k: float = 200.0, bias: float = 3.0) -> PairwiseModels:
+    """Hand-set models: spatial log-odds ``bias - k ||d - mu_ab||^2`` with mu_ab the template offset
+    between joint types a < b (same type: mu = 0); unary p = detector score; temporal p from the cue."""
+    coef = np.zeros((NUM_JOINTS, NUM_JOINTS, SPATIAL_DIM))
+    intercept = np.zeros((NUM_JOINTS, NUM_JOINTS))
+    for a in range(NUM_JOINTS):
+        for b in range(a, NUM_JOINTS):
+            if a == b:
+                coef[a, b, 1] = -k  # r^2
+                intercept[a, b] = bias
+                continue
+            mu = TEMPLATE[b] - TEMPLATE[a]
+            # -k ||d - mu||^2 = -k (dx^2 + dy^2) + 2k mu.d - k |mu|^2
+            coef[a, b, 0], coef[a, b, 1] = 2 * k * mu[0], 2 * k * mu[1]
+            coef[a, b, 5] = coef[a, b, 6] = -k
+            intercept[a, b] = bias - k * float(mu @ mu)
+    unary_coef = np.zeros((NUM_JOINTS, 2))
+    unary_coef[:, 0] = 1.0  # logit(p) = logit(score)
+    temporal = np.zeros(TEMPORAL_DIM)
+    temporal[0] = 10.0
+    return PairwiseModels(unary_coef, np.zeros(NUM_JOINTS), coef, intercept, temporal, -5.0, {"hand": True})
+
+
+def _person(center, height, score=0.9, rng=None, noise=0.0):
+    xy = np.asarray(center) + TEMPLATE * height
+    if rng is not None and noise:
+        xy = xy + rng.normal(0, noise * height, xy.shape)
+    return xy, np.arange(NUM_JOINTS, dtype=np.int8), np.full(NUM_JOINTS, score)
+
+
+def _random_problem(n: int, seed: int) -> LjpaProblem:
+    rng = np.random.default_rng(seed)
+    member = rng.random(n) < 0.5
+    unary = cost_from_probability(np.where(member, rng.uniform(0.5, 0.95, n), rng.uniform(0.1, 0.6, n)))
+    same = member[:, None] & member[None, :]
+    p = np.where(same, rng.uniform(0.4, 0.95, (n, n)), rng.uniform(0.05, 0.6, (n, n)))
+    return LjpaProblem.complete(unary, cost_from_probability(np.triu(p, 1) + np.triu(p, 1).T))
+
+
+def test_cost_from_probability_is_log_odds_against():
+    assert cost_from_probability(np.array([0.5, 0.2, 0.8])) == pytest.approx([0.0, np.log(4.0), -np.log(4.0)])
+
+
+def test_reduced_and_full_formulations_reach_the_same_optimum():
+    for seed in range(6):
+        problem = _random_problem(8, seed)
+        v_reduced = solve_reduced(problem)
+        v_full, _ = solve_full(problem)
+        assert objective(problem, v_reduced) == pytest.approx(objective(problem, v_full), abs=1e-9)
+
+
+def test_reduced_formulation_is_optimal_by_enumeration():
+    problem = _random_problem(10, 11)
+    best = min(objective(problem, np.array([(m >> i) & 1 for i in range(10)], bool)) for m in range(1 << 10))
+    assert objective(problem, solve_reduced(problem)) == pytest.approx(best, abs=1e-9)
+
+
+def test_full_solution_satisfies_transitivity_and_primary_person_rows():
+    problem = _random_problem(9, 3)
+    v, s = solve_full(problem)
+    n = problem.size
+    for a in range(n):
+        for b in range(n):
+            if a == b:
+                continue
+            assert s[a, b] == (v[a] and v[b])  # s <= v and v_a + v_b - 1 <= s
+            for c in range(n):
+                if len({a, b, c}) == 3:
+                    assert s[a, b] + s[b, c] - 1 <= s[a, c]
+
+
+def test_no_person_with_two_heads():
+    # One person plus a second head_top candidate 0.4 heights to the right, equally confident.
+    xy, joint, score = _person((500.0, 500.0), 200.0)
+    xy = np.vstack([xy, [[580.0, 400.0]]])
+    joint = np.r_[joint, JOINT_INDEX["head_top"]].astype(np.int8)
+    score = np.r_[score, 0.9]
+    box = np.array([400.0, 390.0, 600.0, 610.0])
+    result = associate_box(xy, joint, score, box, template_models())
+    kept_heads = result.kept[joint[result.kept] == JOINT_INDEX["head_top"]]
+    assert kept_heads.tolist() == [JOINT_INDEX["head_top"]]
+    assert result.pose.keypoints[JOINT_INDEX["head_top"]] == pytest.approx([500.0, 400.0])
+
+
+def test_ljpa_recovers_planted_person_among_distractors():
+    rng = np.random.default_rng(0)
+    xy, joint, score = _person((500.0, 500.0), 200.0, rng=rng, noise=0.01)
+    # Clutter: 30 candidates of random types at random places in the box, scores 0.3-0.6.
+    clutter_xy = rng.uniform([400, 400], [600, 600], (30, 2))
+    clutter_joint = rng.integers(0, NUM_JOINTS, 30).astype(np.int8)
+    clutter_score = rng.uniform(0.3, 0.6, 30)
+    # A second, partly visible person overlapping the box: its legs, scores 0.6.
+    other_xy, other_joint, _ = _person((590.0, 520.0), 200.0)
+    legs = np.arange(6)
+    all_xy = np.vstack([xy, clutter_xy, other_xy[legs]])
+    all_joint = np.r_[joint, clutter_joint, other_joint[legs]].astype(np.int8)
+    all_score = np.r_[score, clutter_score, np.full(legs.size, 0.6)]
+    box = np.array([400.0, 390.0, 600.0, 610.0])
+    result = associate_box(all_xy, all_joint, all_score, box, template_models())
+    assert result.kept.tolist() == list(range(NUM_JOINTS))
+    assert np.allclose(result.pose.keypoints, xy)
+
+
+def test_candidates_below_tau_are_suppressed_and_at_most_five_per_joint_kept():
+    xy = np.full((8, 2), 10.0)
+    joint = np.zeros(8, dtype=np.int8)
+    score = np.array([0.1, 0.9, 0.8, 0.7, 0.6, 0.5, 0.4, 0.19])
+    selected = select_in_box(xy, joint, score, np.array([0.0, 0.0, 20.0, 20.0]))
+    assert selected.tolist() == [1, 2, 3, 4, 5]
+
+
+def test_candidates_outside_the_box_are_not_considered():
+    xy = np.array([[5.0, 5.0], [25.0, 5.0]])
+    selected = select_in_box(xy, np.zeros(2, np.int8), np.array([0.9, 0.9]), np.array([0.0, 0.0, 20.0, 20.0]))
+    assert selected.tolist() == [0]
+
+
+def test_argmax_takes_the_best_candidate_of_each_joint_type():
+    xy = np.array([[1.0, 1.0], [2.0, 2.0], [3.0, 3.0]])
+    joint = np.array([0, 0, 5], dtype=np.int8)
+    score = np.array([0.4, 0.7, 0.3])
+    pose = argmax_pose(xy, joint, score, np.arange(3))
+    assert pose.keypoints[0].tolist() == [2.0, 2.0]
+    assert pose.keypoints[5].tolist() == [3.0, 3.0]
+    assert pose.scores[0] == 0.7
+    assert pose.num_joints == 2
+
+
+def test_same_type_detections_merge_by_confidence_weighted_mean():
+    pose = merge_by_joint(np.array([3, 3]), np.array([[0.0, 0.0], [10.0, 20.0]]), np.array([0.75, 0.25]))
+    assert pose.keypoints[3].tolist() == [2.5, 5.0]
+    assert pose.scores[3] == 0.75
+    assert np.isnan(pose.keypoints[4]).all()
