@@ -63,12 +63,9 @@ class Database:
 
     @contextmanager
     def read_session(self) -> Iterator[Session]:
-        """A read-only session (never commits)."""
+        """A read-only session (never commits; closing ends its transaction, objects stay loaded)."""
         with self.read_sessions() as session:
-            try:
-                yield session
-            finally:
-                session.rollback()
+            yield session
 
     def dispose(self) -> None:
         self.engine.dispose()

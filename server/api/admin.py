@@ -9,7 +9,7 @@ from fastapi import APIRouter, Depends
 from pydantic import BaseModel, Field
 from sqlalchemy import select
 
-from ..models import AuditEntry, Team
+from ..models import AuditEntry, Team, as_utc
 from ..services import catalog, quotas, submissions
 from ..services.accounts import Principal
 from ..services.errors import NotFound
@@ -63,6 +63,6 @@ def audit_log(rt: Annotated[Runtime, Depends(runtime)], _caller: Annotated[Princ
               limit: int = 100):
     with rt.db.read_session() as session:
         entries = session.scalars(select(AuditEntry).order_by(AuditEntry.id.desc()).limit(min(max(limit, 1), 1000))).all()
-        return json_response([{"id": e.id, "at": e.at.isoformat(), "actor_user_id": e.actor_user_id,
+        return json_response([{"id": e.id, "at": as_utc(e.at).isoformat(), "actor_user_id": e.actor_user_id,
                                "action": e.action, "target": e.target, "detail": orjson.loads(e.detail)}
                               for e in entries])

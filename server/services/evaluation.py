@@ -256,7 +256,7 @@ def finish_chunks(plan: Plan, blobs: list[bytes]) -> dict:
     """Reduce step: merge the chunk statistics (in chunk = sequence-name order) and finalize."""
     from evaluator.evaluate import SequenceStats, finalize, merge_stats
 
-    return finalize(merge_stats([SequenceStats.from_bytes(blob) for blob in blobs]))
+    return finalize(merge_stats([SequenceStats.from_bytes(blob) for blob in blobs]), per_sequence=True)
 
 
 def failure_message(exc: BaseException) -> str:
@@ -289,29 +289,36 @@ def _joint_names() -> set[str]:
 
 
 def flatten_results(results: dict) -> list[tuple[str, str, float | None]]:
-    """(metric, joint, value) rows: ``{"pose_estimation": {"ap": {"nose": 70.1, "total": 75}}}``
-    gives ("pose_estimation.ap", "nose", 70.1), ...; a scalar leaf gets joint "total".
+    """(metric, joint, value) rows of the numeric leaves:
+    ``{"pose_estimation": {"ap": {"nose": 70.1, "total": 75.0}}}`` gives ("pose_estimation.ap",
+    "nose", 70.1) and ("pose_estimation.ap", "total", 75.0); ``{"counts": {"nose": {"misses": 3}}}``
+    gives ("...counts.misses", "nose", 3); a leaf outside any joint gets joint "total".
     ``per_sequence`` and non-numeric leaves stay in the JSON only."""
     joints = _joint_names()
     rows: list[tuple[str, str, float | None]] = []
 
     def number(value) -> float | None:
+        if value is None:
+            return None
         value = float(value)
         return None if value != value else value  # NaN is stored as NULL
 
-    def walk(prefix: str, node) -> None:
+    def walk(prefix: str, node: dict, joint: str | None) -> None:
         for key, value in node.items():
-            if isinstance(value, dict):
-                walk(f"{prefix}.{key}" if prefix else key, value)
-            elif isinstance(value, (int, float)) and not isinstance(value, bool) or value is None:
-                if not prefix:
-                    continue
-                if key in joints:
-                    rows.append((prefix, key, None if value is None else number(value)))
-                else:
-                    rows.append((f"{prefix}.{key}", "total", None if value is None else number(value)))
+            numeric = value is None or (isinstance(value, (int, float)) and not isinstance(value, bool))
+            if joint is None and key in joints:
+                if isinstance(value, dict):
+                    walk(prefix, value, key)
+                elif numeric:
+                    rows.append((prefix, key, number(value)))
+            elif isinstance(value, dict):
+                walk(f"{prefix}.{key}", value, joint)
+            elif numeric:
+                rows.append((f"{prefix}.{key}", joint or "total", number(value)))
 
-    walk("", {k: v for k, v in results.items() if k != "per_sequence" and isinstance(v, dict)})
+    for section, node in results.items():
+        if section != "per_sequence" and isinstance(node, dict):
+            walk(section, node, None)
     return rows
 
 

@@ -20,7 +20,7 @@ from evaluator.errors import Problem
 from evaluator.joints import JOINT_NAMES
 
 from ..db import Database
-from ..models import Challenge, ResultRow, Split, Submission, Task, Team
+from ..models import Challenge, ResultRow, Split, Submission, Task, Team, as_utc
 from .catalog import find_split
 from .errors import InvalidUpload
 
@@ -88,7 +88,7 @@ def build_rows(session: Session, split_id: int, task: str) -> list[dict]:
         rows.append({
             "submission_id": s.id, "method_name": s.method_name, "team": team, "is_baseline": s.is_baseline,
             "description": s.description, "paper_url": s.paper_url, "code_url": s.code_url,
-            "extra_data": s.extra_data, "submitted_at": s.created_at.isoformat(),
+            "extra_data": s.extra_data, "submitted_at": as_utc(s.created_at).isoformat(),
             "metrics": {name: metrics[evaluation_id].get(name) for name in headlines},
             "per_joint": {name: {j: per_joint[evaluation_id].get(name, {}).get(j) for j in JOINT_NAMES}
                           for name in PER_JOINT.get(task, ())},

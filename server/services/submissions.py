@@ -22,7 +22,7 @@ from evaluator.errors import Problem
 
 from .. import storage
 from ..db import Database, is_sqlite
-from ..models import ACTIVE_STATUSES, Evaluation, Submission, Team, utcnow
+from ..models import ACTIVE_STATUSES, Evaluation, Submission, Team, as_utc, utcnow
 from ..settings import Settings
 from . import audit, evaluation, outbox, quotas
 from .accounts import Principal
@@ -67,7 +67,7 @@ def _relative_problems(problems: list[Problem], folder: Path) -> list[Problem]:
     prefix = str(folder.resolve())
     out = []
     for p in problems:
-        file = p.file
+        file = p.file.removeprefix("./")
         for root in (prefix, str(folder)):
             if file.startswith(root):
                 file = file[len(root):].lstrip("/\\") or "upload"
@@ -76,16 +76,16 @@ def _relative_problems(problems: list[Problem], folder: Path) -> list[Problem]:
     return out
 
 
-def validate_upload(gt_dir: Path, files_dir: Path):
-    """Parse the upload and check it against the GT; raises InvalidUpload with every error."""
+def validate_upload(gt_dir: Path, files_dir: Path, protocol: str, task: str):
+    """Parse the upload and check it against the GT; raises InvalidUpload with every error
+    (reading and validation problems together)."""
     from evaluator.formats import load_collection
     from evaluator.validation import validate_submission
 
     pred, report = load_collection(files_dir, role="pred")
-    problems = list(report.errors)
-    if not problems:
-        gt = evaluation.COLLECTIONS.get(gt_dir, "gt")
-        problems = validate_submission(gt, pred).errors
+    gt = evaluation.COLLECTIONS.get(gt_dir, "gt")
+    checked = validate_submission(gt, pred, protocol=protocol, tasks=(task,), pred_root=".", read_report=report)
+    problems = report.errors + checked.errors
     if problems:
         problems = _relative_problems(problems, files_dir)
         raise InvalidUpload(f"{len(problems)} validation error(s) in the submission", problems)
@@ -104,7 +104,7 @@ def create_submission(db: Database, settings: Settings, dispatcher, principal: P
         gt = current_gt(session, ref.split_id)
     stored = storage.store_upload(upload, filename, settings.data_dir, _limits(settings))
     try:
-        pred = validate_upload(settings.data_dir / gt.storage_dir, stored.files_dir)
+        pred = validate_upload(settings.data_dir / gt.storage_dir, stored.files_dir, gt.protocol, ref.task)
         # Hand the parsed predictions to an in-process worker, which then skips re-parsing.
         evaluation.COLLECTIONS.put(stored.files_dir, "pred", pred)
         lock = _SQLITE_QUOTA_LOCK if is_sqlite(db.engine) else None
@@ -162,7 +162,7 @@ def submission_view(db: Database, submission_id: int, principal: Principal | Non
             "challenge": ref.challenge, "task": ref.task, "split": ref.split,
             "method_name": submission.method_name, "team": submission.team.name,
             "is_baseline": submission.is_baseline, "public": submission.is_public,
-            "created_at": submission.created_at.isoformat(),
+            "created_at": as_utc(submission.created_at).isoformat(),
         }
 
 
