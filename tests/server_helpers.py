@@ -209,3 +209,69 @@ def normalised(results: dict) -> dict:
     import orjson
 
     return orjson.loads(orjson.dumps(results, option=orjson.OPT_SERIALIZE_NUMPY))
+
+
+# --- an embedded (SQLite + in-process worker) app for API tests -------------------------------
+
+from dataclasses import dataclass  # noqa: E402
+
+
+@dataclass
+class EmbeddedEnv:
+    client: object  # fastapi TestClient
+    settings: object
+    db: object
+    admin_token: str
+    user_token: str
+    other_token: str
+
+
+def make_settings(data_dir: Path, **overrides):
+    from server.settings import Settings
+
+    values = dict(embedded=True, data_dir=data_dir, daily_quota=50, total_quota=100, write_rate_per_minute=0,
+                  sweep_interval_seconds=3600)
+    values.update(overrides)
+    return Settings(**values)
+
+
+def prepare_database(settings, gts: list[tuple[str, str, str, Path, str]]):
+    """Migrate, create admin/user/other tokens and load the given (challenge, task, split, dir, protocol) GTs."""
+    from server import migrate
+    from server.db import Database
+    from server.services import accounts, catalog
+
+    settings.ensure_dirs()
+    migrate.upgrade(settings.resolved_database_url)
+    db = Database(settings.resolved_database_url)
+    with db.session() as session:
+        _, admin_token = accounts.create_user(session, "admin", "hosts", admin=True)
+        _, user_token = accounts.create_user(session, "alice", "team-a")
+        _, other_token = accounts.create_user(session, "bob", "team-b")
+        for challenge, task, split, folder, protocol in gts:
+            catalog.load_gt(session, settings, challenge, task, split, folder, protocol=protocol)
+    return db, admin_token, user_token, other_token
+
+
+@contextmanager
+def embedded_env(data_dir: Path, gts, **overrides):
+    from fastapi.testclient import TestClient
+
+    from server.api.app import create_app
+
+    settings = make_settings(data_dir, **overrides)
+    db, admin_token, user_token, other_token = prepare_database(settings, gts)
+    with TestClient(create_app(settings)) as client:
+        yield EmbeddedEnv(client, settings, db, admin_token, user_token, other_token)
+    db.dispose()
+
+
+def offline_results(gt: Path, pred: Path, protocol: str, task: str, out: Path) -> dict:
+    """What ``posetrack-eval evaluate --per-sequence`` writes for the same files."""
+    import orjson
+
+    done = subprocess.run([sys.executable, "-m", "evaluator.cli", "evaluate", str(gt), str(pred), "--protocol", protocol,
+                           "--tasks", task, "--per-sequence", "--output-json", str(out), "-q"],
+                          cwd=REPO_ROOT, capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    return orjson.loads(out.read_bytes())
