@@ -96,7 +96,8 @@ def evidence_path(benchmark_dir: str | Path, split: str, sequence: str) -> Path:
 
 def _npy_bytes(array: np.ndarray) -> bytes:
     buffer = io.BytesIO()
-    np.lib.format.write_array(buffer, np.ascontiguousarray(array), allow_pickle=False)
+    # np.ascontiguousarray would turn 0-d members into 1-d ones.
+    np.lib.format.write_array(buffer, np.array(array, order="C", copy=None), allow_pickle=False)
     return buffer.getvalue()
 
 
