@@ -32,9 +32,20 @@ def read_json(path: Path, report: Report) -> Any | None:
     try:
         return orjson.loads(data)
     except orjson.JSONDecodeError as exc:
-        found = "bytes that are not UTF-8" if "utf-8" in str(exc).lower() else f"invalid JSON ({exc})"
-        report.error(str(path), "", found, "a valid UTF-8 JSON document")
+        message = str(exc)
+        if "utf-8" in message.lower() or "surrogate" in message.lower():
+            found = f"bytes that are not UTF-8 ({message})"
+        elif "infinity" in message.lower() or _has_nan_literal(data, exc.pos):
+            found = f"a non-finite number (NaN or Infinity) ({message})"
+        else:
+            found = f"invalid JSON ({message})"
+        report.error(str(path), "", found, "a valid UTF-8 JSON document with finite numbers")
         return None
+
+
+def _has_nan_literal(data: bytes, pos: int) -> bool:
+    window = data[max(pos - 1, 0) : pos + 9]
+    return any(token in window for token in (b"NaN", b"Infinity", b"-Infinity"))
 
 
 def dumps(document: Any) -> bytes:
