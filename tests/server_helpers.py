@@ -254,14 +254,15 @@ def prepare_database(settings, gts: list[tuple[str, str, str, Path, str]]):
 
 
 @contextmanager
-def embedded_env(data_dir: Path, gts, **overrides):
+def embedded_env(data_dir: Path, gts, *, start_worker: bool = True, **overrides):
+    """The app on SQLite; with ``start_worker=False`` queued work waits for :func:`drain`."""
     from fastapi.testclient import TestClient
 
     from server.api.app import create_app
 
     settings = make_settings(data_dir, **overrides)
     db, admin_token, user_token, other_token = prepare_database(settings, gts)
-    with TestClient(create_app(settings)) as client:
+    with TestClient(create_app(settings, start_worker=start_worker)) as client:
         yield EmbeddedEnv(client, settings, db, admin_token, user_token, other_token)
     db.dispose()
 
@@ -275,3 +276,27 @@ def offline_results(gt: Path, pred: Path, protocol: str, task: str, out: Path) -
                           cwd=REPO_ROOT, capture_output=True, text=True, timeout=120)
     assert done.returncode == 0, done.stderr
     return orjson.loads(out.read_bytes())
+
+
+def drain(env: EmbeddedEnv) -> list[str]:
+    """Run every message waiting in the embedded dispatcher's queue in this thread."""
+    from server.services import evaluation
+
+    dispatcher = env.client.app.state.runtime.dispatcher
+    outcomes = []
+    while not dispatcher.queue.empty():
+        evaluation_id, delivery = dispatcher.take()
+        outcomes.append(evaluation.run_in_process(env.db, env.settings, evaluation_id, delivery))
+    return outcomes
+
+
+def degraded_copy(source: Path, target: Path, keep_every: int = 2) -> Path:
+    """Predictions with only every ``keep_every``-th person kept: a worse, still valid submission."""
+    import orjson
+
+    target.mkdir(parents=True, exist_ok=True)
+    for path in sorted(source.glob("*.json")):
+        doc = orjson.loads(path.read_bytes())
+        doc["annotations"] = doc["annotations"][::keep_every]
+        (target / path.name).write_bytes(orjson.dumps(doc))
+    return target

@@ -1,0 +1,131 @@
+"""``posetrack-server demo``: the whole product on one machine, no services needed.
+
+1. generate the small synthetic benchmark (seeded, deterministic) under ``data_dir/demo-benchmark``;
+2. load its val and test GT as challenge ``posetrack-synth`` (tasks pose-estimation, pose-tracking);
+3. run every bundled baseline on the test split and submit its predictions as an ``is_baseline``
+   submission of team ``baselines`` -- through the same service and queue as any upload;
+4. serve the API and leaderboards on 127.0.0.1:8000 with the embedded worker.
+
+Re-running reuses the benchmark, the predictions and the finished submissions.
+"""
+
+from __future__ import annotations
+
+import io
+import time
+import zipfile
+from pathlib import Path
+
+import click
+from sqlalchemy import select
+
+from . import migrate
+from .models import Submission
+from .services import accounts, catalog, quotas
+from .services.accounts import Principal
+from .services.submissions import MethodCard, create_submission
+from .settings import Settings
+
+CHALLENGE = "posetrack-synth"
+TITLE = "PoseTrack synthetic benchmark (demo)"
+TASKS = ("pose-estimation", "pose-tracking")
+BASELINE_CARDS = {
+    "argmax": "Per person box, the highest-scoring candidate of each joint type; no tracking.",
+    "ljpa": "L-JPA: per person box, an ILP over joint candidates with learned pairwise terms (thesis ch. 4).",
+    "bbox-ljpa": "Person boxes tracked over time, L-JPA per tracked box (thesis ch. 5 baseline).",
+    "stgraph": "Spatio-temporal graph partitioning of joint candidates, multicut heuristic (thesis ch. 5).",
+}
+
+
+def _zip(folder: Path) -> bytes:
+    buffer = io.BytesIO()
+    with zipfile.ZipFile(buffer, "w", zipfile.ZIP_DEFLATED) as bundle:
+        for path in sorted(folder.glob("*.json")):
+            bundle.write(path, path.name)
+    return buffer.getvalue()
+
+
+def prepare_demo(settings: Settings, runtime, *, echo=click.echo) -> dict:
+    """Steps 1-3; returns {"token": demo user's token, "submissions": [ids]}."""
+    from baselines.runner import BASELINE_NAMES, run_baseline
+    from baselines.synth import generate_benchmark
+
+    bench = settings.data_dir / "demo-benchmark"
+    if not (bench / "benchmark.json").exists():
+        echo(f"generating the small synthetic benchmark in {bench} ...")
+        generate_benchmark("small", 0, bench)
+    db = runtime.db
+    with db.session() as session:
+        for task in TASKS:
+            for split in ("val", "test"):
+                catalog.load_gt(session, settings, CHALLENGE, task, split, bench / split / "gt", title=TITLE)
+        baseline_user, _ = accounts.get_or_create_user(session, "baselines", "baselines", admin=True)
+        demo_user, _ = accounts.get_or_create_user(session, "demo", "demo")
+        token = accounts.issue_token(session, demo_user)
+        principal = Principal(baseline_user.id, baseline_user.name, baseline_user.team_id, "baselines", True)
+        refs = {task: catalog.find_split(session, CHALLENGE, task, "test") for task in TASKS}
+        for ref in refs.values():  # reference submissions are not limited by the participants' quota
+            quotas.set_override(session, None, baseline_user.team_id, ref.split_id, 1000, 100000)
+        done = {(s.split_id, s.method_name) for s in session.scalars(select(Submission).where(
+            Submission.team_id == baseline_user.team_id, Submission.status.in_(("queued", "running", "finished"))))}
+    ids = []
+    for name in BASELINE_NAMES:
+        pending = [task for task in TASKS if (refs[task].split_id, name) not in done]
+        if not pending:
+            continue
+        out = bench / "predictions" / name
+        if not any(out.glob("*.json")):
+            echo(f"running baseline {name} on the test split ...")
+            started = time.monotonic()
+            run_baseline(name, bench, "test", out)
+            echo(f"  {name}: {time.monotonic() - started:.1f} s")
+        payload = _zip(out)
+        card = MethodCard(method_name=name, description=BASELINE_CARDS.get(name, "bundled baseline"),
+                          code_url="", extra_data="synthetic train split", public=True)
+        for task in pending:
+            ids.append(create_submission(db, settings, runtime.dispatcher, principal, refs[task], io.BytesIO(payload),
+                                         f"{name}.zip", card, is_baseline=True))
+    return {"token": token, "submissions": ids}
+
+
+def wait_for(runtime, ids: list[int], timeout: float = 600.0) -> dict[int, str]:
+    deadline = time.monotonic() + timeout
+    while True:
+        with runtime.db.read_session() as session:
+            statuses = dict(session.execute(select(Submission.id, Submission.status).where(Submission.id.in_(ids))).all())
+        if all(s in ("finished", "failed", "cancelled") for s in statuses.values()) or time.monotonic() > deadline:
+            return statuses
+        time.sleep(0.2)
+
+
+def run_demo(settings: Settings, *, host: str = "127.0.0.1", port: int = 8000, serve: bool = True) -> dict:
+    from .api.app import create_app, make_runtime
+    from .worker.embedded import EmbeddedWorker
+
+    settings.ensure_dirs()
+    migrate.upgrade(settings.resolved_database_url)
+    runtime = make_runtime(settings)
+    runtime.worker = EmbeddedWorker(runtime.db, settings, runtime.dispatcher).start()
+    outcome = prepare_demo(settings, runtime)
+    statuses = wait_for(runtime, outcome["submissions"])
+    failed = [i for i, s in statuses.items() if s != "finished"]
+    base = f"http://{host}:{port}"
+    click.echo(f"\nbaseline submissions evaluated: {len(statuses) - len(failed)} finished"
+               + (f", not finished: {failed}" if failed else ""))
+    click.echo(f"data directory:   {settings.data_dir.resolve()}")
+    click.echo(f"API docs:         {base}/docs")
+    click.echo(f"challenges:       {base}/api/v1/challenges")
+    for task in TASKS:
+        click.echo(f"leaderboard:      {base}/api/v1/challenges/{CHALLENGE}/leaderboard?task={task}&split=test")
+    click.echo(f"                  (add &format=csv for CSV)")
+    click.echo(f"upload as 'demo': curl -H 'Authorization: Bearer {outcome['token']}' -F method_name=mine "
+               f"-F file=@predictions.zip {base}/api/v1/challenges/{CHALLENGE}/tasks/pose-tracking/splits/val/submissions")
+    if not serve:
+        runtime.worker.stop()
+        runtime.worker = None
+        return {**outcome, "statuses": statuses}
+    import uvicorn
+
+    click.echo(f"serving on {base} (Ctrl-C to stop)")
+    uvicorn.run(create_app(settings, runtime=runtime), host=host, port=port, log_level="warning")
+    return {**outcome, "statuses": statuses}
