@@ -1,0 +1,148 @@
+"""Evaluation speed at PoseTrack-val scale, as a ratio to parsing the same files with json.load.
+
+    python bench/eval_speed.py [--cache DIR] [--sequences 170] [--repeat 3]
+
+Generates (once, into the cache directory) 170 sequences of 100 frames, 30 of them labeled, with
+5-10 people, and noisy tracked predictions on every frame; then measures, in the same run:
+  reference  CPU time of json.load of every GT and prediction file
+  evaluate   CPU time of a full ``posetrack-eval evaluate`` (both tasks, in-process)
+and prints evaluate / reference. The official evaluator needs about 57x the parse time.
+Peak memory of the evaluation is reported against the total JSON size.
+"""
+
+from __future__ import annotations
+
+import argparse
+import gc
+import json
+import resource
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+from evaluator.joints import NUM_JOINTS  # noqa: E402
+from evaluator.model import Sequence  # noqa: E402
+from evaluator.formats import write_sequence  # noqa: E402
+
+TEMPLATE = np.array(
+    [(-10, 120), (-10, 80), (-10, 40), (10, 40), (10, 80), (10, 120), (-40, 40), (-30, 15), (-20, -10),
+     (20, -10), (30, 15), (40, 40), (0, -15), (0, -30), (0, -50)], dtype=float,
+)
+
+
+def make_sequence(rng, vid: int, frames: int, labeled: int, noisy: bool, people: int, state) -> Sequence:
+    image_ids = 10_000_000_000 + vid * 10_000 + np.arange(frames)
+    is_labeled = np.zeros(frames, bool)
+    is_labeled[np.linspace(0, frames - 1, labeled).astype(int)] = True
+    centres, velocity, scale = state
+    frame_idx = np.repeat(np.arange(frames), people)
+    track = np.tile(np.arange(people), frames)
+    pos = centres[track] + frame_idx[:, None] * velocity[track]
+    kp = pos[:, None, :] + TEMPLATE[None] * scale[track][:, None, None]
+    if noisy:
+        kp = kp + rng.normal(0, 4, kp.shape) * scale[track][:, None, None]
+        keep = rng.random(frame_idx.size) < 0.92
+        track = np.where(rng.random(frame_idx.size) < 0.02, track + 50, track)
+    else:
+        keep = is_labeled[frame_idx]
+    n = int(keep.sum())
+    heads = np.column_stack([pos[:, 0] - 20 * scale[track % people], pos[:, 1] - 65 * scale[track % people],
+                             pos[:, 0] + 20 * scale[track % people], pos[:, 1] - 35 * scale[track % people]])
+    scores = rng.uniform(0.05, 1.0, (n, NUM_JOINTS)) if noisy else np.full((n, NUM_JOINTS), np.nan)
+    return Sequence(
+        name=f"{vid:06d}_mpii_test", source="bench",
+        image_ids=image_ids, frame_ids=image_ids,
+        file_names=tuple(f"images/val/{vid:06d}_mpii_test/{f:06d}.jpg" for f in range(frames)),
+        is_labeled=is_labeled, ignore_regions=tuple(() for _ in range(frames)),
+        person_frame=frame_idx[keep], track_ids=track[keep].astype(np.int64),
+        keypoints=kp[keep], visibility=np.ones((n, NUM_JOINTS), np.int8),
+        joint_scores=scores, person_scores=np.full(n, np.nan),
+        head_boxes=heads[keep] if not noisy else np.full((n, 4), np.nan), boxes=np.full((n, 4), np.nan),
+    )
+
+
+def generate(cache: Path, sequences: int, seed: int = 0) -> tuple[Path, Path]:
+    gt_dir, pred_dir = cache / "gt", cache / "pred"
+    marker = cache / f"complete-{sequences}-{seed}"
+    if marker.exists():
+        return gt_dir, pred_dir
+    rng = np.random.default_rng(seed)
+    for vid in range(1, sequences + 1):
+        people = int(rng.integers(5, 11))
+        state = (rng.uniform(100, 1100, (people, 2)), rng.normal(0, 2, (people, 2)), rng.uniform(0.6, 1.6, people))
+        write_sequence(make_sequence(rng, vid, 100, 30, False, people, state), gt_dir / f"{vid:06d}_mpii_test.json")
+        write_sequence(make_sequence(rng, vid, 100, 30, True, people, state), pred_dir / f"{vid:06d}_mpii_test.json")
+    marker.write_text("ok")
+    return gt_dir, pred_dir
+
+
+def cpu() -> float:
+    usage = resource.getrusage(resource.RUSAGE_SELF)
+    return usage.ru_utime + usage.ru_stime
+
+
+def time_json_load(files: list[Path]) -> float:
+    gc.collect()
+    start = cpu()
+    for f in files:
+        with open(f) as handle:
+            json.load(handle)
+    return cpu() - start
+
+
+def time_evaluate(gt_dir: Path, pred_dir: Path, extra: list[str]) -> float:
+    from click.testing import CliRunner
+
+    from evaluator.cli import cli
+
+    gc.collect()
+    start = cpu()
+    result = CliRunner().invoke(cli, ["evaluate", str(gt_dir), str(pred_dir), "--quiet", *extra])
+    elapsed = cpu() - start
+    if result.exit_code != 0:
+        raise SystemExit(f"evaluate failed: {result.output}")
+    return elapsed
+
+
+def peak_memory(gt_dir: Path, pred_dir: Path, extra: list[str]) -> int:
+    """Peak RSS (bytes) of a fresh evaluation process minus that of a bare interpreter importing it."""
+    code = (
+        "import resource,sys;from click.testing import CliRunner;from evaluator.cli import cli;"
+        "import evaluator.commands.evaluate;"
+        "base=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss;"
+        f"r=CliRunner().invoke(cli,['evaluate',{str(gt_dir)!r},{str(pred_dir)!r},'--quiet',*{extra!r}]);"
+        "print(base, resource.getrusage(resource.RUSAGE_SELF).ru_maxrss, r.exit_code)"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, check=True).stdout.split()
+    return (int(out[1]) - int(out[0])) * 1024
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--cache", type=Path, default=ROOT / ".cache" / "bench_eval_speed")
+    parser.add_argument("--sequences", type=int, default=170)
+    parser.add_argument("--repeat", type=int, default=3)
+    parser.add_argument("--protocol", default="posetrack")
+    args = parser.parse_args()
+    gt_dir, pred_dir = generate(args.cache, args.sequences)
+    files = sorted(gt_dir.glob("*.json")) + sorted(pred_dir.glob("*.json"))
+    size = sum(f.stat().st_size for f in files)
+    extra = ["--protocol", args.protocol]
+    ref = min(time_json_load(files) for _ in range(args.repeat))
+    ours = min(time_evaluate(gt_dir, pred_dir, extra) for _ in range(args.repeat))
+    peak = peak_memory(gt_dir, pred_dir, extra)
+    print(f"data: {args.sequences} sequences, {len(files)} files, {size / 1e6:.1f} MB JSON")
+    print(f"json.load (reference): {ref:.3f} s CPU")
+    print(f"posetrack-eval evaluate ({args.protocol}, both tasks): {ours:.3f} s CPU")
+    print(f"ratio evaluate / json.load: {ours / ref:.2f}x   (official poseval: ~57x; target <= 1.1x)")
+    print(f"peak memory above interpreter: {peak / 1e6:.0f} MB = {peak / size:.2f}x the JSON size (target < 3x)")
+
+
+if __name__ == "__main__":
+    main()
