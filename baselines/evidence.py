@@ -153,10 +153,12 @@ def _check(arrays: dict[str, np.ndarray], file: str, report: Report) -> None:
     if v.size and (v.min() < 0 or v.max() > 1):
         report.error(file, "corr_value", f"values in [{v.min()}, {v.max()}]", "values in [0, 1]")
     a, b, C = arrays["corr_a"], arrays["corr_b"], lengths["cand"]
+    indices_ok = True
     for name, idx in (("corr_a", a), ("corr_b", b)):
         if idx.size and (idx.min() < 0 or idx.max() >= C):
             report.error(file, name, f"values in [{idx.min()}, {idx.max()}]", f"candidate indices in [0, {C - 1}]")
-    if report.ok and a.size:
+            indices_ok = False
+    if indices_ok and a.size:
         gap = arrays["cand_frame"][b] - arrays["cand_frame"][a]
         if gap.min() < 1 or gap.max() > MAX_CORRESPONDENCE_GAP:
             report.error(file, "corr_b", f"frame gaps in [{gap.min()}, {gap.max()}]", f"gaps of 1..{MAX_CORRESPONDENCE_GAP} frames")
