@@ -16,7 +16,7 @@ from evaluator.errors import InvalidInput
 
 
 def run(in_path: Path, out_path: Path, libraries: tuple[Path, ...], step: int, k: int, eps: float, alpha: float,
-        seed: int) -> dict:
+        seed: int, motions_per_kind: int = 4) -> dict:
     from dataclasses import replace
 
     import numpy as np
@@ -39,7 +39,7 @@ def run(in_path: Path, out_path: Path, libraries: tuple[Path, ...], step: int, k
             if libraries:
                 poses = np.concatenate([load_bvh_poses(p, seq.skeleton, step=step) for p in libraries])
             else:
-                poses, _ = synthetic_library_poses(seq.skeleton, seed=seed)
+                poses, _ = synthetic_library_poses(seq.skeleton, seed=seed, motions_per_kind=motions_per_kind)
             built[seq.skeleton] = build_library(poses, seq.skeleton)
             stats["library_entries"][seq.skeleton] = built[seq.skeleton].size
         if seq.num_persons:
@@ -61,11 +61,13 @@ def run(in_path: Path, out_path: Path, libraries: tuple[Path, ...], step: int, k
 @click.option("--eps", default=0.1, show_default=True, help="kd-tree approximation factor.")
 @click.option("--alpha", default=1.0, show_default=True, help="Weight of the PCA prior.")
 @click.option("--seed", default=0, show_default=True, help="Seed of the synthetic motion library.")
+@click.option("--motions-per-kind", default=4, show_default=True,
+              help="Synthetic library size: clips per motion kind (6 kinds x 120 frames each).")
 def lift3d_command(in_path: Path, out_path: Path, libraries: tuple[Path, ...], step: int, k: int, eps: float,
-                   alpha: float, seed: int) -> None:
+                   alpha: float, seed: int, motions_per_kind: int) -> None:
     """Lift the 2D poses of IN (body-3d file or folder) to 3D, writing OUT."""
     try:
-        stats = run(in_path, out_path, libraries, step, k, eps, alpha, seed)
+        stats = run(in_path, out_path, libraries, step, k, eps, alpha, seed, motions_per_kind)
     except InvalidInput as exc:
         for problem in exc.report.problems:
             click.echo(str(problem), err=True)
