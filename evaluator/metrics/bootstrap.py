@@ -1,0 +1,348 @@
+"""Bootstrap confidence intervals over sequences for the headline numbers.
+
+A resample draws S sequences with replacement from the S evaluated sequences (seeded, numpy's
+PCG64), i.e. gives sequence s a multiplicity w_s (sum_s w_s = S). Every metric here is a function
+of statistics that add over sequences, so a resample's statistics are the weighted sums
+sum_s w_s x_s, computed for all resamples at once as one matrix product W @ X (W: n x S). The 95 %
+interval is the percentile interval: the 2.5 % and 97.5 % quantiles of the n resampled values
+(numpy's linear interpolation), resamples where the metric is undefined (NaN) left out. The same
+seed gives the same W for every metric, so the intervals of one evaluation are paired.
+
+Statistics per metric (Total values, the ones headline tables show):
+
+* MOTA: per joint 100 (1 - (misses + FP + switches) / objects), Total = nan-mean over joints.
+* IDF1: pooled over joints, 100 * 2 IDTP / (2 IDTP + IDFP + IDFN).
+* HOTA: TP, FN, FP, AssA and LocA sums pooled over joints (``hota.hota_values``), mean over alphas.
+* Total mAP: per joint the VOC all-points AP with tied scores as one threshold step (the
+  ``posetrack`` protocol's AP) of the weighted detections, Total = nan-mean over joints.
+
+AP needs the ranked detections of a resample, not only sums. Detections are ranked once (per
+joint, descending score, ties grouped); with weights, the cumulative TP and FP counts at each rank
+are weighted sums, so a resample's AP is AP = sum_k TP_k * max_{k' >= k} p_k' / N_gt over bins k
+of the ranked list, p_k = cumTP_k / cumAll_k, with TP_k, FP_k = W @ (per-sequence bin counts).
+
+* Exact bins (``resolution=None``): "units" -- the FP-only tie groups before a group with a TP,
+  that group, and the TP-only groups after it. All TPs of a unit share one interpolated precision
+  (precision only rises after the unit's first TP group), so units give exactly the tie-group AP
+  with far fewer bins than detections (about 1 in 5 at val scale); still n x units work.
+* Binned (default, ``resolution=128`` bins per joint): equal rank steps, each bin end moved
+  forward to the next precision peak of the full-data curve (a TP group followed by an FP), tie
+  groups never split; inside a bin the envelope is taken as the mean of the bin's and the previous
+  bin's (trapezoid rule). Binned AP misses the envelope's fine structure and sits slightly low, by
+  an amount that is nearly the same for every resample (standard deviation ~0.005 AP points at
+  val scale) but larger for resamples than for the full data, so the first ``calibration`` (8)
+  resamples are also computed exactly and every binned value is shifted by their mean
+  exact-minus-binned difference. At val scale the calibrated bounds agree with the exact ones to
+  ~0.005 AP points, below the Monte-Carlo error of 1,000 resamples (~0.01).
+"""
+
+from __future__ import annotations
+
+from typing import Callable, Sequence as Seq
+
+import numpy as np
+
+from ..joints import NUM_JOINTS
+from .hota import HotaStats, hota_values
+from .idf1 import IdStats
+from .inputs import DetectionInput
+
+DEFAULT_RESAMPLES = 1000
+DEFAULT_LEVEL = 0.95
+DEFAULT_AP_RESOLUTION = 128
+DEFAULT_CALIBRATION = 8  # exact resamples that calibrate the binned mAP
+_CHUNK_ELEMENTS = 4_000_000  # resamples x columns per chunk of the exact AP path
+
+
+def resample_weights(num_sequences: int, n: int = DEFAULT_RESAMPLES, seed: int = 0) -> np.ndarray:
+    """(n, S) float64 multiplicities of n bootstrap resamples of S sequences."""
+    if num_sequences <= 0:
+        return np.zeros((n, 0))
+    rng = np.random.default_rng(seed)
+    picks = rng.integers(0, num_sequences, size=(n, num_sequences))
+    flat = picks + (np.arange(n) * num_sequences)[:, None]
+    return np.bincount(flat.ravel(), minlength=n * num_sequences).reshape(n, num_sequences).astype(np.float64)
+
+
+def percentile_interval(values: np.ndarray, level: float = DEFAULT_LEVEL) -> tuple[float, float]:
+    """(low, high) quantiles (1 - level) / 2 and (1 + level) / 2 of the finite values; NaN if none."""
+    finite = np.asarray(values, dtype=np.float64)
+    finite = finite[np.isfinite(finite)]
+    if finite.size == 0:
+        return float("nan"), float("nan")
+    low, high = np.quantile(finite, [(1 - level) / 2, (1 + level) / 2])
+    return float(low), float(high)
+
+
+def bootstrap_ci(
+    per_sequence_stats: np.ndarray,
+    statistic_fn: Callable[[np.ndarray], np.ndarray],
+    n: int = DEFAULT_RESAMPLES,
+    seed: int = 0,
+    level: float = DEFAULT_LEVEL,
+) -> tuple[float, float]:
+    """Interval of any statistic of additive per-sequence statistics.
+
+    ``per_sequence_stats`` is (S, ...); ``statistic_fn`` maps summed statistics (n, ...) to (n,)
+    values (it must be vectorised over the first axis).
+    """
+    stats = np.asarray(per_sequence_stats, dtype=np.float64)
+    weights = resample_weights(stats.shape[0], n, seed)
+    sums = (weights @ stats.reshape(stats.shape[0], -1)).reshape((n,) + stats.shape[1:])
+    return percentile_interval(statistic_fn(sums), level)
+
+
+# --- MOTA, IDF1, HOTA --------------------------------------------------------------------------
+
+
+def mota_total(counts: np.ndarray) -> np.ndarray:
+    """Total MOTA (percent) from (..., 4, 15) summed objects, misses, false positives, switches."""
+    objects, misses, false_positives, switches = (counts[..., i, :] for i in range(4))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        per_joint = 100.0 * (1.0 - (misses + false_positives + switches) / np.where(objects > 0, objects, np.nan))
+    defined = np.isfinite(per_joint)
+    total = np.where(defined, per_joint, 0.0).sum(axis=-1) / np.where(defined.any(axis=-1), defined.sum(axis=-1), np.nan)
+    return total
+
+
+def mota_ci(objects, misses, false_positives, switches, n: int = DEFAULT_RESAMPLES, seed: int = 0,
+            level: float = DEFAULT_LEVEL) -> tuple[float, float]:
+    """Interval of Total MOTA from (S, 15) per-sequence, per-joint counts."""
+    stats = np.stack([np.asarray(a, dtype=np.float64) for a in (objects, misses, false_positives, switches)], axis=1)
+    return bootstrap_ci(stats, mota_total, n, seed, level)
+
+
+def idf1_total(counts: np.ndarray) -> np.ndarray:
+    """Total IDF1 (percent) from (..., 3, 15) summed IDTP, IDFP, IDFN (pooled over joints)."""
+    idtp, idfp, idfn = (counts[..., i, :].sum(axis=-1) for i in range(3))
+    denom = 2 * idtp + idfp + idfn
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(denom > 0, 100.0 * 2 * idtp / np.where(denom > 0, denom, 1), np.nan)
+
+
+def idf1_ci(stats: Seq[IdStats], n: int = DEFAULT_RESAMPLES, seed: int = 0, level: float = DEFAULT_LEVEL) -> tuple[float, float]:
+    """Interval of Total IDF1 from per-sequence ``IdStats``."""
+    return bootstrap_ci(np.stack([s.to_array() for s in stats]), idf1_total, n, seed, level)
+
+
+def hota_total(counts: np.ndarray) -> np.ndarray:
+    """Total HOTA (percent) from (..., 7, 19) statistics already pooled over joints."""
+    values = hota_values(np.moveaxis(counts, -2, 0))["hota"]
+    return 100.0 * values.mean(axis=-1)
+
+
+def hota_ci(stats: Seq[HotaStats], n: int = DEFAULT_RESAMPLES, seed: int = 0, level: float = DEFAULT_LEVEL) -> tuple[float, float]:
+    """Interval of Total HOTA from per-sequence ``HotaStats`` (pooled over joints first)."""
+    pooled = np.stack([s.to_array().sum(axis=1) for s in stats])  # (S, 7, 19)
+    empty = pooled[:, :3].sum(axis=(1, 2)).sum() == 0
+    if empty:
+        return float("nan"), float("nan")
+    return bootstrap_ci(pooled, hota_total, n, seed, level)
+
+
+# --- Total mAP ----------------------------------------------------------------------------------
+
+
+class _RankedDetections:
+    """All sequences' detections ranked once: per joint by descending score, ties grouped."""
+
+    def __init__(self, detections: Seq[DetectionInput]):
+        self.num_sequences = len(detections)
+        self.num_gt = (
+            np.stack([d.num_gt for d in detections]).astype(np.float64) if detections else np.zeros((0, NUM_JOINTS))
+        )
+        sizes = [d.joint.size for d in detections]
+        joint = np.concatenate([d.joint for d in detections]) if detections else np.zeros(0, np.intp)
+        score = np.concatenate([d.score for d in detections]) if detections else np.zeros(0)
+        is_tp = np.concatenate([d.is_tp for d in detections]) if detections else np.zeros(0, bool)
+        seq = np.repeat(np.arange(self.num_sequences), sizes)
+        order = np.argsort(-score, kind="stable")
+        # Small integers sort stably by radix sort: a cheap second key.
+        order = order[np.argsort(joint[order].astype(np.int16), kind="stable")]
+        self.joint, self.score, self.is_tp, self.seq = joint[order], score[order], is_tp[order], seq[order]
+        new_group = np.ones(self.joint.size, dtype=bool)
+        new_group[1:] = (self.joint[1:] != self.joint[:-1]) | (self.score[1:] != self.score[:-1])
+        self.group = np.cumsum(new_group) - 1  # tie-group index of each detection
+        self.joint_bounds = np.searchsorted(self.joint, np.arange(NUM_JOINTS + 1))
+
+    def _units(self) -> tuple[np.ndarray, int]:
+        """Exact compression of the ranked list into units (local index per detection, width).
+
+        A unit is: the FP-only tie groups before it, one group with a TP, and the TP-only groups
+        that follow it. Precision only rises inside a unit after its first TP group, and FP-only
+        groups only lower it, so every TP of a unit has the same interpolated precision, the
+        envelope at the unit's end: AP computed over units equals AP over tie groups.
+        """
+        k = self.joint.size
+        if k == 0:
+            return np.zeros(0, dtype=np.int64), 1
+        num_groups = int(self.group[-1]) + 1
+        has_tp = np.bincount(self.group, weights=self.is_tp, minlength=num_groups) > 0
+        has_fp = np.bincount(self.group, weights=~self.is_tp, minlength=num_groups) > 0
+        group_joint = np.zeros(num_groups, dtype=np.intp)
+        group_joint[self.group] = self.joint
+        first_in_joint = np.ones(num_groups, dtype=bool)
+        first_in_joint[1:] = group_joint[1:] != group_joint[:-1]
+        prev_fp_only = np.zeros(num_groups, dtype=bool)
+        prev_fp_only[1:] = has_fp[:-1] & ~has_tp[:-1]
+        starts = has_tp & (has_fp | first_in_joint | prev_fp_only)
+        # Starts counted within the joint up to and including each group.
+        running = np.cumsum(starts)
+        joint_first_group = np.searchsorted(group_joint, np.arange(NUM_JOINTS))
+        before_joint = np.where(joint_first_group > 0, running[np.maximum(joint_first_group - 1, 0)], 0)
+        count = running - before_joint[group_joint]
+        # TP groups belong to the latest start; FP-only groups to the next one (or a trailing bin).
+        unit = np.where(has_tp, count - 1, count)
+        width = int(unit.max()) + 1
+        return unit[self.group].astype(np.int64), width
+
+    def bins(self, resolution: int | None) -> tuple[np.ndarray, int]:
+        """Bin of each detection as joint * width + local bin, and the bins per joint (width).
+
+        ``None``: exact units (``_units``). Else each joint's ranked detections are cut into
+        ``resolution`` bins of equal size, a tie group going whole to the bin of its first detection.
+        """
+        if resolution is None:
+            local, width = self._units()
+        else:
+            # Bin ends at equal rank steps, each moved forward to the next peak of the full-data
+            # precision curve (a group with a TP followed by a group with an FP), whole tie groups.
+            k = self.joint.size
+            last_of_group = np.append(self.group[1:] != self.group[:-1], True) if k else np.zeros(0, bool)
+            group_tp = np.bincount(self.group, weights=self.is_tp, minlength=int(self.group[-1]) + 1 if k else 0)
+            group_fp = np.bincount(self.group, weights=~self.is_tp, minlength=group_tp.size)
+            next_fp = np.append(group_fp[1:] > 0, True)
+            joint_end = np.zeros(k, dtype=bool)
+            joint_end[self.joint_bounds[1:][np.diff(self.joint_bounds) > 0] - 1] = True
+            is_peak = last_of_group & (group_tp[self.group] > 0) & (next_fp[self.group] | joint_end)
+            is_cut = is_peak | joint_end
+            local = np.zeros(k, dtype=np.int64)
+            for j in range(NUM_JOINTS):
+                lo, hi = self.joint_bounds[j], self.joint_bounds[j + 1]
+                if hi == lo:
+                    continue
+                cuts = np.flatnonzero(is_cut[lo:hi])  # ranks that may end a bin
+                targets = (np.arange(1, resolution + 1) * (hi - lo)) // resolution - 1
+                ends = np.unique(cuts[np.minimum(np.searchsorted(cuts, targets), cuts.size - 1)])
+                local[lo:hi] = np.searchsorted(ends, np.arange(hi - lo), side="left")
+            width = int(resolution)
+        return self.joint.astype(np.int64) * width + local, width
+
+    def bin_counts(self, resolution: int | None):
+        """(S, 15 * width) TP and FP counts per sequence and bin (sparse when large), and width."""
+        from scipy import sparse
+
+        bin_of, width = self.bins(resolution)
+        shape = (self.num_sequences, NUM_JOINTS * width)
+        out = []
+        for mask in (self.is_tp, ~self.is_tp):
+            matrix = sparse.coo_matrix((np.ones(int(mask.sum())), (self.seq[mask], bin_of[mask])), shape=shape).tocsr()
+            out.append(matrix.toarray() if shape[0] * shape[1] <= 4_000_000 else matrix)
+        return out[0], out[1], width
+
+
+def _weighted_sums(weights: np.ndarray, counts) -> np.ndarray:
+    if hasattr(counts, "tocsc"):
+        return np.asarray((counts.T @ weights.T).T)
+    return weights @ counts
+
+
+def _weighted_map(weights: np.ndarray, tp_counts, fp_counts, width: int, num_gt: np.ndarray, trapezoid: bool = False) -> np.ndarray:
+    """Total mAP (percent) of each row of weights, every bin one threshold step.
+
+    With per-bin weighted TP_k, FP_k of a joint: p_k = cumTP_k / cumAll_k (0 while nothing is
+    counted), AP = sum_k TP_k * max_{k' >= k} p_k' / N_gt, Total = nan-mean over joints.
+    """
+    n = weights.shape[0]
+    tp = _weighted_sums(weights, tp_counts).reshape(n, NUM_JOINTS, width)
+    fp = _weighted_sums(weights, fp_counts).reshape(n, NUM_JOINTS, width)
+    cum_tp = np.cumsum(tp, axis=2)
+    cum_all = np.cumsum(fp, axis=2)
+    cum_all += cum_tp
+    precision = np.zeros_like(cum_tp)
+    np.divide(cum_tp, cum_all, out=precision, where=cum_all > 0)
+    envelope = np.maximum.accumulate(precision[:, :, ::-1], axis=2)[:, :, ::-1]
+    if trapezoid:
+        # Inside a bin the exact envelope falls from the previous bin's value to this bin's.
+        envelope[:, :, 1:] += envelope[:, :, :-1]
+        envelope[:, :, 1:] *= 0.5
+    sums = np.einsum("njk,njk->nj", tp, envelope)
+    gt = weights @ num_gt  # (n, 15)
+    ap = np.full_like(gt, np.nan)
+    np.divide(100.0 * sums, gt, out=ap, where=gt > 0)
+    defined = np.isfinite(ap)
+    counted = defined.sum(axis=1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(counted > 0, np.where(defined, ap, 0.0).sum(axis=1) / np.maximum(counted, 1), np.nan)
+
+
+def _map_values(ranked: _RankedDetections, weights: np.ndarray, resolution: int | None) -> np.ndarray:
+    tp_counts, fp_counts, width = ranked.bin_counts(resolution)
+    rows = max(1, _CHUNK_ELEMENTS // (NUM_JOINTS * width))
+    values = [
+        _weighted_map(weights[i : i + rows], tp_counts, fp_counts, width, ranked.num_gt, resolution is not None)
+        for i in range(0, weights.shape[0], rows)
+    ]
+    return np.concatenate(values) if values else np.zeros(0)
+
+
+def weighted_total_map(detections: Seq[DetectionInput], weights: np.ndarray, resolution: int | None = None) -> np.ndarray:
+    """Total mAP (percent) for each row of (n, S) sequence weights; exact when resolution is None."""
+    ranked = _RankedDetections(detections)
+    return _map_values(ranked, np.atleast_2d(np.asarray(weights, dtype=np.float64)), resolution)
+
+
+def map_ci(
+    detections: Seq[DetectionInput],
+    n: int = DEFAULT_RESAMPLES,
+    seed: int = 0,
+    level: float = DEFAULT_LEVEL,
+    resolution: int | None = DEFAULT_AP_RESOLUTION,
+    calibration: int = DEFAULT_CALIBRATION,
+) -> tuple[float, float]:
+    """Interval of Total mAP from per-sequence ``DetectionInput`` (see the module docstring).
+
+    ``resolution=None`` (or a problem small enough that exact costs no more than binned) computes
+    every resample exactly. Otherwise every resample is binned and the values are shifted by the
+    mean exact-minus-binned difference over the first ``calibration`` resamples.
+    """
+    ranked = _RankedDetections(detections)
+    weights = resample_weights(ranked.num_sequences, n, seed)
+    _, exact_width = ranked.bins(None)
+    if resolution is None or exact_width <= resolution:
+        return percentile_interval(_map_values(ranked, weights, None), level)
+    values = _map_values(ranked, weights, resolution)
+    m = min(max(int(calibration), 0), n)
+    if m:
+        difference = _map_values(ranked, weights[:m], None) - values[:m]
+        difference = difference[np.isfinite(difference)]
+        if difference.size:
+            values = values + difference.mean()
+    return percentile_interval(values, level)
+
+
+def headline_cis(
+    *,
+    detections: Seq[DetectionInput] | None = None,
+    mot_counts: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None,
+    hota: Seq[HotaStats] | None = None,
+    idf1: Seq[IdStats] | None = None,
+    n: int = DEFAULT_RESAMPLES,
+    seed: int = 0,
+    level: float = DEFAULT_LEVEL,
+) -> dict[str, list[float]]:
+    """``ci95``-style dict of [low, high] for the headline numbers that were given.
+
+    ``mot_counts`` are the (S, 15) objects, misses, false positives and switches; all inputs list
+    the same sequences in the same order, so every interval uses the same resamples.
+    """
+    out: dict[str, list[float]] = {}
+    if detections is not None:
+        out["total_map"] = list(map_ci(detections, n, seed, level))
+    if mot_counts is not None:
+        out["mota"] = list(mota_ci(*mot_counts, n=n, seed=seed, level=level))
+    if hota is not None:
+        out["hota"] = list(hota_ci(hota, n, seed, level))
+    if idf1 is not None:
+        out["idf1"] = list(idf1_ci(idf1, n, seed, level))
+    return out
