@@ -1,27 +1,31 @@
 """Unary, spatial and temporal probability models trained on the train split's detector evidence.
 
-Three logistic regressions (scikit-learn, lbfgs, deterministic), stored as plain coefficient
-arrays so every query is one vectorised expression ``p = sigmoid(b + w . phi)``:
+Three scikit-learn models, deterministic (fixed seeds, lbfgs), each queried in one vectorised call:
 
 * **unary** p(candidate is a true joint): per joint type on ``phi = (logit s, s)`` of the detector
   score s (calibration; the simulated detector's scores are not probabilities);
-* **spatial** p(two candidates of one frame belong to the same person): one model per unordered
-  joint-type pair (120 of them). With the offset ``(dx, dy) = (x_b - x_a, y_b - y_a) / scale``
-  (a of the lower joint type, scale ~ person height from the person boxes), ``r = |(dx, dy)|``:
-  different types ``phi = (dx, dy, r, dx/r, dy/r, dx^2, dy^2, dx dy, r^2)`` (offset, angle, length;
-  the squares let the log-odds peak at the typical limb offset); same type ``phi = (r, r^2, |dx|,
-  |dy|)`` (offset only);
+* **spatial** p(two candidates of one frame belong to the same person | both are true joints):
+  gradient-boosted trees (``HistGradientBoostingClassifier``, 200 trees, fixed seed) on the joint
+  types (categorical, unordered pair, the lower type first) and the offset ``(dx, dy) =
+  (x_b - x_a, y_b - y_a) / scale`` from the lower type to the higher (scale ~ person height from
+  the person boxes) with its length r; for same-type pairs ``(|dx|, |dy|, r)`` (direction carries
+  no meaning). On the tiny benchmark the trees reach a val AUC of 0.96 against 0.90 for per-pair
+  logistic regressions on quadratic offset features (:class:`SpatialLogistic`, kept for hand-set
+  models in tests). The trees are tabulated once on a 0.05-height offset grid per type pair
+  (:class:`SpatialGrid`), so a query is a bilinear lookup;
 * **temporal** p(two same-type candidates in frames f < f' <= f + 3 are the same joint): one model
   on ``phi = (m, m^2, r, r^2, min(s_a, s_b), s_a s_b, m r, [f' - f == 1], [== 2], [== 3])`` with m the
   dense-correspondence cue and r the displacement over the scale.
 
 Labels come from the train GT only: a candidate matches the GT person whose joint of its type is
 nearest in head-normalised distance, if within the PCKh threshold 0.5 (head size = 0.6 x head-box
-diagonal); a pair is positive when both candidates match the same track id.
+diagonal). The unary model learns matched vs unmatched; the spatial and temporal models are trained
+on pairs of matched candidates only, so they give p(same person | both are true joints), and a
+pair is positive when both match the same track id.
 
 Models are trained deterministically on demand from the benchmark's train split (a few seconds),
 not shipped: they belong to the generator version and seed that made the evidence, and a shipped
-file would silently go stale when the generator changes. ``to_dict``/``from_dict`` allow caching.
+file would silently go stale when the generator changes.
 """
 
 from __future__ import annotations
@@ -35,7 +39,8 @@ from evaluator.joints import NUM_JOINTS
 
 PCKH_THRESHOLD = 0.5
 TRAIN_TAU = 0.2  # train on the candidates the baselines keep
-MAX_SAMPLES = 40_000  # per model; larger sets are subsampled with a fixed seed
+MAX_SAMPLES = 40_000  # per logistic model; larger sets are subsampled with a fixed seed
+MAX_TREE_SAMPLES = 200_000
 SPATIAL_DIM = 9
 TEMPORAL_DIM = 10
 UNARY_DIM = 2
@@ -58,27 +63,40 @@ def unary_features(score: np.ndarray) -> np.ndarray:
     return np.stack([_logit(score), score], axis=-1)
 
 
-def spatial_features(
+def spatial_offsets(
     joint_a: np.ndarray, xy_a: np.ndarray, joint_b: np.ndarray, xy_b: np.ndarray, scale: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(low type, high type, (P, 9) features); the offset points from the lower type to the higher."""
+    """(low type, high type, (P, 2) offset from the low type's candidate to the high one's / scale)."""
     joint_a = np.asarray(joint_a, dtype=np.intp)
     joint_b = np.asarray(joint_b, dtype=np.intp)
     swap = joint_a > joint_b
     lo = np.where(swap, joint_b, joint_a)
     hi = np.where(swap, joint_a, joint_b)
     sign = np.where(swap, -1.0, 1.0)
-    d = (np.asarray(xy_b) - np.asarray(xy_a)) * (sign / np.asarray(scale, dtype=np.float64))[:, None]
+    d = (np.asarray(xy_b, dtype=np.float64) - np.asarray(xy_a, dtype=np.float64)) * (
+        sign / np.asarray(scale, dtype=np.float64)
+    )[:, None]
+    return lo, hi, d
+
+
+def quadratic_features(lo: np.ndarray, hi: np.ndarray, d: np.ndarray) -> np.ndarray:
+    """(P, 9) ``(dx, dy, r, dx/r, dy/r, dx^2, dy^2, dx dy, r^2)``; same type ``(r, r^2, |dx|, |dy|, 0...)``."""
     dx, dy = d[:, 0], d[:, 1]
     r = np.hypot(dx, dy)
     safe = np.maximum(r, 1e-9)
-    same = lo == hi
     feats = np.stack([dx, dy, r, dx / safe, dy / safe, dx * dx, dy * dy, dx * dy, r * r], axis=1)
-    # Same type: offset magnitude only (its direction carries no meaning), padded to 9 columns.
-    same_feats = np.stack([r, r * r, np.abs(dx), np.abs(dy)], axis=1)
+    same = lo == hi
     feats[same] = 0.0
-    feats[same, :4] = same_feats[same]
-    return lo, hi, feats
+    feats[same, :4] = np.stack([r, r * r, np.abs(dx), np.abs(dy)], axis=1)[same]
+    return feats
+
+
+def tree_features(lo: np.ndarray, hi: np.ndarray, d: np.ndarray) -> np.ndarray:
+    """(P, 5) ``(lo, hi, dx, dy, r)``, with ``|dx|, |dy|`` for same-type pairs."""
+    same = lo == hi
+    dx = np.where(same, np.abs(d[:, 0]), d[:, 0])
+    dy = np.where(same, np.abs(d[:, 1]), d[:, 1])
+    return np.column_stack([lo, hi, dx, dy, np.hypot(dx, dy)])
 
 
 def temporal_features(
@@ -140,11 +158,76 @@ def candidate_scales(evidence) -> np.ndarray:
 
 
 @dataclass(frozen=True, eq=False)
+class SpatialLogistic:
+    """Per joint-type pair logistic regression on :func:`quadratic_features`."""
+
+    coef: np.ndarray  # (15, 15, 9), used at [lo, hi] with lo <= hi
+    intercept: np.ndarray  # (15, 15)
+
+    def probability(self, lo: np.ndarray, hi: np.ndarray, d: np.ndarray) -> np.ndarray:
+        z = self.intercept[lo, hi] + np.einsum("nk,nk->n", self.coef[lo, hi], quadratic_features(lo, hi, d))
+        return _sigmoid(z)
+
+
+GRID_HALF_WIDTH = 1.5  # offsets tabulated over [-1.5, 1.5] person heights in x and y
+GRID_STEP = 0.05
+
+
+@dataclass(frozen=True, eq=False)
+class SpatialGrid:
+    """The trees' probability tabulated per type pair on an offset grid, read bilinearly.
+
+    ``table[lo, hi, iy, ix]`` = p at ``(dx, dy) = (-1.5 + 0.05 ix, -1.5 + 0.05 iy)``; offsets beyond
+    the grid take the border value. Tabulating once makes a query a gather (microseconds for a box)
+    instead of a walk down 200 trees, and the grid step is well below the PCKh radius.
+    """
+
+    table: np.ndarray  # (15, 15, G, G)
+
+    def probability(self, lo: np.ndarray, hi: np.ndarray, d: np.ndarray) -> np.ndarray:
+        same = lo == hi
+        dx = np.where(same, np.abs(d[:, 0]), d[:, 0])
+        dy = np.where(same, np.abs(d[:, 1]), d[:, 1])
+        g = self.table.shape[-1]
+        fx = np.clip((dx + GRID_HALF_WIDTH) / GRID_STEP, 0.0, g - 1.0)
+        fy = np.clip((dy + GRID_HALF_WIDTH) / GRID_STEP, 0.0, g - 1.0)
+        x0 = np.minimum(fx.astype(np.intp), g - 2)
+        y0 = np.minimum(fy.astype(np.intp), g - 2)
+        tx, ty = fx - x0, fy - y0
+        t = self.table
+        return ((1 - ty) * ((1 - tx) * t[lo, hi, y0, x0] + tx * t[lo, hi, y0, x0 + 1])
+                + ty * ((1 - tx) * t[lo, hi, y0 + 1, x0] + tx * t[lo, hi, y0 + 1, x0 + 1]))
+
+    @staticmethod
+    def from_trees(model) -> "SpatialGrid":
+        axis = -GRID_HALF_WIDTH + GRID_STEP * np.arange(int(round(2 * GRID_HALF_WIDTH / GRID_STEP)) + 1)
+        g = axis.size
+        gy, gx = np.meshgrid(axis, axis, indexing="ij")
+        lo_idx, hi_idx = np.triu_indices(NUM_JOINTS)
+        k = lo_idx.size
+        lo = np.repeat(lo_idx, g * g)
+        hi = np.repeat(hi_idx, g * g)
+        d = np.column_stack([np.tile(gx.ravel(), k), np.tile(gy.ravel(), k)])
+        with _single_thread():
+            p = model.predict_proba(tree_features(lo, hi, d))[:, 1]
+        table = np.zeros((NUM_JOINTS, NUM_JOINTS, g, g))
+        table[lo_idx, hi_idx] = p.reshape(k, g, g)
+        return SpatialGrid(table)
+
+
+def _single_thread():
+    """One OpenMP thread: the project runs single-process, and on a shared machine threads only
+    oversubscribe the cores (measured: 10x slower predictions)."""
+    from threadpoolctl import threadpool_limits
+
+    return threadpool_limits(1)
+
+
+@dataclass(frozen=True, eq=False)
 class PairwiseModels:
     unary_coef: np.ndarray  # (15, 2)
     unary_intercept: np.ndarray  # (15,)
-    spatial_coef: np.ndarray  # (15, 15, 9), used at [lo, hi] with lo <= hi
-    spatial_intercept: np.ndarray  # (15, 15)
+    spatial: SpatialLogistic | SpatialGrid
     temporal_coef: np.ndarray  # (10,)
     temporal_intercept: float
     info: dict  # training-set sizes and the benchmark it came from
@@ -155,36 +238,29 @@ class PairwiseModels:
         return _sigmoid(z)
 
     def spatial_probability(self, joint_a, xy_a, joint_b, xy_b, scale) -> np.ndarray:
-        lo, hi, feats = spatial_features(joint_a, xy_a, joint_b, xy_b, scale)
-        z = self.spatial_intercept[lo, hi] + np.einsum("nk,nk->n", self.spatial_coef[lo, hi], feats)
-        return _sigmoid(z)
+        return self.spatial.probability(*spatial_offsets(joint_a, xy_a, joint_b, xy_b, scale))
 
     def temporal_probability(self, corr, gap, xy_a, xy_b, score_a, score_b, scale) -> np.ndarray:
         feats = temporal_features(corr, gap, xy_a, xy_b, score_a, score_b, scale)
         return _sigmoid(self.temporal_intercept + feats @ self.temporal_coef)
 
-    def to_dict(self) -> dict:
-        return {
-            "unary_coef": self.unary_coef.tolist(),
-            "unary_intercept": self.unary_intercept.tolist(),
-            "spatial_coef": self.spatial_coef.tolist(),
-            "spatial_intercept": self.spatial_intercept.tolist(),
-            "temporal_coef": self.temporal_coef.tolist(),
-            "temporal_intercept": self.temporal_intercept,
-            "info": self.info,
-        }
 
-    @staticmethod
-    def from_dict(doc: dict) -> "PairwiseModels":
-        return PairwiseModels(
-            np.asarray(doc["unary_coef"], dtype=np.float64),
-            np.asarray(doc["unary_intercept"], dtype=np.float64),
-            np.asarray(doc["spatial_coef"], dtype=np.float64),
-            np.asarray(doc["spatial_intercept"], dtype=np.float64),
-            np.asarray(doc["temporal_coef"], dtype=np.float64),
-            float(doc["temporal_intercept"]),
-            dict(doc["info"]),
-        )
+def _fit_trees(x: np.ndarray, y: np.ndarray, seed: int):
+    """Gradient-boosted trees, joint types categorical; no early stopping (same trees every run)."""
+    from sklearn.ensemble import HistGradientBoostingClassifier
+
+    if x.shape[0] > MAX_TREE_SAMPLES:
+        keep = np.sort(np.random.default_rng(seed).choice(x.shape[0], MAX_TREE_SAMPLES, replace=False))
+        x, y = x[keep], y[keep]
+    if x.shape[0] == 0 or y.all() or not y.any():
+        raise ValueError(f"spatial model: found {x.shape[0]} training pairs with {int(y.sum())} positives; "
+                         "expected both same-person and different-person pairs in the train split")
+    model = HistGradientBoostingClassifier(
+        max_iter=200, learning_rate=0.1, categorical_features=[0, 1], early_stopping=False, random_state=seed
+    )
+    with _single_thread():
+        model.fit(x, y.astype(int))
+    return model
 
 
 def _fit_logistic(x: np.ndarray, y: np.ndarray, seed: int) -> tuple[np.ndarray, float]:
@@ -276,17 +352,20 @@ def train_models(pairs_of_evidence_and_gt, *, seed: int = 0, info: dict | None =
         ux.append(unary_features(evidence.cand_score[usable]))
         uy.append(labels[usable] >= 0)
         uj.append(evidence.cand_joint[usable].astype(np.intp))
-        a, b = _frame_pairs(evidence.cand_frame, usable)
-        lo, hi, feats = spatial_features(
+        # Pair models are conditional on both candidates being true joints (as in DeepCut): false
+        # detections are the unary model's job, and mixing them in would make every pair repulsive.
+        a, b = _frame_pairs(evidence.cand_frame, usable & (labels >= 0))
+        lo, hi, d = spatial_offsets(
             evidence.cand_joint[a], evidence.cand_xy[a], evidence.cand_joint[b], evidence.cand_xy[b],
             0.5 * (scale[a] + scale[b]),
         )
+        feats = tree_features(lo, hi, d)
         sx.append(feats)
         sy.append((labels[a] >= 0) & (labels[a] == labels[b]))
         slo.append(lo)
         shi.append(hi)
         ca, cb = evidence.corr_a, evidence.corr_b
-        both = usable[ca] & usable[cb]
+        both = usable[ca] & usable[cb] & (labels[ca] >= 0) & (labels[cb] >= 0)
         ca, cb = ca[both], cb[both]
         tx.append(temporal_features(
             evidence.corr_value[both], evidence.cand_frame[cb] - evidence.cand_frame[ca],
@@ -304,19 +383,7 @@ def train_models(pairs_of_evidence_and_gt, *, seed: int = 0, info: dict | None =
     for j in range(NUM_JOINTS):
         sel = uj == j
         unary_coef[j], unary_intercept[j] = _fit_logistic(ux[sel], uy[sel], seed + j)
-    spatial_coef = np.zeros((NUM_JOINTS, NUM_JOINTS, SPATIAL_DIM))
-    spatial_intercept = np.zeros((NUM_JOINTS, NUM_JOINTS))
-    key = slo * NUM_JOINTS + shi
-    order = np.argsort(key, kind="stable")
-    bounds = np.searchsorted(key[order], np.arange(NUM_JOINTS * NUM_JOINTS + 1))
-    for lo_j in range(NUM_JOINTS):
-        for hi_j in range(lo_j, NUM_JOINTS):
-            k = lo_j * NUM_JOINTS + hi_j
-            sel = order[bounds[k] : bounds[k + 1]]
-            dims = 4 if lo_j == hi_j else SPATIAL_DIM
-            coef, intercept = _fit_logistic(sx[sel, :dims], sy[sel], seed + 100 + k)
-            spatial_coef[lo_j, hi_j, :dims] = coef
-            spatial_intercept[lo_j, hi_j] = intercept
+    spatial = SpatialGrid.from_trees(_fit_trees(sx, sy, seed + 100))
     temporal_coef, temporal_intercept = _fit_logistic(tx, ty, seed + 1000)
     details = dict(info or {})
     details.update(
@@ -324,8 +391,7 @@ def train_models(pairs_of_evidence_and_gt, *, seed: int = 0, info: dict | None =
         spatial_samples=int(sy.size), spatial_positive_rate=float(sy.mean()) if sy.size else 0.0,
         temporal_samples=int(ty.size), temporal_positive_rate=float(ty.mean()) if ty.size else 0.0,
     )
-    return PairwiseModels(unary_coef, unary_intercept, spatial_coef, spatial_intercept,
-                          temporal_coef, temporal_intercept, details)
+    return PairwiseModels(unary_coef, unary_intercept, spatial, temporal_coef, temporal_intercept, details)
 
 
 def train_from_benchmark(benchmark_dir: Path, *, progress: bool = False) -> PairwiseModels:

@@ -16,7 +16,7 @@ from baselines.ljpa import (
     solve_full,
     solve_reduced,
 )
-from baselines.pairwise import SPATIAL_DIM, TEMPORAL_DIM, PairwiseModels
+from baselines.pairwise import SPATIAL_DIM, TEMPORAL_DIM, PairwiseModels, SpatialLogistic
 from evaluator.joints import JOINT_INDEX, NUM_JOINTS
 
 # A standing person in units of its height, y down, origin at the body centre (internal joint order).
@@ -47,7 +47,8 @@ def template_models(k: float = 200.0, bias: float = 3.0) -> PairwiseModels:
     unary_coef[:, 0] = 1.0  # logit(p) = logit(score)
     temporal = np.zeros(TEMPORAL_DIM)
     temporal[0] = 10.0
-    return PairwiseModels(unary_coef, np.zeros(NUM_JOINTS), coef, intercept, temporal, -5.0, {"hand": True})
+    return PairwiseModels(unary_coef, np.zeros(NUM_JOINTS), SpatialLogistic(coef, intercept), temporal, -5.0,
+                          {"hand": True})
 
 
 def _person(center, height, score=0.9, rng=None, noise=0.0):
