@@ -49,11 +49,21 @@ def test_quadratic_roots_are_both_roots_plus_first():
 
 def test_true_bone_lengths_reconstruct_normalised_hand_to_1e_9_and_absolute_to_1e_6_mm(hands):
     zeta, s = _true_zeta(hands)
-    rec = reconstruct(hands.keypoints_25d, hands.cameras, hands.bone_lengths)
+    rec = reconstruct(hands.keypoints_25d, hands.cameras, hands.bone_lengths, prior_sigma=1e-15)
     assert np.abs(rec.normalised_3d - hands.keypoints_3d / s[:, None, None]).max() < 1e-9
     assert np.abs(rec.keypoints_3d - hands.keypoints_3d).max() < 1e-6
     # The set really contains hands whose two roots both lie in front of the camera.
     assert rec.ambiguous.sum() > 100
+
+
+def test_true_bone_lengths_are_exact_even_with_the_bone_on_the_viewing_ray():
+    # Within 0.01 deg the normalisation bone's equation carries almost no depth information
+    # (exactly on the ray it reads 0 = 0); the other bones fix the depth.
+    h = generate_hands(1000, seed=11, along_ray_fraction=1.0, max_ray_angle_deg=0.01)
+    _, s = _true_zeta(h)
+    rec = reconstruct(h.keypoints_25d, h.cameras, h.bone_lengths, prior_sigma=1e-15)
+    assert np.abs(rec.normalised_3d - h.keypoints_3d / s[:, None, None]).max() < 1e-9
+    assert np.abs(rec.keypoints_3d - h.keypoints_3d).max() < 1e-6
 
 
 def test_plus_root_fails_on_along_ray_hands_and_the_prior_repairs_it(hands):

@@ -36,7 +36,8 @@ def read_bone_lengths(path: Path) -> np.ndarray:
     return np.asarray(value, dtype=np.float64)
 
 
-def run(in_path: Path, out_path: Path, bone_lengths_file: Path | None, root_choice: str) -> dict:
+def run(in_path: Path, out_path: Path, bone_lengths_file: Path | None, root_choice: str,
+        prior_sigma: float = 0.05) -> dict:
     from dataclasses import replace
 
     from baselines.hands.reconstruct import reconstruct
@@ -51,7 +52,7 @@ def run(in_path: Path, out_path: Path, bone_lengths_file: Path | None, root_choi
     stats = {"hands": 0, "ambiguous": 0, "not_plus_root": 0}
     for seq in sequences.values():
         if seq.num_hands:
-            rec = reconstruct(seq.keypoints_25d, seq.cameras, prior, root_choice=root_choice)
+            rec = reconstruct(seq.keypoints_25d, seq.cameras, prior, root_choice=root_choice, prior_sigma=prior_sigma)
             seq = replace(seq, keypoints_3d=rec.keypoints_3d, keypoints_2d=seq.keypoints_25d[..., :2].copy())
             stats["hands"] += seq.num_hands
             stats["ambiguous"] += int(rec.ambiguous.sum())
@@ -67,10 +68,13 @@ def run(in_path: Path, out_path: Path, bone_lengths_file: Path | None, root_choi
               help="JSON list of 20 mean bone lengths (mm); default: the built-in means.")
 @click.option("--root-choice", type=click.Choice(["prior", "plus"]), default="prior", show_default=True,
               help="prior: the root whose skeleton fits the bone lengths best; plus: always the '+' root (thesis).")
-def hand25d_command(in_path: Path, out_path: Path, bone_lengths_file: Path | None, root_choice: str) -> None:
+@click.option("--prior-sigma", default=0.05, show_default=True, type=click.FloatRange(min=0, min_open=True),
+              help="Relative spread of the bone-length ratios (tiny: the lengths are the hands' own).")
+def hand25d_command(in_path: Path, out_path: Path, bone_lengths_file: Path | None, root_choice: str,
+                    prior_sigma: float) -> None:
     """Reconstruct absolute 3D hands from IN (hand-3d file or folder with keypoints_25d) into OUT."""
     try:
-        stats = run(in_path, out_path, bone_lengths_file, root_choice)
+        stats = run(in_path, out_path, bone_lengths_file, root_choice, prior_sigma)
     except InvalidInput as exc:
         for problem in exc.report.problems:
             click.echo(str(problem), err=True)

@@ -42,10 +42,10 @@ class Reconstruction:
     keypoints_3d: np.ndarray  # (N, 21, 3) mm, camera coordinates
     normalised_3d: np.ndarray  # (N, 21, 3) P / s
     scale: np.ndarray  # (N,) s in mm (fitted length of the normalisation bone)
-    root_depth: np.ndarray  # (N,) zeta = Z_root / s of the chosen root
-    candidates: np.ndarray  # (N, 2) the "+" root and the "-" root (NaN when complex)
+    root_depth: np.ndarray  # (N,) zeta = Z_root / s of the chosen root, after refinement
+    candidates: np.ndarray  # (N, 2) the quadratic's "+" root and "-" root
     chose_plus: np.ndarray  # (N,) bool, chosen root is the "+" root
-    ambiguous: np.ndarray  # (N,) bool, both roots put every keypoint in front of the camera
+    ambiguous: np.ndarray  # (N,) bool, both quadratic roots put every keypoint in front of the camera
     residual: np.ndarray  # (N,) relative bone-length residual of the chosen root
 
 
@@ -105,29 +105,89 @@ def fit_scale(normalised_lengths: np.ndarray, prior: np.ndarray) -> tuple[np.nda
     return scale, residual
 
 
+# Uncertainty of the normalisation-bone equation (rounding of the 2.5D input) and of the other
+# bones' prior length ratios; only their ratio matters, and only when the prior is inconsistent.
+_SIGMA_NORMALISATION_BONE = 1e-14
+DEFAULT_PRIOR_SIGMA = 0.05  # relative spread of bone-length ratios around the mean prior
+
+
+def refine_root_depths(rays: np.ndarray, z_rel: np.ndarray, zeta: np.ndarray, prior: np.ndarray,
+                       prior_sigma: float = DEFAULT_PRIOR_SIGMA, iterations: int = 8) -> np.ndarray:
+    """Gauss-Newton refinement of candidate root depths zeta (N, C) over all 20 bones.
+
+    Bone j's normalised vector is v_j(zeta) = zeta (r_j - r_p) + (z_j r_j - z_p r_p), r = (x, y, 1);
+    the residuals are ||v_j|| - L_j / L_5 (1 for bone 5, the quadratic's equation), weighted
+    1 / 1e-14 for bone 5 (input rounding) and 1 / ``prior_sigma`` for the others. Where the
+    quadratic is well conditioned bone 5 dominates and its root is kept; where the normalisation bone points along the viewing ray its
+    equation flattens (exactly along the ray it reads 0 = 0 and the 2.5D input leaves zeta free) and
+    the other bones fix zeta. With the true lengths every residual vanishes at the true depth.
+    """
+    weights = np.full(20, 1.0 / prior_sigma)
+    weights[HAND_NORMALISATION_KEYPOINT - 1] = 1.0 / _SIGMA_NORMALISATION_BONE
+    w2 = weights**2
+    target = np.broadcast_to(prior / prior[..., 4:5], zeta.shape + (20,))
+    out = zeta.copy()
+    dd, de, ee = _bone_polynomials(rays, z_rel)  # (N, 1, 20) each
+    dd, de, ee = (np.broadcast_to(x, zeta.shape + (20,)) for x in (dd, de, ee))
+    # Only where the other bones carry more than 1e-8 of bone 5's information can they move zeta
+    # noticeably; elsewhere the quadratic's root stands (and the refinement is skipped for speed).
+    finite = np.isfinite(zeta)
+    z0 = np.where(finite, zeta, 0.0)
+    slope = (dd * z0[..., None] + de) / np.sqrt(np.maximum(dd * z0[..., None] ** 2 + 2 * de * z0[..., None] + ee, 1e-300))
+    info = w2 * slope * slope
+    bone5 = HAND_NORMALISATION_KEYPOINT - 1
+    todo = finite & (info.sum(axis=-1) - info[..., bone5] > 1e-8 * info[..., bone5])
+    if not todo.any():
+        return out
+    z, a2, a1, a0, t = z0[todo], dd[todo], de[todo], ee[todo], target[todo]
+    for _ in range(iterations):
+        length = np.sqrt(np.maximum(a2 * z[:, None] ** 2 + 2 * a1 * z[:, None] + a0, 1e-300))
+        residual = length - t
+        slope = (a2 * z[:, None] + a1) / length
+        z = z - np.sum(w2 * residual * slope, axis=-1) / np.maximum(np.sum(w2 * slope * slope, axis=-1), 1e-300)
+    out[todo] = z
+    return out
+
+
+def _bone_polynomials(rays: np.ndarray, z_rel: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """||v_j(zeta)||^2 = dd zeta^2 + 2 de zeta + ee for the 20 bones, each (N, 1, 20)."""
+    r = np.concatenate([rays, np.ones(rays.shape[:2] + (1,))], axis=-1)  # (N, 21, 3)
+    child, parent = HAND_BONES, HAND_PARENTS[HAND_BONES]
+    d = r[:, child] - r[:, parent]
+    e = z_rel[:, child, None] * r[:, child] - z_rel[:, parent, None] * r[:, parent]
+    return tuple(np.einsum("njd,njd->nj", x, y)[:, None] for x, y in ((d, d), (d, e), (e, e)))
+
+
 def reconstruct(
     keypoints_25d: np.ndarray,
     cameras: np.ndarray,
     bone_length_prior: np.ndarray | None = None,  # (20,) mm, or (N, 20) one prior per hand
     *,
     root_choice: RootChoice = "prior",
+    prior_sigma: float = DEFAULT_PRIOR_SIGMA,
 ) -> Reconstruction:
     """Absolute 3D hands (N, 21, 3) mm from 2.5D keypoints (N, 21, 3) and intrinsics (N, 4).
 
     ``root_choice="prior"`` evaluates both roots and keeps the valid one with the smaller
     bone-length residual; ``"plus"`` always takes the "+" root, as the thesis does.
+    ``prior_sigma`` is the relative uncertainty of the prior's length ratios; pass a tiny value
+    (e.g. 1e-15) for a hand's true lengths, which makes the depth exact even when the
+    normalisation bone points along the viewing ray.
     """
     prior = MEAN_BONE_LENGTHS if bone_length_prior is None else np.asarray(bone_length_prior, dtype=np.float64)
     rays = normalised_rays(keypoints_25d[..., :2], cameras)
     z_rel = keypoints_25d[..., 2]
-    roots = quadratic_roots(*quadratic_coefficients(rays, z_rel))
-    n = roots.shape[0]
+    quadratic = quadratic_roots(*quadratic_coefficients(rays, z_rel))
+    n = quadratic.shape[0]
+    per_hand_prior = prior[:, None, :] if prior.ndim == 2 else prior
+    roots = refine_root_depths(rays, z_rel, quadratic, per_hand_prior, prior_sigma)
     hands = np.stack([back_project(rays, z_rel, roots[:, i]) for i in range(2)], axis=1)  # (N, 2, 21, 3)
     in_front = (hands[..., 2] > 0).all(axis=-1)  # (N, 2)
-    per_hand_prior = prior[:, None, :] if prior.ndim == 2 else prior
     scale, residual = fit_scale(bone_lengths(hands.reshape(2 * n, 21, 3)).reshape(n, 2, 20), per_hand_prior)
-    distinct = np.abs(roots[:, 0] - roots[:, 1]) > 0
-    ambiguous = in_front.all(axis=1) & distinct
+    # Ambiguity is the quadratic's: both of its roots put every keypoint in front of the camera.
+    quadratic_front = np.stack([(quadratic[:, i, None] + z_rel > 0).all(axis=1) for i in range(2)], axis=1)
+    distinct = np.abs(quadratic[:, 0] - quadratic[:, 1]) > 1e-9 * np.abs(quadratic).max(axis=1)
+    ambiguous = quadratic_front.all(axis=1) & distinct
     if root_choice == "plus":
         pick = np.zeros(n, dtype=np.intp)
     elif root_choice == "prior":
@@ -142,6 +202,6 @@ def reconstruct(
     s = scale[rows, pick]
     return Reconstruction(
         keypoints_3d=normalised * s[:, None, None], normalised_3d=normalised, scale=s,
-        root_depth=roots[rows, pick], candidates=roots, chose_plus=pick == 0, ambiguous=ambiguous,
+        root_depth=roots[rows, pick], candidates=quadratic, chose_plus=pick == 0, ambiguous=ambiguous,
         residual=residual[rows, pick],
     )
