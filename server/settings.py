@@ -45,6 +45,9 @@ class Settings(BaseSettings):
     sweep_interval_seconds: float = 15.0
     running_lease_seconds: int = 2000
 
+    # Leaderboards changed by other processes show up within this many seconds.
+    leaderboard_cache_seconds: float = 0.5
+
     # Simple per-token request rate limit on write routes (requests per minute; 0 = off).
     write_rate_per_minute: int = 60
 

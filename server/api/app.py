@@ -7,6 +7,7 @@ import importlib
 import importlib.util
 import logging
 from contextlib import asynccontextmanager
+from urllib.parse import parse_qsl
 
 from fastapi import FastAPI
 
@@ -36,6 +37,38 @@ class BodySizeLimit:
                          "errors": [{"file": "request", "path": "", "found": f"{int(value)} bytes",
                                      "expected": f"at most {self.max_bytes} bytes"}]}, 413)
                     await response(scope, receive, send)
+                    return
+        await self.app(scope, receive, send)
+
+
+class LeaderboardFastPath:
+    """Serves cached leaderboards straight from the ASGI layer (no routing, no dependency
+    injection, no database): under many concurrent readers this is most requests. Misses and
+    anything unusual fall through to the regular route, which renders and fills the cache."""
+
+    PREFIX, SUFFIX = "/api/v1/challenges/", "/leaderboard"
+
+    def __init__(self, app, runtime: Runtime):
+        self.app, self.runtime = app, runtime
+
+    async def __call__(self, scope, receive, send):
+        path = scope.get("path", "")
+        if scope["type"] == "http" and scope["method"] == "GET" and path.startswith(self.PREFIX) \
+                and path.endswith(self.SUFFIX):
+            challenge = path[len(self.PREFIX):-len(self.SUFFIX)]
+            query = dict(parse_qsl(scope.get("query_string", b"").decode("latin-1")))
+            if "/" not in challenge and query.get("task"):
+                fmt = query.get("format", "json")
+                body = self.runtime.leaderboards.peek(challenge, query["task"], query.get("split", "test"),
+                                                      query.get("sort"), fmt)
+                if body is not None:
+                    headers = [(b"content-type", b"text/csv" if fmt == "csv" else b"application/json"),
+                               (b"content-length", str(len(body)).encode())]
+                    if fmt == "csv":
+                        name = f"{challenge}-{query['task']}-{query.get('split', 'test')}.csv"
+                        headers.append((b"content-disposition", f'attachment; filename="{name}"'.encode()))
+                    await send({"type": "http.response.start", "status": 200, "headers": headers})
+                    await send({"type": "http.response.body", "body": body})
                     return
         await self.app(scope, receive, send)
 
@@ -83,6 +116,7 @@ def create_app(settings: Settings | None = None, *, runtime: Runtime | None = No
     if web is not None:
         app.include_router(web)
     app.add_middleware(BodySizeLimit, max_bytes=settings.max_upload_bytes + 64 * 1024)  # multipart overhead
+    app.add_middleware(LeaderboardFastPath, runtime=rt)
     return app
 
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import threading
 import time
 from collections import defaultdict, deque
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 from ..db import Database
 from ..services.errors import RateLimited
@@ -39,10 +39,12 @@ class Runtime:
     settings: Settings
     db: Database
     dispatcher: object
-    leaderboards: LeaderboardCache = field(default_factory=LeaderboardCache)
+    leaderboards: LeaderboardCache | None = None
     limiter: RateLimiter | None = None
     worker: object | None = None  # the embedded worker, when running in this process
 
     def __post_init__(self):
+        if self.leaderboards is None:
+            self.leaderboards = LeaderboardCache(self.settings.leaderboard_cache_seconds)
         if self.limiter is None:
             self.limiter = RateLimiter(self.settings.write_rate_per_minute)

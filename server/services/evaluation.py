@@ -22,7 +22,7 @@ from datetime import timedelta
 from pathlib import Path
 
 import orjson
-from sqlalchemy import or_, select, update
+from sqlalchemy import event, or_, select, update
 from sqlalchemy.orm import Session
 
 import evaluator
@@ -140,7 +140,11 @@ def delivery_id(message: OutboxMessage) -> str:
 
 
 def bump_leaderboard(session: Session, split_id: int) -> None:
+    """Invalidate the split's cached leaderboards: everywhere via the version, here at once."""
+    from .leaderboard import local_change_committed
+
     session.execute(update(Split).where(Split.id == split_id).values(leaderboard_version=Split.leaderboard_version + 1))
+    event.listen(session, "after_commit", local_change_committed, once=True)
 
 
 # --- claiming and recording -------------------------------------------------------------------

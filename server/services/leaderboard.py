@@ -1,8 +1,10 @@
 """Leaderboards: public, visible, evaluated submissions of one split, ranked by a headline metric.
 
 Rows carry the method card, team, baseline flag, headline metrics (joint "total") and per-joint
-metrics. Responses are cached per process and keyed by the split's ``leaderboard_version``, which
-every change that can alter a row bumps, so a cache hit costs one indexed lookup.
+metrics. Rendered responses are cached per process and keyed by the split's
+``leaderboard_version``, which every change that can alter a row bumps. The version is re-read
+at most every ``ttl`` seconds (changes made by other processes, e.g. a Celery worker finishing,
+show up within that time); changes committed by this process invalidate at once.
 """
 
 from __future__ import annotations
@@ -10,6 +12,7 @@ from __future__ import annotations
 import csv
 import io
 import threading
+import time
 from dataclasses import dataclass
 
 import orjson
@@ -132,18 +135,42 @@ def to_csv(rows: list[dict], task: str) -> str:
     return buffer.getvalue()
 
 
+# Bumped after every commit in this process that changed a leaderboard (see bump_leaderboard).
+_local_generation = [0]
+
+
+def local_change_committed(_session=None) -> None:
+    _local_generation[0] += 1
+
+
 class LeaderboardCache:
     """Per-process cache of rendered leaderboards, valid while the split's version is unchanged."""
 
-    def __init__(self):
+    def __init__(self, ttl: float = 0.5):
+        self.ttl = ttl
         self._splits: dict[tuple[str, str, str], int] = {}  # splits are never deleted
-        self._bodies: dict[tuple, tuple[int, bytes]] = {}
+        self._bodies: dict[tuple, tuple[int, bytes, float, int]] = {}  # version, body, checked, generation
         self._lock = threading.Lock()
+
+    def peek(self, challenge: str, task: str, split: str, sort: str | None, fmt: str) -> bytes | None:
+        """A cached body still within its TTL, without touching the database (fast path)."""
+        split_id = self._splits.get((challenge, task, split))
+        if split_id is None or fmt not in ("json", "csv"):
+            return None
+        try:
+            key = (split_id, SortKey.parse(task, sort), fmt)
+        except InvalidUpload:
+            return None
+        cached = self._bodies.get(key)
+        if cached is None or cached[3] != _local_generation[0] or time.monotonic() - cached[2] > self.ttl:
+            return None
+        return cached[1]
 
     def render(self, db: Database, challenge: str, task: str, split: str, sort: str | None, fmt: str) -> bytes:
         if fmt not in ("json", "csv"):
             raise InvalidUpload("invalid format", [Problem("query", "format", repr(fmt), "'json' or 'csv'")])
         key_sort = SortKey.parse(task, sort)
+        generation = _local_generation[0]
         with db.read_session() as session:
             split_id = self._splits.get((challenge, task, split))
             if split_id is None:
@@ -153,6 +180,7 @@ class LeaderboardCache:
             key = (split_id, key_sort, fmt)
             cached = self._bodies.get(key)
             if cached is not None and cached[0] == version:
+                self._bodies[key] = (version, cached[1], time.monotonic(), generation)
                 return cached[1]
             rows = sort_rows(build_rows(session, split_id, task), key_sort)
         if fmt == "csv":
@@ -162,7 +190,7 @@ class LeaderboardCache:
                                  "sort": f"{key_sort.metric}:{'desc' if key_sort.descending else 'asc'}",
                                  "headline": list(HEADLINES.get(task, {})), "rows": rows})
         with self._lock:
-            self._bodies[key] = (version, body)
+            self._bodies[key] = (version, body, time.monotonic(), generation)
         return body
 
 
