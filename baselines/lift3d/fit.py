@@ -63,8 +63,9 @@ def _lm(state: tuple, evaluate, apply, iterations: int) -> tuple:
     cost = np.where(valid, np.sum(residual**2, axis=1), np.inf)
     damping = np.full(cost.shape, 1e-3)
     for _ in range(iterations):
-        hessian = np.einsum("bmp,bmq->bpq", jac, jac)
-        gradient = np.einsum("bmp,bm->bp", jac, residual)
+        jac_t = np.swapaxes(jac, 1, 2)  # batched BLAS products: einsum here is 20x slower
+        hessian = jac_t @ jac
+        gradient = (jac_t @ residual[..., None])[..., 0]
         diag = np.einsum("bpp->bp", hessian)
         system = hessian + (damping[:, None] * diag + 1e-12)[:, :, None] * np.eye(hessian.shape[1])
         delta = -np.linalg.solve(system, gradient[..., None])[..., 0]
@@ -107,9 +108,11 @@ def fit_camera(neighbours: np.ndarray, points_2d: np.ndarray, intrinsics: np.nda
                use_mean: bool = True) -> tuple[np.ndarray, np.ndarray]:
     """R (B, 3, 3), t (B, 3) fitting the K retrieved poses (B, K, J, 3) to the 2D poses (B, J, 2).
 
-    With ``use_mean`` the K poses are replaced by their mean: as sum_k (P_k - mean) = 0, the
-    K-pose objective equals K times the mean pose's objective plus a constant up to second order
-    in the neighbours' spread, at 1/K of the cost.
+    With ``use_mean`` the K poses are replaced by their mean, at 1/K of the cost: as
+    sum_k (P_k - mean) = 0, the K-pose objective is K times the mean pose's plus a constant to
+    first order in the neighbours' spread. That spread is not small (on CMU the two cameras differ
+    by a median 4 deg), but the joint pose + camera fit that follows absorbs the difference: the
+    final errors agree to within 1 mm (bench/lift3d_speed.py).
     """
     if use_mean:
         neighbours = neighbours.mean(axis=1, keepdims=True)

@@ -24,6 +24,7 @@ class LiftConfig:
     keep_variance: float = 0.8
     iterations: int = 15
     batch: int = 64  # poses fitted together (memory: batch x k x joints x 2 x 6 doubles)
+    camera_on_mean: bool = True  # fit the camera to the mean of the K poses (False: to all K, ~20x slower)
 
 
 @dataclass(frozen=True, eq=False)
@@ -51,7 +52,8 @@ def _lift(library: PoseLibrary, points_2d: np.ndarray, intrinsics: np.ndarray, c
     for start in range(0, n, config.batch):
         sl = slice(start, start + config.batch)
         neighbours = library.view_aligned(entries[sl])
-        rotation, translation = fit_camera(neighbours, points_2d[sl], intrinsics[sl], iterations=config.iterations)
+        rotation, translation = fit_camera(neighbours, points_2d[sl], intrinsics[sl], iterations=config.iterations,
+                                           use_mean=config.camera_on_mean)
         models = pca_models(neighbours, config.keep_variance)
         poses[sl], _ = fit_pose(models, rotation, translation, points_2d[sl], intrinsics[sl], alpha=config.alpha,
                                 iterations=config.iterations)
