@@ -179,7 +179,7 @@ def worker(settings: Settings, concurrency: int, beat: bool, loglevel: str) -> N
 
     argv = ["worker", f"--loglevel={loglevel}", f"--concurrency={concurrency}", "-Q", "posetrack"]
     if beat:
-        argv.append("--beat")
+        argv += ["--beat", "--schedule", str(settings.data_dir / "celerybeat-schedule")]
     app.worker_main(argv)
 
 
