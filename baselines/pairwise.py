@@ -2,16 +2,17 @@
 
 Three scikit-learn models, deterministic (fixed seeds, lbfgs), each queried in one vectorised call:
 
-* **unary** p(candidate is a true joint): per joint type on ``phi = (logit s, s)`` of the detector
-  score s (calibration; the simulated detector's scores are not probabilities);
+* **unary** p(candidate is a true joint): logistic regression on ``phi = (logit s, s)`` of the
+  detector score s with one intercept per joint type (calibration; the simulated detector's scores
+  are not probabilities);
 * **spatial** p(two candidates of one frame belong to the same person | both are true joints):
-  gradient-boosted trees (``HistGradientBoostingClassifier``, 200 trees, fixed seed) on the joint
+  gradient-boosted trees (``HistGradientBoostingClassifier``, 100 trees, fixed seed) on the joint
   types (categorical, unordered pair, the lower type first) and the offset ``(dx, dy) =
   (x_b - x_a, y_b - y_a) / scale`` from the lower type to the higher (scale ~ person height from
   the person boxes) with its length r; for same-type pairs ``(|dx|, |dy|, r)`` (direction carries
   no meaning). On the tiny benchmark the trees reach a val AUC of 0.96 against 0.90 for per-pair
   logistic regressions on quadratic offset features (:class:`SpatialLogistic`, kept for hand-set
-  models in tests). The trees are tabulated once on a 0.05-height offset grid per type pair
+  models in tests). The trees are tabulated once on a 0.1-height offset grid per type pair
   (:class:`SpatialGrid`), so a query is a bilinear lookup;
 * **temporal** p(two same-type candidates in frames f < f' <= f + 3 are the same joint): one model
   on ``phi = (m, m^2, r, r^2, min(s_a, s_b), s_a s_b, m r, [f' - f == 1], [== 2], [== 3])`` with m the
@@ -170,16 +171,16 @@ class SpatialLogistic:
 
 
 GRID_HALF_WIDTH = 1.5  # offsets tabulated over [-1.5, 1.5] person heights in x and y
-GRID_STEP = 0.05
+GRID_STEP = 0.1
 
 
 @dataclass(frozen=True, eq=False)
 class SpatialGrid:
     """The trees' probability tabulated per type pair on an offset grid, read bilinearly.
 
-    ``table[lo, hi, iy, ix]`` = p at ``(dx, dy) = (-1.5 + 0.05 ix, -1.5 + 0.05 iy)``; offsets beyond
+    ``table[lo, hi, iy, ix]`` = p at ``(dx, dy) = (-1.5 + 0.1 ix, -1.5 + 0.1 iy)``; offsets beyond
     the grid take the border value. Tabulating once makes a query a gather (microseconds for a box)
-    instead of a walk down 200 trees, and the grid step is well below the PCKh radius.
+    instead of a walk down 100 trees; the step is a tenth of the person height.
     """
 
     table: np.ndarray  # (15, 15, G, G)
@@ -256,7 +257,7 @@ def _fit_trees(x: np.ndarray, y: np.ndarray, seed: int):
         raise ValueError(f"spatial model: found {x.shape[0]} training pairs with {int(y.sum())} positives; "
                          "expected both same-person and different-person pairs in the train split")
     model = HistGradientBoostingClassifier(
-        max_iter=200, learning_rate=0.1, categorical_features=[0, 1], early_stopping=False, random_state=seed
+        max_iter=100, learning_rate=0.15, categorical_features=[0, 1], early_stopping=False, random_state=seed
     )
     with _single_thread():
         model.fit(x, y.astype(int))
@@ -378,11 +379,11 @@ def train_models(pairs_of_evidence_and_gt, *, seed: int = 0, info: dict | None =
     slo, shi = np.concatenate(slo), np.concatenate(shi)
     tx, ty = np.concatenate(tx), np.concatenate(ty)
 
-    unary_coef = np.zeros((NUM_JOINTS, UNARY_DIM))
-    unary_intercept = np.zeros(NUM_JOINTS)
-    for j in range(NUM_JOINTS):
-        sel = uj == j
-        unary_coef[j], unary_intercept[j] = _fit_logistic(ux[sel], uy[sel], seed + j)
+    # One fit for all joint types: shared slopes on the score, one intercept per type (one-hot).
+    onehot = np.eye(NUM_JOINTS)[uj]
+    coef, intercept = _fit_logistic(np.hstack([ux, onehot]), uy, seed)
+    unary_coef = np.tile(coef[:UNARY_DIM], (NUM_JOINTS, 1))
+    unary_intercept = intercept + coef[UNARY_DIM:]
     spatial = SpatialGrid.from_trees(_fit_trees(sx, sy, seed + 100))
     temporal_coef, temporal_intercept = _fit_logistic(tx, ty, seed + 1000)
     details = dict(info or {})
