@@ -19,10 +19,16 @@ import numpy as np
 
 from . import __version__
 from .joints import JOINT_NAMES, NUM_JOINTS
-from .matching import assign_persons, detection_input, frame_pairs, tracking_input
-from .metrics.average_precision import average_precision, merge_detections, nanmean_total
-from .metrics.clear_mot import MotCounts, clear_mot, mot_metrics
+from .matching import (
+    THRESHOLD, assign_persons, detection_input, frame_pairs, restrict, tracking_input,
+)
+from .metrics.clear_mot import MotCounts, clear_mot, clear_mot_sweep
+from .metrics.hota import hota_stats
+from .metrics.idf1 import idf1_stats
 from .metrics.inputs import DetectionInput
+from .metrics.oks_stats import oks_sequence_stats
+from .metrics.pckh import pckh_counts
+from .metrics.trajectories import trajectory_counts
 from .model import Collection, Sequence
 from .prepare import prepare
 from .protocols import Protocol, get_protocol
@@ -51,10 +57,14 @@ class SequenceStats:
     tasks: tuple[str, ...]
     names: list[str] = field(default_factory=list)
     records: list[dict[str, np.ndarray]] = field(default_factory=list)
+    threshold: float = THRESHOLD
 
     def to_bytes(self) -> bytes:
         arrays = {f"{i}/{key}": value for i, rec in enumerate(self.records) for key, value in rec.items()}
-        meta = {"protocol": self.protocol, "tasks": list(self.tasks), "names": self.names, "version": __version__}
+        meta = {
+            "protocol": self.protocol, "tasks": list(self.tasks), "names": self.names, "version": __version__,
+            "threshold": self.threshold,
+        }
         arrays["__meta__"] = np.frombuffer(json.dumps(meta).encode(), dtype=np.uint8)
         buffer = io.BytesIO()
         np.savez(buffer, **arrays)
@@ -70,7 +80,7 @@ class SequenceStats:
                     continue
                 i, name = key.split("/", 1)
                 records[int(i)][name] = npz[key]
-        return cls(meta["protocol"], tuple(meta["tasks"]), list(meta["names"]), records)
+        return cls(meta["protocol"], tuple(meta["tasks"]), list(meta["names"]), records, float(meta["threshold"]))
 
 
 def _detection_arrays(prefix: str, det: DetectionInput) -> dict[str, np.ndarray]:
@@ -99,42 +109,82 @@ def _mot_of(records: list[dict[str, np.ndarray]], prefix: str) -> MotCounts:
     return MotCounts(*(np.array([rec[f"{prefix}.{f}"] for rec in records]).reshape(-1, NUM_JOINTS) for f in MOT_FIELDS))
 
 
+THRESHOLDS = np.round(np.arange(0.0, 0.96, 0.05), 2)  # person-score thresholds of the MOTA sweep
+STANDARD_GATE = 0.5  # HOTA and IDF1 are defined with the 0.5 gate
+
+
 def batch_stats(
     pairs: Seq[tuple[Sequence, Sequence | None]],
     *,
     protocol: str | Protocol = "posetrack",
     tasks: Iterable[str] | str | None = None,
+    threshold: float = THRESHOLD,
+    extended: bool = True,
 ) -> SequenceStats:
-    """Statistics of several (GT, prediction) sequence pairs; tracking runs them in lockstep."""
+    """Statistics of several (GT, prediction) sequence pairs; tracking runs them in lockstep.
+
+    ``threshold`` is the PCKh threshold in head sizes (AP matching, CLEAR MOT gate, PCKh).
+    ``extended=False`` keeps only the official metrics (mAP, CLEAR MOT and their occlusion-aware
+    variants); otherwise also OKS-AP, PCKh, trajectories, the MOTA sweep, HOTA and IDF1.
+    """
     proto = get_protocol(protocol)
     tasks = normalise_tasks(tasks)
+    if not threshold > 0:
+        raise ValueError(f"threshold must be positive, not {threshold!r}")
     records: list[dict[str, np.ndarray]] = []
     tracking_inputs = []
-    occlusion_inputs = []
     for gt, pred in pairs:
         ep = prepare(gt, pred, proto)
         fp = frame_pairs(ep)
-        rec: dict[str, np.ndarray] = {"flags.occlusion": np.array(gt.has_occlusion_flags)}
+        occlusion = gt.has_occlusion_flags
+        rec: dict[str, np.ndarray] = {"flags.occlusion": np.array(occlusion)}
         if "pose-estimation" in tasks:
-            matched = assign_persons(ep, fp)
-            rec.update(_detection_arrays("det", detection_input(ep, fp, matched)))
-            if gt.has_occlusion_flags:
-                rec.update(_detection_arrays("det_occ", detection_input(ep, fp, matched, occlusion_aware=True)))
+            matched = assign_persons(ep, fp, threshold)
+            rec.update(_detection_arrays("det", detection_input(ep, fp, matched, threshold=threshold)))
+            if extended:
+                rec["pckh"] = pckh_counts(ep, fp, matched, threshold)
+                rec.update(oks_sequence_stats(gt, pred))
+            if occlusion:
+                det_occ = detection_input(ep, fp, matched, occlusion_aware=True, threshold=threshold)
+                rec.update(_detection_arrays("det_occ", det_occ))
+                if extended:
+                    rec["pckh_occ"] = pckh_counts(ep, fp, matched, threshold, occlusion_aware=True)
         if "pose-tracking" in tasks:
-            tracking_inputs.append(tracking_input(ep, fp, dummy_entries=proto.dummy_entries))
+            tracking_inputs.append(
+                tracking_input(ep, fp, dummy_entries=proto.dummy_entries, gate=max(threshold, STANDARD_GATE))
+            )
         records.append(rec)
     if tracking_inputs:
-        counts, matched_entries = clear_mot(tracking_inputs)
-        for s, rec in enumerate(records):
-            rec.update(_mot_arrays("mot", counts, s))
-            if rec["flags.occlusion"]:
-                occlusion_inputs.append(s)
-        if occlusion_inputs:
-            occ = _occlusion_counts(counts, tracking_inputs, matched_entries)
-            for s in occlusion_inputs:
-                records[s].update(_mot_arrays("mot_occ", occ, s))
-    stats = SequenceStats(proto.name, tasks, [gt.name for gt, _ in pairs], records)
+        _tracking_records(records, tracking_inputs, threshold, extended)
+    stats = SequenceStats(proto.name, tasks, [gt.name for gt, _ in pairs], records, float(threshold))
     return merge_stats([stats])
+
+
+def _tracking_records(records, tracking_inputs, threshold: float, extended: bool) -> None:
+    mot_inputs = [restrict(t, threshold) for t in tracking_inputs]
+    counts, matched_entries = clear_mot(mot_inputs)
+    for s, rec in enumerate(records):
+        rec.update(_mot_arrays("mot", counts, s))
+    if extended:
+        _extended_tracking_records(records, tracking_inputs, mot_inputs, matched_entries)
+    occluded = [s for s, rec in enumerate(records) if rec["flags.occlusion"]]
+    if occluded:
+        occ = _occlusion_counts(counts, mot_inputs, matched_entries)
+        for s in occluded:
+            records[s].update(_mot_arrays("mot_occ", occ, s))
+
+
+def _extended_tracking_records(records, tracking_inputs, mot_inputs, matched_entries) -> None:
+    # MOTA at every person-score threshold: one lockstep pass over all sequences and thresholds.
+    sweep = clear_mot_sweep(mot_inputs, THRESHOLDS)
+    for s, rec in enumerate(records):
+        rec["traj"] = trajectory_counts(mot_inputs[s], matched_entries[s])
+        for f in MOT_FIELDS:
+            rec[f"thr.{f}"] = getattr(sweep, f)[s]
+        standard = restrict(tracking_inputs[s], STANDARD_GATE)
+        rec["hota"] = hota_stats(standard).to_array()
+        rec["idf1"] = idf1_stats(standard).to_array()
+
 
 
 def _occlusion_counts(counts: MotCounts, inputs, matched_entries) -> MotCounts:
@@ -154,90 +204,25 @@ def _occlusion_counts(counts: MotCounts, inputs, matched_entries) -> MotCounts:
 
 
 def sequence_stats(
-    gt: Sequence, pred: Sequence | None, *, protocol: str | Protocol = "posetrack", tasks=None
+    gt: Sequence, pred: Sequence | None, *, protocol: str | Protocol = "posetrack", tasks=None,
+    threshold: float = THRESHOLD, extended: bool = True,
 ) -> SequenceStats:
-    return batch_stats([(gt, pred)], protocol=protocol, tasks=tasks)
+    return batch_stats([(gt, pred)], protocol=protocol, tasks=tasks, threshold=threshold, extended=extended)
 
 
 def merge_stats(parts: Iterable[SequenceStats]) -> SequenceStats:
     parts = list(parts)
     if not parts:
         raise ValueError("merge_stats needs at least one SequenceStats")
-    protocol, tasks = parts[0].protocol, parts[0].tasks
+    protocol, tasks, threshold = parts[0].protocol, parts[0].tasks, parts[0].threshold
     for p in parts[1:]:
-        if p.protocol != protocol or p.tasks != tasks:
-            raise ValueError("cannot merge statistics of different protocols or tasks")
-    items = sorted((n, r) for p in parts for n, r in zip(p.names, p.records) if True)
+        if (p.protocol, p.tasks, p.threshold) != (protocol, tasks, threshold):
+            raise ValueError("cannot merge statistics of different protocols, tasks or thresholds")
+    items = sorted(((n, r) for p in parts for n, r in zip(p.names, p.records)), key=lambda item: item[0])
     names = [n for n, _ in items]
     if len(set(names)) != len(names):
         raise ValueError("a sequence appears in more than one part")
-    return SequenceStats(protocol, tasks, names, [r for _, r in items])
-
-
-# ----------------------------------------------------------------------------- results
-
-
-def _json_values(values: np.ndarray) -> dict[str, float | None]:
-    out = {name: _num(v) for name, v in zip(JOINT_NAMES, values)}
-    out["total"] = _num(nanmean_total(np.asarray(values, dtype=np.float64)))
-    return out
-
-
-def _num(v: float) -> float | None:
-    v = float(v)
-    return None if np.isnan(v) else v
-
-
-def _pose_estimation(records: list[dict[str, np.ndarray]], prefix: str, ties: str) -> dict:
-    ap = average_precision(merge_detections([_detection_of(r, prefix) for r in records]), ties=ties)
-    return {
-        "ap": _json_values(ap.ap),
-        "precision": _json_values(ap.precision),
-        "recall": _json_values(ap.recall),
-        "num_gt": {n: int(v) for n, v in zip(JOINT_NAMES, ap.num_gt)},
-    }
-
-
-def _pose_tracking(records: list[dict[str, np.ndarray]], prefix: str) -> dict:
-    counts = _mot_of(records, prefix).total()
-    metrics = mot_metrics(counts)
-    out = {key: _json_values(values) for key, values in metrics.items()}
-    out["counts"] = {
-        name: {f: int(round(getattr(counts, f)[0, j])) for f in MOT_FIELDS if f != "distance_sum"}
-        for j, name in enumerate(JOINT_NAMES)
-    }
-    totals = {f: int(round(getattr(counts, f)[0].sum())) for f in MOT_FIELDS if f != "distance_sum"}
-    out["counts"]["total"] = totals
-    return out
-
-
-def _results(stats: SequenceStats, records: list[dict[str, np.ndarray]]) -> dict:
-    proto = get_protocol(stats.protocol)
-    out: dict = {}
-    if "pose-estimation" in stats.tasks:
-        out["pose_estimation"] = _pose_estimation(records, "det", proto.ap_ties)
-        occluded = [r for r in records if r["flags.occlusion"]]
-        if occluded and len(occluded) == len(records):
-            out["pose_estimation_occlusion"] = _pose_estimation(records, "det_occ", proto.ap_ties)
-    if "pose-tracking" in stats.tasks:
-        out["pose_tracking"] = _pose_tracking(records, "mot")
-        if records and all(r["flags.occlusion"] for r in records):
-            out["pose_tracking_occlusion"] = _pose_tracking(records, "mot_occ")
-    return out
-
-
-def finalize(stats: SequenceStats, *, per_sequence: bool = False) -> dict:
-    """The result document (values in percent, NaN as None)."""
-    result = {
-        "protocol": stats.protocol,
-        "evaluator_version": __version__,
-        "tasks": list(stats.tasks),
-        "num_sequences": len(stats.names),
-    }
-    result.update(_results(stats, stats.records))
-    if per_sequence:
-        result["per_sequence"] = {name: _results(stats, [rec]) for name, rec in zip(stats.names, stats.records)}
-    return result
+    return SequenceStats(protocol, tasks, names, [r for _, r in items], threshold)
 
 
 def evaluate(
@@ -249,16 +234,34 @@ def evaluate(
     per_sequence: bool = False,
     progress: Callable[[Iterator], Iterator] | None = None,
     chunk_size: int = 32,
+    threshold: float = THRESHOLD,
+    bootstrap: int = 0,
+    seed: int = 0,
+    extended: bool = True,
 ) -> dict:
-    """Evaluate predictions against GT (both keyed by sequence name); see ``finalize``."""
+    """Evaluate predictions against GT (both keyed by sequence name); see ``results.finalize``.
+
+    ``bootstrap``: number of resamples for the ``ci95`` intervals (0: none).
+    """
     names = sorted(gt)
     chunks = [names[i : i + chunk_size] for i in range(0, len(names), chunk_size)]
     iterator: Iterable = chunks
     if progress is not None:
         iterator = progress(iter(chunks))
     parts = [
-        batch_stats([(gt[n], pred.get(n)) for n in chunk], protocol=protocol, tasks=tasks) for chunk in iterator
+        batch_stats([(gt[n], pred.get(n)) for n in chunk], protocol=protocol, tasks=tasks, threshold=threshold,
+                    extended=extended)
+        for chunk in iterator
     ]
     if not parts:
-        parts = [SequenceStats(get_protocol(protocol).name, normalise_tasks(tasks))]
-    return finalize(merge_stats(parts), per_sequence=per_sequence)
+        parts = [SequenceStats(get_protocol(protocol).name, normalise_tasks(tasks), threshold=float(threshold))]
+    from .results import finalize
+
+    return finalize(merge_stats(parts), per_sequence=per_sequence, bootstrap=bootstrap, seed=seed)
+
+
+def finalize(stats: SequenceStats, *, per_sequence: bool = False, bootstrap: int = 0, seed: int = 0) -> dict:
+    """The result document of merged statistics (defined in ``evaluator.results``)."""
+    from .results import finalize as _finalize
+
+    return _finalize(stats, per_sequence=per_sequence, bootstrap=bootstrap, seed=seed)

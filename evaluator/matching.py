@@ -6,7 +6,7 @@ Everything is vectorised over all frames of a sequence at once: pairs are enumer
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -59,7 +59,7 @@ def _first_max_per_group(group: np.ndarray, values: np.ndarray, num_groups: int)
     return out
 
 
-def assign_persons(ep: EvalPersons, pairs: FramePairs) -> np.ndarray:
+def assign_persons(ep: EvalPersons, pairs: FramePairs, threshold: float = THRESHOLD) -> np.ndarray:
     """poseval's PCKh person assignment: for each prediction, its GT person or -1.
 
     pck[p, g] = (# joints of g with d <= 0.5) / (# annotated joints of g). Each prediction keeps
@@ -70,7 +70,7 @@ def assign_persons(ep: EvalPersons, pairs: FramePairs) -> np.ndarray:
     if pairs.pr.size == 0:
         return matched_gt
     n_gt_joints = ep.gt_has.sum(axis=1)
-    hits = np.count_nonzero(pairs.dist <= THRESHOLD, axis=1).astype(np.float64)
+    hits = np.count_nonzero(pairs.dist <= threshold, axis=1).astype(np.float64)
     denom = n_gt_joints[pairs.gt]
     pck = np.where(denom > 0, hits / np.maximum(denom, 1), hits)
     best_pair_of_pred = _first_max_per_group(pairs.pr, pck, ep.pr_frame.size)
@@ -87,7 +87,9 @@ def assign_persons(ep: EvalPersons, pairs: FramePairs) -> np.ndarray:
     return matched_gt
 
 
-def detection_input(ep: EvalPersons, pairs: FramePairs, matched_gt: np.ndarray, *, occlusion_aware: bool = False) -> DetectionInput:
+def detection_input(
+    ep: EvalPersons, pairs: FramePairs, matched_gt: np.ndarray, *, occlusion_aware: bool = False, threshold: float = THRESHOLD
+) -> DetectionInput:
     """Scored predicted joints with TP labels, and GT joint counts, for AP.
 
     A predicted joint is a TP when its person is matched to a GT person whose joint lies within
@@ -95,13 +97,10 @@ def detection_input(ep: EvalPersons, pairs: FramePairs, matched_gt: np.ndarray, 
     prediction (or whose person is unmatched) do not count as GT.
     """
     tp = np.zeros((ep.pr_frame.size, NUM_JOINTS), dtype=bool)
-    matched = np.flatnonzero(matched_gt >= 0)
+    # Locate the pair (p, matched_gt[p]); pairs are prediction-major, GT-minor in-frame.
+    matched, pair_index = matched_pairs(ep, pairs, matched_gt)
     if matched.size:
-        # Locate the pair (p, matched_gt[p]); pairs are prediction-major, GT-minor in-frame.
-        gt_start = np.searchsorted(ep.gt_frame, ep.pr_frame[matched])
-        pair_start = np.searchsorted(pairs.pr, matched)
-        pair_index = pair_start + (matched_gt[matched] - gt_start)
-        tp[matched] = pairs.dist[pair_index] <= THRESHOLD
+        tp[matched] = pairs.dist[pair_index] <= threshold
     person, joint = np.nonzero(ep.pr_has)  # prediction-major order, as poseval appends
     gt_has = ep.gt_has
     if occlusion_aware:
@@ -117,8 +116,8 @@ def detection_input(ep: EvalPersons, pairs: FramePairs, matched_gt: np.ndarray, 
     )
 
 
-def tracking_input(ep: EvalPersons, pairs: FramePairs, *, dummy_entries: bool) -> TrackingInput:
-    """Per-joint objects, hypotheses and gated pairs over the tracking frames."""
+def tracking_input(ep: EvalPersons, pairs: FramePairs, *, dummy_entries: bool, gate: float = THRESHOLD) -> TrackingInput:
+    """Per-joint objects, hypotheses and pairs gated at ``gate`` over the tracking frames."""
     frame_ok = ep.tracking_frames.copy()
     dummy = 0
     if dummy_entries:
@@ -134,7 +133,7 @@ def tracking_input(ep: EvalPersons, pairs: FramePairs, *, dummy_entries: bool) -
     pr_entry = np.where(ep.pr_has & pr_rows[:, None], 0, -1)
     p_person, p_joint = np.nonzero(pr_entry == 0)
     pr_entry[p_person, p_joint] = np.arange(p_person.size)
-    q, j = np.nonzero(pairs.dist <= THRESHOLD)
+    q, j = np.nonzero(pairs.dist <= gate)
     ge = gt_entry[pairs.gt[q], j]
     pe = pr_entry[pairs.pr[q], j]
     ok = (ge >= 0) & (pe >= 0)
@@ -152,4 +151,32 @@ def tracking_input(ep: EvalPersons, pairs: FramePairs, *, dummy_entries: bool) -
         pair_pred=pe[ok].astype(np.intp),
         pair_dist=pairs.dist[q[ok], j[ok]],
         dummy_frames=dummy,
+    )
+
+
+def matched_pairs(ep: EvalPersons, pairs: FramePairs, matched_gt: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(prediction index, pair index) of every matched prediction."""
+    matched = np.flatnonzero(matched_gt >= 0)
+    gt_start = np.searchsorted(ep.gt_frame, ep.pr_frame[matched])
+    pair_start = np.searchsorted(pairs.pr, matched)
+    return matched, pair_start + (matched_gt[matched] - gt_start)
+
+
+def restrict(inp: TrackingInput, max_dist: float) -> TrackingInput:
+    """The same input with only the pairs whose distance is at most ``max_dist``."""
+    keep = inp.pair_dist <= max_dist
+    if keep.all():
+        return inp
+    return replace(inp, pair_gt=inp.pair_gt[keep], pair_pred=inp.pair_pred[keep], pair_dist=inp.pair_dist[keep])
+
+
+def filter_predictions(inp: TrackingInput, keep: np.ndarray) -> TrackingInput:
+    """The input with only the prediction entries where ``keep`` (e.g. person score >= t)."""
+    new_index = np.cumsum(keep) - 1
+    pair_keep = keep[inp.pair_pred]
+    return replace(
+        inp,
+        pred_joint=inp.pred_joint[keep], pred_frame=inp.pred_frame[keep], pred_id=inp.pred_id[keep],
+        pred_score=inp.pred_score[keep],
+        pair_gt=inp.pair_gt[pair_keep], pair_pred=new_index[inp.pair_pred[pair_keep]], pair_dist=inp.pair_dist[pair_keep],
     )

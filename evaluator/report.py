@@ -46,19 +46,57 @@ def format_tables(result: dict) -> str:
     """The familiar PoseTrack tables (columns Head .. Ankl, Total) for every task present."""
     parts = []
     header = COLUMNS + ["Total"]
+    proto = result["protocol"]
     for key, title in (("pose_estimation", "Pose estimation"), ("pose_estimation_occlusion", "Pose estimation, occlusion-aware")):
         if key in result:
             pe = result[key]
-            rows = [(name, column_values(pe[metric])) for name, metric in (("AP", "ap"), ("Prec", "precision"), ("Rec", "recall"))]
-            parts.append(_table(f"{title} ({result['protocol']} protocol)", header, rows))
+            metrics = (("AP", "ap"), ("Prec", "precision"), ("Rec", "recall"), ("PCKh", "pckh"))
+            rows = [(name, column_values(pe[metric])) for name, metric in metrics if metric in pe]
+            parts.append(_table(f"{title} ({proto} protocol)", header, rows))
     for key, title in (("pose_tracking", "Pose tracking"), ("pose_tracking_occlusion", "Pose tracking, occlusion-aware")):
-        if key in result:
-            pt = result[key]
-            rows = [
-                (name, column_values(pt[metric]))
-                for name, metric in (("MOTA", "mota"), ("MOTP", "motp"), ("Prec", "precision"), ("Rec", "recall"))
-            ]
-            parts.append(_table(f"{title} ({result['protocol']} protocol)", header, rows))
+        if key not in result:
+            continue
+        pt = result[key]
+        rows = [
+            (name, column_values(pt[metric]))
+            for name, metric in (("MOTA", "mota"), ("MOTP", "motp"), ("Prec", "precision"), ("Rec", "recall"))
+        ]
+        if "hota" in pt:
+            rows += [(label, column_values(pt["hota"][key])) for label, key in (("HOTA", "hota"), ("DetA", "deta"), ("AssA", "assa"))]
+            rows.append(("IDF1", column_values(pt["idf1"]["idf1"])))
+        parts.append(_table(f"{title} ({proto} protocol)", header, rows))
+        if "trajectories" in pt:
+            c, t = pt["counts"]["total"], pt["trajectories"]["total"]
+            parts.append(
+                "Tracking summary (all joints): "
+                f"Rcll {_cell(_value(pt['recall']['total'])).strip()}  Prcn {_cell(_value(pt['precision']['total'])).strip()}  "
+                f"MT {t['mostly_tracked']}/{t['trajectories']}  ML {t['mostly_lost']}/{t['trajectories']}  "
+                f"IDs {c['switches']}  FM {t['fragmentations']}  "
+                f"MOTA {_cell(_value(pt['mota']['total'])).strip()}  MOTP {_cell(_value(pt['motp']['total'])).strip()}"
+            )
+        sweep = pt.get("mota_vs_threshold")
+        if sweep and sweep["best_threshold"] is not None:
+            parts.append(
+                f"MOTA vs person-score threshold: best {sweep['best_mota']:.1f} at t = {sweep['best_threshold']:.2f}, "
+                f"mean over t in [0, 0.95] {sweep['mean_mota']:.1f}"
+            )
+    if result.get("oks_ap"):
+        oks = result["oks_ap"]
+        parts.append("OKS-AP (PoseTrack sigmas): " + "  ".join(f"{k} {v:.1f}" if v >= 0 else f"{k} n/a" for k, v in oks.items()))
+    ci = result.get("ci95")
+    if ci:
+        labels = {"total_map": "Total mAP", "mota": "MOTA", "hota": "HOTA", "idf1": "IDF1"}
+        values = {
+            "total_map": result.get("pose_estimation", {}).get("ap", {}).get("total"),
+            "mota": result.get("pose_tracking", {}).get("mota", {}).get("total"),
+            "hota": result.get("pose_tracking", {}).get("hota", {}).get("hota", {}).get("total"),
+            "idf1": result.get("pose_tracking", {}).get("idf1", {}).get("idf1", {}).get("total"),
+        }
+        cells = []
+        for key, label in labels.items():
+            if key in ci and ci[key][0] is not None:
+                cells.append(f"{label} {_cell(_value(values[key])).strip()} [{ci[key][0]:.1f}, {ci[key][1]:.1f}]")
+        parts.append(f"95% bootstrap intervals over sequences ({ci['resamples']} resamples, seed {ci['seed']}): " + "; ".join(cells))
     return "\n\n".join(parts)
 
 

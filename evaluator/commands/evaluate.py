@@ -52,10 +52,18 @@ def parse_tasks(ctx, param, value):
 @click.option("--per-sequence", is_flag=True, help="Also evaluate each sequence on its own.")
 @click.option("--output-json", type=click.Path(dir_okay=False, path_type=Path), help="Write the full result as JSON.")
 @click.option("--output-csv", type=click.Path(dir_okay=False, path_type=Path), help="Write every table as CSV rows.")
+@click.option("--threshold", type=click.FloatRange(min=0, min_open=True), default=0.5, show_default=True,
+              help="PCKh threshold as a fraction of the head size (0.5 = 30% of the head-box diagonal).")
+@click.option("--bootstrap", type=click.IntRange(min=0), default=1000, show_default=True,
+              help="Bootstrap resamples over sequences for the 95% intervals (0: none).")
+@click.option("--seed", type=int, default=0, show_default=True, help="Seed of the bootstrap resampling.")
+@click.option("--basic", is_flag=True,
+              help="Only the official metrics (mAP, CLEAR MOT); no OKS-AP, PCKh, HOTA, IDF1, sweep, intervals.")
 @click.option("--quiet", "-q", is_flag=True, help="Do not print the tables.")
 @progress_option
 @guarded
-def evaluate_command(gt, pred, protocol, tasks, per_sequence, output_json, output_csv, quiet, progress):
+def evaluate_command(gt, pred, protocol, tasks, per_sequence, output_json, output_csv, threshold, bootstrap, seed,
+                     basic, quiet, progress):
     """Evaluate predictions PRED against ground truth GT (folders of per-sequence PoseTrack
     2017/2018 JSON files, or single files).
 
@@ -65,7 +73,8 @@ def evaluate_command(gt, pred, protocol, tasks, per_sequence, output_json, outpu
     gt_seqs, pred_seqs = load_pair(gt, pred, protocol, tasks, show)
     result = evaluate(
         gt_seqs, pred_seqs, protocol=protocol, tasks=tasks, per_sequence=per_sequence,
-        progress=progress_factory(show, "evaluating"),
+        progress=progress_factory(show, "evaluating"), threshold=threshold,
+        bootstrap=0 if basic else bootstrap, seed=seed, extended=not basic,
     )
     if output_json:
         write_json(result, output_json)

@@ -51,7 +51,7 @@ DEFAULT_RESAMPLES = 1000
 DEFAULT_LEVEL = 0.95
 DEFAULT_AP_RESOLUTION = 128
 DEFAULT_CALIBRATION = 8  # exact resamples that calibrate the binned mAP
-_CHUNK_ELEMENTS = 4_000_000  # resamples x columns per chunk of the exact AP path
+_CHUNK_ELEMENTS = 1_000_000  # resamples x bins per chunk: bounds memory to a few tens of MB
 
 
 def resample_weights(num_sequences: int, n: int = DEFAULT_RESAMPLES, seed: int = 0) -> np.ndarray:
@@ -156,34 +156,38 @@ class _RankedDetections:
         score = np.concatenate([d.score for d in detections]) if detections else np.zeros(0)
         is_tp = np.concatenate([d.is_tp for d in detections]) if detections else np.zeros(0, bool)
         seq = np.repeat(np.arange(self.num_sequences), sizes)
-        order = np.argsort(-score, kind="stable")
-        # Small integers sort stably by radix sort: a cheap second key.
+        # Order inside a tie group never matters (a group is one threshold step), so the score sort
+        # need not be stable; the joint key (small integers) is sorted stably by radix sort.
+        order = np.argsort(-score)
         order = order[np.argsort(joint[order].astype(np.int16), kind="stable")]
         self.joint, self.score, self.is_tp, self.seq = joint[order], score[order], is_tp[order], seq[order]
         new_group = np.ones(self.joint.size, dtype=bool)
         new_group[1:] = (self.joint[1:] != self.joint[:-1]) | (self.score[1:] != self.score[:-1])
         self.group = np.cumsum(new_group) - 1  # tie-group index of each detection
         self.joint_bounds = np.searchsorted(self.joint, np.arange(NUM_JOINTS + 1))
+        num_groups = int(self.group[-1]) + 1 if self.group.size else 0
+        self.group_tp = np.bincount(self.group, weights=self.is_tp, minlength=num_groups) > 0
+        self.group_fp = np.bincount(self.group, weights=~self.is_tp, minlength=num_groups) > 0
+        self._bins: dict = {}
 
-    def _units(self) -> tuple[np.ndarray, int]:
-        """Exact compression of the ranked list into units (local index per detection, width).
+    def units(self) -> tuple[np.ndarray, int]:
+        """Exact compression of the ranked list into units: local unit of each detection, width.
 
         A unit is: the FP-only tie groups before it, one group with a TP, and the TP-only groups
         that follow it. Precision only rises inside a unit after its first TP group, and FP-only
         groups only lower it, so every TP of a unit has the same interpolated precision, the
         envelope at the unit's end: AP computed over units equals AP over tie groups.
         """
-        k = self.joint.size
-        if k == 0:
+        if "units" in self._bins:
+            return self._bins["units"]
+        if not self.group.size:
             return np.zeros(0, dtype=np.int64), 1
-        num_groups = int(self.group[-1]) + 1
-        has_tp = np.bincount(self.group, weights=self.is_tp, minlength=num_groups) > 0
-        has_fp = np.bincount(self.group, weights=~self.is_tp, minlength=num_groups) > 0
-        group_joint = np.zeros(num_groups, dtype=np.intp)
+        has_tp, has_fp = self.group_tp, self.group_fp
+        group_joint = np.zeros(has_tp.size, dtype=np.intp)
         group_joint[self.group] = self.joint
-        first_in_joint = np.ones(num_groups, dtype=bool)
+        first_in_joint = np.ones(has_tp.size, dtype=bool)
         first_in_joint[1:] = group_joint[1:] != group_joint[:-1]
-        prev_fp_only = np.zeros(num_groups, dtype=bool)
+        prev_fp_only = np.zeros(has_tp.size, dtype=bool)
         prev_fp_only[1:] = has_fp[:-1] & ~has_tp[:-1]
         starts = has_tp & (has_fp | first_in_joint | prev_fp_only)
         # Starts counted within the joint up to and including each group.
@@ -193,80 +197,62 @@ class _RankedDetections:
         count = running - before_joint[group_joint]
         # TP groups belong to the latest start; FP-only groups to the next one (or a trailing bin).
         unit = np.where(has_tp, count - 1, count)
-        width = int(unit.max()) + 1
-        return unit[self.group].astype(np.int64), width
+        self._bins["units"] = (unit[self.group].astype(np.int64), int(unit.max()) + 1)
+        return self._bins["units"]
 
-    def bins(self, resolution: int | None) -> tuple[np.ndarray, int]:
-        """Bin of each detection as joint * width + local bin, and the bins per joint (width).
+    def rank_bins(self, resolution: int) -> np.ndarray:
+        """Local bin of each detection: ``resolution`` equal rank steps per joint, each bin end moved
+        forward to the next precision peak of the full-data curve (a tie group with a TP followed
+        by one with an FP, or the joint's end); tie groups are never split."""
+        k = self.joint.size
+        local = np.zeros(k, dtype=np.int64)
+        if not k:
+            return local
+        last_of_group = np.append(self.group[1:] != self.group[:-1], True)
+        next_has_fp = np.append(self.group_fp[1:], True)
+        joint_end = np.zeros(k, dtype=bool)
+        joint_end[self.joint_bounds[1:][np.diff(self.joint_bounds) > 0] - 1] = True
+        is_cut = (last_of_group & self.group_tp[self.group] & next_has_fp[self.group]) | joint_end
+        for j in range(NUM_JOINTS):
+            lo, hi = self.joint_bounds[j], self.joint_bounds[j + 1]
+            if hi == lo:
+                continue
+            cuts = np.flatnonzero(is_cut[lo:hi])  # ranks that may end a bin; the last one always can
+            targets = (np.arange(1, resolution + 1) * (hi - lo)) // resolution - 1
+            ends = np.unique(cuts[np.minimum(np.searchsorted(cuts, targets), cuts.size - 1)])
+            local[lo:hi] = np.searchsorted(ends, np.arange(hi - lo), side="left")
+        return local
 
-        ``None``: exact units (``_units``). Else each joint's ranked detections are cut into
-        ``resolution`` bins of equal size, a tie group going whole to the bin of its first detection.
+    def counts(self, resolution: int | None):
+        """TP and FP counts per (sequence, joint * width + bin) and the width; cached.
+
+        Exact units give sparse matrices; rank bins give dense float32 *cumulative* counts (summed
+        over the joint's bins up to each bin), so one matrix product yields cumulative sums.
         """
-        if resolution is None:
-            local, width = self._units()
-        else:
-            # Bin ends at equal rank steps, each moved forward to the next peak of the full-data
-            # precision curve (a group with a TP followed by a group with an FP), whole tie groups.
-            k = self.joint.size
-            last_of_group = np.append(self.group[1:] != self.group[:-1], True) if k else np.zeros(0, bool)
-            group_tp = np.bincount(self.group, weights=self.is_tp, minlength=int(self.group[-1]) + 1 if k else 0)
-            group_fp = np.bincount(self.group, weights=~self.is_tp, minlength=group_tp.size)
-            next_fp = np.append(group_fp[1:] > 0, True)
-            joint_end = np.zeros(k, dtype=bool)
-            joint_end[self.joint_bounds[1:][np.diff(self.joint_bounds) > 0] - 1] = True
-            is_peak = last_of_group & (group_tp[self.group] > 0) & (next_fp[self.group] | joint_end)
-            is_cut = is_peak | joint_end
-            local = np.zeros(k, dtype=np.int64)
-            for j in range(NUM_JOINTS):
-                lo, hi = self.joint_bounds[j], self.joint_bounds[j + 1]
-                if hi == lo:
-                    continue
-                cuts = np.flatnonzero(is_cut[lo:hi])  # ranks that may end a bin
-                targets = (np.arange(1, resolution + 1) * (hi - lo)) // resolution - 1
-                ends = np.unique(cuts[np.minimum(np.searchsorted(cuts, targets), cuts.size - 1)])
-                local[lo:hi] = np.searchsorted(ends, np.arange(hi - lo), side="left")
-            width = int(resolution)
-        return self.joint.astype(np.int64) * width + local, width
-
-    def bin_counts(self, resolution: int | None):
-        """(S, 15 * width) TP and FP counts per sequence and bin (sparse when large), and width."""
+        if resolution in self._bins:
+            return self._bins[resolution]
         from scipy import sparse
 
-        bin_of, width = self.bins(resolution)
+        local, width = self.units() if resolution is None else (self.rank_bins(resolution), int(resolution))
+        column = self.joint.astype(np.int64) * width + local
         shape = (self.num_sequences, NUM_JOINTS * width)
         out = []
         for mask in (self.is_tp, ~self.is_tp):
-            matrix = sparse.coo_matrix((np.ones(int(mask.sum())), (self.seq[mask], bin_of[mask])), shape=shape).tocsr()
-            out.append(matrix.toarray() if shape[0] * shape[1] <= 4_000_000 else matrix)
-        return out[0], out[1], width
+            if resolution is None:
+                values = np.ones(int(mask.sum()))
+                out.append(sparse.coo_matrix((values, (self.seq[mask], column[mask])), shape=shape).tocsr())
+            else:
+                flat = np.bincount(self.seq[mask] * shape[1] + column[mask], minlength=shape[0] * shape[1])
+                cumulative = np.cumsum(flat.reshape(shape[0], NUM_JOINTS, width), axis=2)
+                out.append(cumulative.reshape(shape).astype(np.float32))
+        if resolution is not None:
+            out[1] += out[0]  # cumulative TP + FP = all detections so far
+        self._bins[resolution] = (out[0], out[1], width)
+        return self._bins[resolution]
 
 
-def _weighted_sums(weights: np.ndarray, counts) -> np.ndarray:
-    if hasattr(counts, "tocsc"):
-        return np.asarray((counts.T @ weights.T).T)
-    return weights @ counts
-
-
-def _weighted_map(weights: np.ndarray, tp_counts, fp_counts, width: int, num_gt: np.ndarray, trapezoid: bool = False) -> np.ndarray:
-    """Total mAP (percent) of each row of weights, every bin one threshold step.
-
-    With per-bin weighted TP_k, FP_k of a joint: p_k = cumTP_k / cumAll_k (0 while nothing is
-    counted), AP = sum_k TP_k * max_{k' >= k} p_k' / N_gt, Total = nan-mean over joints.
-    """
-    n = weights.shape[0]
-    tp = _weighted_sums(weights, tp_counts).reshape(n, NUM_JOINTS, width)
-    fp = _weighted_sums(weights, fp_counts).reshape(n, NUM_JOINTS, width)
-    cum_tp = np.cumsum(tp, axis=2)
-    cum_all = np.cumsum(fp, axis=2)
-    cum_all += cum_tp
-    precision = np.zeros_like(cum_tp)
-    np.divide(cum_tp, cum_all, out=precision, where=cum_all > 0)
-    envelope = np.maximum.accumulate(precision[:, :, ::-1], axis=2)[:, :, ::-1]
-    if trapezoid:
-        # Inside a bin the exact envelope falls from the previous bin's value to this bin's.
-        envelope[:, :, 1:] += envelope[:, :, :-1]
-        envelope[:, :, 1:] *= 0.5
-    sums = np.einsum("njk,njk->nj", tp, envelope)
+def _total_from_joint_sums(sums: np.ndarray, weights: np.ndarray, num_gt: np.ndarray) -> np.ndarray:
+    """Total mAP (percent): per joint sums / weighted GT count, nan-mean over joints with GT."""
     gt = weights @ num_gt  # (n, 15)
     ap = np.full_like(gt, np.nan)
     np.divide(100.0 * sums, gt, out=ap, where=gt > 0)
@@ -276,11 +262,52 @@ def _weighted_map(weights: np.ndarray, tp_counts, fp_counts, width: int, num_gt:
         return np.where(counted > 0, np.where(defined, ap, 0.0).sum(axis=1) / np.maximum(counted, 1), np.nan)
 
 
+def _exact_map(weights: np.ndarray, tp_counts, fp_counts, width: int, num_gt: np.ndarray) -> np.ndarray:
+    """Total mAP of each row of weights over exact units (float64).
+
+    With per-unit weighted TP_k, FP_k of a joint: p_k = cumTP_k / cumAll_k (0 while nothing is
+    counted), AP = sum_k TP_k * max_{k' >= k} p_k' / N_gt.
+    """
+    n = weights.shape[0]
+    tp = np.asarray((tp_counts.T @ weights.T).T).reshape(n, NUM_JOINTS, width)
+    fp = np.asarray((fp_counts.T @ weights.T).T).reshape(n, NUM_JOINTS, width)
+    cum_tp = np.cumsum(tp, axis=2)
+    cum_all = np.cumsum(fp, axis=2)
+    cum_all += cum_tp
+    precision = np.zeros_like(cum_tp)
+    np.divide(cum_tp, cum_all, out=precision, where=cum_all > 0)
+    envelope = np.maximum.accumulate(precision[:, :, ::-1], axis=2)[:, :, ::-1]
+    return _total_from_joint_sums(np.einsum("njk,njk->nj", tp, envelope), weights, num_gt)
+
+
+def _binned_map(weights: np.ndarray, cum_tp_counts: np.ndarray, cum_all_counts: np.ndarray, width: int,
+                num_gt: np.ndarray) -> np.ndarray:
+    """Total mAP of each row of weights over rank bins (float32: counts stay exact integers).
+
+    The same sum as ``_exact_map`` with the envelope inside bin k taken as the mean of the
+    envelopes at the ends of bins k - 1 and k (trapezoid rule).
+    """
+    n = weights.shape[0]
+    w32 = weights.astype(np.float32)
+    cum_tp = (w32 @ cum_tp_counts).reshape(n, NUM_JOINTS, width)
+    cum_all = (w32 @ cum_all_counts).reshape(n, NUM_JOINTS, width)
+    np.maximum(cum_all, np.float32(0.5), out=cum_all)  # counts are integers: 0 -> 0.5 keeps p = 0
+    precision = np.divide(cum_tp, cum_all, out=cum_all)
+    envelope = np.maximum.accumulate(precision[:, :, ::-1], axis=2)[:, :, ::-1]
+    trapezoid = envelope.copy()
+    trapezoid[:, :, 1:] += envelope[:, :, :-1]
+    trapezoid[:, :, 1:] *= np.float32(0.5)
+    tp = np.diff(cum_tp, axis=2, prepend=np.float32(0))
+    sums = np.einsum("njk,njk->nj", tp, trapezoid, dtype=np.float64)
+    return _total_from_joint_sums(sums, weights, num_gt)
+
+
 def _map_values(ranked: _RankedDetections, weights: np.ndarray, resolution: int | None) -> np.ndarray:
-    tp_counts, fp_counts, width = ranked.bin_counts(resolution)
+    tp_counts, other_counts, width = ranked.counts(resolution)
+    compute = _exact_map if resolution is None else _binned_map
     rows = max(1, _CHUNK_ELEMENTS // (NUM_JOINTS * width))
     values = [
-        _weighted_map(weights[i : i + rows], tp_counts, fp_counts, width, ranked.num_gt, resolution is not None)
+        compute(weights[i : i + rows], tp_counts, other_counts, width, ranked.num_gt)
         for i in range(0, weights.shape[0], rows)
     ]
     return np.concatenate(values) if values else np.zeros(0)
@@ -308,7 +335,7 @@ def map_ci(
     """
     ranked = _RankedDetections(detections)
     weights = resample_weights(ranked.num_sequences, n, seed)
-    _, exact_width = ranked.bins(None)
+    _, exact_width = ranked.units()
     if resolution is None or exact_width <= resolution:
         return percentile_interval(_map_values(ranked, weights, None), level)
     values = _map_values(ranked, weights, resolution)

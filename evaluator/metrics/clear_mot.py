@@ -11,8 +11,11 @@ hypothesis differs from the object's last one is a switch. Then, summed over seq
     precision = (matches + switches) / (matches + switches + false positives)
     recall = (matches + switches) / objects
 
-All sequences advance frame by frame together, so the Python loop runs once per frame index,
-not per sequence, joint or object; only frames with conflicting pairs call an assignment solver.
+Speed: all sequences (and, for the score-threshold sweep, all thresholds) advance frame by frame
+together, so the Python loop runs once per frame index. A pair whose GT entry and prediction entry
+have no other pair in that frame ("simple") is always matched whatever the history; only the
+remaining conflicting pairs go through steps (1) and (2), and only conflicting groups call the
+assignment solver.
 """
 
 from __future__ import annotations
@@ -28,7 +31,7 @@ from .inputs import TrackingInput
 
 @dataclass(frozen=True)
 class MotCounts:
-    """Per-sequence, per-joint counts, each (S, 15); ``matches`` includes switches."""
+    """Per-row (sequence, or sequence x threshold), per-joint counts; ``matches`` includes switches."""
 
     objects: np.ndarray
     matches: np.ndarray
@@ -40,28 +43,15 @@ class MotCounts:
     FIELDS = ("objects", "matches", "misses", "false_positives", "switches", "distance_sum")
 
     def total(self) -> "MotCounts":
-        return MotCounts(*(getattr(self, f).sum(axis=0, keepdims=True) for f in self.FIELDS))
-
-    def row(self, s: int) -> "MotCounts":
-        return MotCounts(*(getattr(self, f)[s : s + 1] for f in self.FIELDS))
-
-    @staticmethod
-    def stack(rows: list["MotCounts"]) -> "MotCounts":
-        if not rows:
-            return MotCounts(*(np.zeros((0, NUM_JOINTS)) for _ in MotCounts.FIELDS))
-        return MotCounts(*(np.concatenate([getattr(r, f) for r in rows]) for f in MotCounts.FIELDS))
-
-
-def _dense(values: np.ndarray) -> tuple[np.ndarray, int]:
-    uniq, inverse = np.unique(values, return_inverse=True)
-    return inverse.reshape(-1).astype(np.int64), uniq.size
+        return MotCounts(*(getattr(self, f).reshape(-1, NUM_JOINTS).sum(axis=0, keepdims=True) for f in self.FIELDS))
 
 
 def _assign(obj: np.ndarray, hyp: np.ndarray, dist: np.ndarray) -> np.ndarray:
     """Indices of the pairs chosen by a maximum-cardinality, minimum-distance assignment."""
     rows, r_inv = np.unique(obj, return_inverse=True)
     cols, c_inv = np.unique(hyp, return_inverse=True)
-    # Missing edges get a cost so high that any real edge is preferred (maximum cardinality).
+    # Missing edges cost so much that any real edge is preferred (maximum cardinality), as
+    # motmetrics' "expensive edges".
     big = 2.0 * min(rows.size, cols.size) * max(float(np.abs(dist).max()), 1.0) + 1.0
     cost = np.full((rows.size, cols.size), big)
     cost[r_inv, c_inv] = dist
@@ -72,98 +62,300 @@ def _assign(obj: np.ndarray, hyp: np.ndarray, dist: np.ndarray) -> np.ndarray:
     return chosen[chosen >= 0]
 
 
-def clear_mot(inputs: list[TrackingInput]) -> tuple[MotCounts, list[np.ndarray]]:
-    """Counts per sequence and joint, plus per sequence a bool array: GT entry matched."""
+@dataclass(frozen=True, eq=False)
+class _Batch:
+    """Inputs concatenated: entries keyed globally, pairs in global entry indices."""
+
+    num_rows: int
+    gt_row: np.ndarray  # (G,) input index of each GT entry
+    gt_group: np.ndarray  # (G,) row * 15 + joint
+    gt_obj: np.ndarray  # (G,) global object key (row, joint, track id)
+    gt_frame: np.ndarray
+    pr_group: np.ndarray
+    pr_hyp: np.ndarray
+    pr_score: np.ndarray
+    pair_gt: np.ndarray
+    pair_pr: np.ndarray
+    pair_d: np.ndarray
+    dummy: np.ndarray  # (rows,)
+    num_obj: int
+    num_hyp: int
+
+
+def _local_keys(joint: np.ndarray, ids: np.ndarray) -> tuple[np.ndarray, int]:
+    if ids.size == 0:
+        return np.zeros(0, np.int64), 0
+    uniq, inverse = np.unique(ids, return_inverse=True)
+    return joint.astype(np.int64) * uniq.size + inverse.reshape(-1), NUM_JOINTS * uniq.size
+
+
+def _concat(inputs: list[TrackingInput]) -> _Batch:
     S = len(inputs)
-    gt_off = np.cumsum([0] + [t.gt_joint.size for t in inputs])
-    pr_off = np.cumsum([0] + [t.pred_joint.size for t in inputs])
-    gt_seq = np.repeat(np.arange(S), np.diff(gt_off))
-    pr_seq = np.repeat(np.arange(S), np.diff(pr_off))
-    cat = lambda name, dtype: (  # noqa: E731
-        np.concatenate([getattr(t, name) for t in inputs]).astype(dtype) if S else np.zeros(0, dtype)
+    gt_sizes = np.array([t.gt_joint.size for t in inputs], dtype=np.int64)
+    pr_sizes = np.array([t.pred_joint.size for t in inputs], dtype=np.int64)
+    gt_off = np.concatenate([[0], np.cumsum(gt_sizes)])
+    pr_off = np.concatenate([[0], np.cumsum(pr_sizes)])
+    obj_parts, hyp_parts, obj_total, hyp_total = [], [], 0, 0
+    for t in inputs:
+        keys, n = _local_keys(t.gt_joint, t.gt_id)
+        obj_parts.append(keys + obj_total)
+        obj_total += n
+        keys, n = _local_keys(t.pred_joint, t.pred_id)
+        hyp_parts.append(keys + hyp_total)
+        hyp_total += n
+
+    def cat(name, dtype):
+        return np.concatenate([getattr(t, name) for t in inputs]).astype(dtype) if S else np.zeros(0, dtype)
+
+    gt_row = np.repeat(np.arange(S), gt_sizes)
+    pr_row = np.repeat(np.arange(S), pr_sizes)
+    return _Batch(
+        num_rows=S,
+        gt_row=gt_row,
+        gt_group=gt_row * NUM_JOINTS + cat("gt_joint", np.int64),
+        gt_obj=np.concatenate(obj_parts) if S else np.zeros(0, np.int64),
+        gt_frame=cat("gt_frame", np.int64),
+        pr_group=pr_row * NUM_JOINTS + cat("pred_joint", np.int64),
+        pr_hyp=np.concatenate(hyp_parts) if S else np.zeros(0, np.int64),
+        pr_score=cat("pred_score", np.float64),
+        pair_gt=np.concatenate([t.pair_gt + gt_off[s] for s, t in enumerate(inputs)]).astype(np.int64) if S else np.zeros(0, np.int64),
+        pair_pr=np.concatenate([t.pair_pred + pr_off[s] for s, t in enumerate(inputs)]).astype(np.int64) if S else np.zeros(0, np.int64),
+        pair_d=cat("pair_dist", np.float64),
+        dummy=np.array([t.dummy_frames for t in inputs], dtype=np.int64),
+        num_obj=obj_total,
+        num_hyp=hyp_total,
     )
-    gt_group = gt_seq * NUM_JOINTS + cat("gt_joint", np.int64)
-    pr_group = pr_seq * NUM_JOINTS + cat("pred_joint", np.int64)
-    gt_id_dense, n_gt_ids = _dense(cat("gt_id", np.int64))
-    pr_id_dense, n_pr_ids = _dense(cat("pred_id", np.int64))
-    obj_key, n_obj = _dense(gt_group * max(n_gt_ids, 1) + gt_id_dense)
-    hyp_key, _ = _dense(pr_group * max(n_pr_ids, 1) + pr_id_dense)
-    gt_frame = cat("gt_frame", np.int64)
 
-    pair_gt = np.concatenate([t.pair_gt + gt_off[s] for s, t in enumerate(inputs)]) if S else np.zeros(0, np.int64)
-    pair_pr = np.concatenate([t.pair_pred + pr_off[s] for s, t in enumerate(inputs)]) if S else np.zeros(0, np.int64)
-    pair_d = cat("pair_dist", np.float64)
-    pair_t = gt_frame[pair_gt]
-    order = np.lexsort((pair_gt, gt_group[pair_gt], pair_t))
-    pair_gt, pair_pr, pair_d, pair_t = pair_gt[order], pair_pr[order], pair_d[order], pair_t[order]
 
-    num_groups = S * NUM_JOINTS
-    last_hyp = np.full(n_obj, -1, dtype=np.int64)
-    gt_matched = np.zeros(gt_group.size, dtype=bool)
-    pr_matched = np.zeros(pr_group.size, dtype=bool)
-    is_switch = np.zeros(pair_gt.size, dtype=bool)
-    chosen = np.zeros(pair_gt.size, dtype=bool)
-    bounds = np.searchsorted(pair_t, np.arange((pair_t.max() + 2) if pair_t.size else 1))
-    for t in range(bounds.size - 1):
-        lo, hi = bounds[t], bounds[t + 1]
-        if lo == hi:
+def _state_machine(t, grp, g, h, o, y, d, simple, num_obj) -> tuple[np.ndarray, np.ndarray]:
+    """Run the frame-by-frame matching; returns per pair (chosen, is_switch).
+
+    Arrays are per pair, sorted by (frame, group, GT entry): frame, group (for the solver), GT
+    entry, prediction entry, object key, hypothesis key, distance, and whether the pair is simple
+    (no other pair shares its entries).
+    """
+    n = t.size
+    chosen = np.zeros(n, dtype=bool)
+    is_switch = np.zeros(n, dtype=bool)
+    if n == 0:
+        return chosen, is_switch
+    last_hyp = np.full(num_obj, -1, dtype=np.int64)
+    simple_idx = np.flatnonzero(simple)
+    hard_idx = np.flatnonzero(~simple)
+    frames = np.arange(int(t.max()) + 2)
+    s_bounds = np.searchsorted(t[simple_idx], frames)
+    h_bounds = np.searchsorted(t[hard_idx], frames)
+    for f in range(frames.size - 1):
+        # Simple pairs: matched; a switch when the object's last hypothesis was another one.
+        idx = simple_idx[s_bounds[f] : s_bounds[f + 1]]
+        if idx.size:
+            prev = last_hyp[o[idx]]
+            is_switch[idx] = (prev >= 0) & (prev != y[idx])
+            last_hyp[o[idx]] = y[idx]
+            chosen[idx] = True
+        idx = hard_idx[h_bounds[f] : h_bounds[f + 1]]
+        if idx.size == 0:
             continue
-        g, h = pair_gt[lo:hi], pair_pr[lo:hi]
-        o, y = obj_key[g], hyp_key[h]
+        ug, g_loc = np.unique(g[idx], return_inverse=True)
+        uh, h_loc = np.unique(h[idx], return_inverse=True)
+        g_loc, h_loc = g_loc.reshape(-1), h_loc.reshape(-1)
+        g_used = np.zeros(ug.size, bool)
+        h_used = np.zeros(uh.size, bool)
         # (1) continue previous correspondences; the first object (file order) claiming a hyp wins
-        cont = np.flatnonzero(last_hyp[o] == y)
+        cont = np.flatnonzero(last_hyp[o[idx]] == y[idx])
         if cont.size:
-            _, first = np.unique(h[cont], return_index=True)
+            _, first = np.unique(h_loc[cont], return_index=True)
             keep = cont[first]
-            chosen[lo + keep] = True
-            gt_matched[g[keep]] = True
-            pr_matched[h[keep]] = True
-        # (2) assign the rest: isolated pairs directly, conflicting groups by the solver
-        rest = np.flatnonzero(~gt_matched[g] & ~pr_matched[h])
+            chosen[idx[keep]] = True
+            g_used[g_loc[keep]] = True
+            h_used[h_loc[keep]] = True
+        # (2) the rest: isolated pairs directly, conflicting groups by the solver
+        rest = np.flatnonzero(~g_used[g_loc] & ~h_used[h_loc])
         if rest.size == 0:
             continue
-        _, g_inv, g_cnt = np.unique(g[rest], return_inverse=True, return_counts=True)
-        _, h_inv, h_cnt = np.unique(h[rest], return_inverse=True, return_counts=True)
-        simple = (g_cnt[g_inv.reshape(-1)] == 1) & (h_cnt[h_inv.reshape(-1)] == 1)
-        picked = [rest[simple]]
-        hard = rest[~simple]
-        if hard.size:
-            groups = gt_group[g[hard]]
-            for grp in np.unique(groups):
-                sub = hard[groups == grp]
-                picked.append(sub[_assign(g[sub], h[sub], pair_d[lo + sub])])
-        new = np.concatenate(picked)
+        g_cnt = np.bincount(g_loc[rest], minlength=ug.size)
+        h_cnt = np.bincount(h_loc[rest], minlength=uh.size)
+        alone = (g_cnt[g_loc[rest]] == 1) & (h_cnt[h_loc[rest]] == 1)
+        picked = [rest[alone]]
+        conflicted = rest[~alone]
+        if conflicted.size:
+            groups = grp[idx[conflicted]]
+            for value in np.unique(groups):
+                sub = conflicted[groups == value]
+                picked.append(sub[_assign(g[idx[sub]], h[idx[sub]], d[idx[sub]])])
+        new = idx[np.concatenate(picked)]
         prev = last_hyp[o[new]]
-        is_switch[lo + new] = (prev >= 0) & (prev != y[new])
+        is_switch[new] = (prev >= 0) & (prev != y[new])
         last_hyp[o[new]] = y[new]
-        chosen[lo + new] = True
-        gt_matched[g[new]] = True
-        pr_matched[h[new]] = True
+        chosen[new] = True
+    return chosen, is_switch
 
-    pair_group = gt_group[pair_gt]
-    detections = np.bincount(pair_group[chosen], minlength=num_groups)
-    switches = np.bincount(pair_group[is_switch], minlength=num_groups)
-    dist_sum = np.bincount(pair_group[chosen], weights=pair_d[chosen], minlength=num_groups)
-    objects = np.bincount(gt_group, minlength=num_groups)
-    hyps = np.bincount(pr_group, minlength=num_groups)
-    dummy = np.repeat([t.dummy_frames for t in inputs], NUM_JOINTS) if S else np.zeros(0, np.int64)
-    shape = (S, NUM_JOINTS)
-    counts = MotCounts(
+
+def _sorted_pairs(b: _Batch) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Pairs (GT entry, prediction entry, distance) sorted by (frame, group, GT entry)."""
+    order = np.lexsort((b.pair_gt, b.gt_group[b.pair_gt], b.gt_frame[b.pair_gt]))
+    return b.pair_gt[order], b.pair_pr[order], b.pair_d[order]
+
+
+def _simple_pairs(pair_gt: np.ndarray, pair_pr: np.ndarray, num_gt: int, num_pr: int) -> np.ndarray:
+    return (np.bincount(pair_gt, minlength=num_gt)[pair_gt] == 1) & (np.bincount(pair_pr, minlength=num_pr)[pair_pr] == 1)
+
+
+def _counts(rows: int, grp, chosen, is_switch, d, objects, hyps, dummy) -> MotCounts:
+    size = rows * NUM_JOINTS
+    det = np.bincount(grp[chosen], minlength=size)
+    sw = np.bincount(grp[is_switch], minlength=size)
+    dsum = np.bincount(grp[chosen], weights=d[chosen], minlength=size)
+    dummy = np.repeat(dummy, NUM_JOINTS)
+    shape = (rows, NUM_JOINTS)
+    return MotCounts(
         objects=(objects + dummy).reshape(shape).astype(np.float64),
-        matches=detections.reshape(shape).astype(np.float64),
-        misses=(objects - detections + dummy).reshape(shape).astype(np.float64),
-        false_positives=(hyps - detections + dummy).reshape(shape).astype(np.float64),
-        switches=switches.reshape(shape).astype(np.float64),
-        distance_sum=dist_sum.reshape(shape),
+        matches=det.reshape(shape).astype(np.float64),
+        misses=(objects - det + dummy).reshape(shape).astype(np.float64),
+        false_positives=(hyps - det + dummy).reshape(shape).astype(np.float64),
+        switches=sw.reshape(shape).astype(np.float64),
+        distance_sum=dsum.reshape(shape),
     )
-    per_seq_matched = [gt_matched[gt_off[s] : gt_off[s + 1]] for s in range(S)]
-    return counts, per_seq_matched
+
+
+def clear_mot(inputs: list[TrackingInput]) -> tuple[MotCounts, list[np.ndarray]]:
+    """Counts per sequence and joint (S, 15), and per sequence a bool array: GT entry matched."""
+    b = _concat(inputs)
+    G, H = b.gt_group.size, b.pr_group.size
+    g, h, d = _sorted_pairs(b)
+    simple = _simple_pairs(g, h, G, H)
+    chosen, is_switch = _state_machine(
+        b.gt_frame[g], b.gt_group[g], g, h, b.gt_obj[g], b.pr_hyp[h], d, simple, b.num_obj
+    )
+    size = b.num_rows * NUM_JOINTS
+    counts = _counts(
+        b.num_rows, b.gt_group[g], chosen, is_switch, d,
+        np.bincount(b.gt_group, minlength=size), np.bincount(b.pr_group, minlength=size), b.dummy,
+    )
+    gt_matched = np.zeros(G, dtype=bool)
+    gt_matched[g[chosen]] = True
+    offsets = np.concatenate([[0], np.cumsum([t.gt_joint.size for t in inputs])])
+    return counts, [gt_matched[offsets[s] : offsets[s + 1]] for s in range(len(inputs))]
+
+
+def _threshold_bins(scores: np.ndarray, thresholds: np.ndarray) -> np.ndarray:
+    """Number of thresholds each score passes (score >= t); NaN passes all of them."""
+    bins = np.searchsorted(thresholds, scores, side="right")
+    return np.where(np.isnan(scores), thresholds.size, bins)
+
+
+def _passing_counts(group: np.ndarray, bins: np.ndarray, size: int, K: int, weights=None) -> np.ndarray:
+    """(size, K): per group, the (weighted) number of items passing each threshold."""
+    hist = np.bincount(group * (K + 1) + bins, weights=weights, minlength=size * (K + 1)).reshape(size, K + 1)
+    if weights is not None:
+        hist = hist.astype(np.float64)  # bincount of an empty input is integer even with weights
+    passing = np.cumsum(hist[:, ::-1], axis=1)[:, ::-1]  # items with bin >= k
+    return passing[:, 1:]  # bin >= k + 1  <=>  score >= thresholds[k]
+
+
+def clear_mot_sweep(inputs: list[TrackingInput], thresholds: np.ndarray) -> MotCounts:
+    """Counts (S, K, 15) with only the predictions whose person score is >= each threshold.
+
+    A prediction without a score (NaN) is kept at every threshold. Matching state is per
+    object, and objects interact only through conflicting pairs of a frame, so objects that never
+    have a conflicting pair ("clean") are solved in closed form: each of their pairs is matched
+    whenever its prediction passes the threshold, and a switch happens where the hypothesis differs
+    from the one of the object's previous passing pair. Only objects with a conflicting pair run
+    the state machine, all thresholds together.
+    """
+    thresholds = np.asarray(thresholds, dtype=np.float64)
+    K = thresholds.size
+    b = _concat(inputs)
+    S = b.num_rows
+    size = S * NUM_JOINTS
+    G, H = b.gt_group.size, b.pr_group.size
+    g, h, d = _sorted_pairs(b)
+    simple = _simple_pairs(g, h, G, H)
+    o, y = b.gt_obj[g], b.pr_hyp[h]
+    grp = b.gt_group[g]
+    bins = _threshold_bins(b.pr_score[h], thresholds)
+
+    # Matches and distance sums of every passing pair, then switches from the closed form
+    # (clean objects) and from the state machine (objects with a conflict).
+    hard_obj = np.zeros(max(b.num_obj, 1), dtype=bool)
+    hard_obj[o[~simple]] = True
+    hard = hard_obj[o]
+    clean = np.flatnonzero(~hard)
+    detections = _passing_counts(grp[clean], bins[clean], size, K)
+    dist_sum = _passing_counts(grp[clean], bins[clean], size, K, weights=d[clean])
+    switches = _clean_switches(o[clean], y[clean], b.gt_frame[g[clean]], grp[clean], bins[clean], size, K)
+
+    hi = np.flatnonzero(hard)
+    if hi.size:
+        keep = bins[hi][:, None] > np.arange(K)[None, :]  # (M_hard, K), pair-major: order kept
+        p_idx, k_idx = np.nonzero(keep)
+        pi = hi[p_idx]
+        run_grp = (b.gt_row[g[pi]] * K + k_idx) * NUM_JOINTS + grp[pi] % NUM_JOINTS
+        chosen, is_switch = _state_machine(
+            b.gt_frame[g[pi]], run_grp, k_idx * G + g[pi], k_idx * H + h[pi], k_idx * b.num_obj + o[pi],
+            k_idx * b.num_hyp + y[pi], d[pi], simple[pi], K * b.num_obj,
+        )
+        # run_grp = (row * K + k) * 15 + joint  ->  (row * 15 + joint, k)
+        cell = (run_grp // (K * NUM_JOINTS)) * NUM_JOINTS + run_grp % NUM_JOINTS
+        flat = cell * K + k_idx
+        detections += np.bincount(flat[chosen], minlength=size * K).reshape(size, K)
+        dist_sum += np.bincount(flat[chosen], weights=d[pi][chosen], minlength=size * K).reshape(size, K)
+        switches += np.bincount(flat[is_switch], minlength=size * K).reshape(size, K)
+
+    objects = np.repeat(np.bincount(b.gt_group, minlength=size)[:, None], K, axis=1)
+    hyps = _passing_counts(b.pr_group, _threshold_bins(b.pr_score, thresholds), size, K)
+    dummy = np.repeat(b.dummy, NUM_JOINTS)[:, None]
+
+    def shaped(a):
+        return a.reshape(S, NUM_JOINTS, K).transpose(0, 2, 1).astype(np.float64)
+
+    return MotCounts(
+        objects=shaped(objects + dummy),
+        matches=shaped(detections),
+        misses=shaped(objects - detections + dummy),
+        false_positives=shaped(hyps - detections + dummy),
+        switches=shaped(switches),
+        distance_sum=shaped(dist_sum),
+    )
+
+
+def _clean_switches(o, y, frame, grp, bins, size: int, K: int) -> np.ndarray:
+    """(size, K) switches of conflict-free objects at every threshold, in closed form.
+
+    Per object, consecutive pairs with the same hypothesis form runs; a run passes threshold k
+    when its best pair does. A passing run is a switch when the previous passing run of the same
+    object has another hypothesis.
+    """
+    out = np.zeros((size, K), dtype=np.int64)
+    if o.size == 0:
+        return out
+    order = np.lexsort((frame, o))
+    o, y, grp, bins = o[order], y[order], grp[order], bins[order]
+    new_run = np.ones(o.size, dtype=bool)
+    new_run[1:] = (o[1:] != o[:-1]) | (y[1:] != y[:-1])
+    starts = np.flatnonzero(new_run)
+    run_best = np.maximum.reduceat(bins, starts)
+    run_obj, run_hyp, run_grp = o[starts], y[starts], grp[starts]
+    R = starts.size
+    first_of_obj = np.ones(R, dtype=bool)
+    first_of_obj[1:] = run_obj[1:] != run_obj[:-1]
+    obj_start = np.maximum.accumulate(np.where(first_of_obj, np.arange(R), 0))
+    passing = run_best[:, None] > np.arange(K)[None, :]  # (R, K)
+    marks = np.where(passing, np.arange(R)[:, None], -1)
+    marks = np.maximum(marks, (obj_start - 1)[:, None])  # never look into the previous object
+    last = np.maximum.accumulate(marks, axis=0)
+    prev = np.vstack([np.full((1, K), -1), last[:-1]])  # last passing run before r (any object)
+    valid = (prev >= obj_start[:, None]) & passing
+    switch = valid & (run_hyp[np.maximum(prev, 0)] != run_hyp[:, None])
+    r_idx, k_idx = np.nonzero(switch)
+    np.add.at(out, (run_grp[r_idx], k_idx), 1)
+    return out
 
 
 def mot_metrics(counts: MotCounts) -> dict[str, np.ndarray]:
     """Per-joint MOTA, MOTP, precision, recall in percent from summed counts (poseval's rules:
     MOTA/recall NaN without objects, MOTP 0 without matches, precision NaN without hypotheses)."""
-    total = counts.total() if counts.objects.shape[0] != 1 else counts
+    total = counts.total()
     objects = total.objects[0]
     det = total.matches[0]
     fp = total.false_positives[0]

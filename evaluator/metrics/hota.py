@@ -15,9 +15,11 @@ Per sequence and joint, with TrackEval's two passes:
    the rest of the frame's GT entries are FN and of its predictions FP. mc_alpha[g, h] counts the
    frames where (g, h) is such a TP.
 
-Frames where no GT entry and no prediction entry lies in more than one gated pair need no solver
-(every pair with S > 0 is in the optimal assignment); only those (joint, frame) groups with a
-conflict go to ``linear_sum_assignment``, on the group's full GT x prediction matrix as TrackEval does.
+The frame's optimum splits over the connected components of its gated pairs (pairs with S > 0):
+a pair sharing no entry with another pair is always matched; a component of at most 2 GT x 2
+prediction entries takes the better of its two diagonals; only larger components go to
+``linear_sum_assignment``. This equals TrackEval's per-frame Hungarian on the full matrix except,
+possibly, which of several exactly equal optimal assignments is taken.
 
 Per joint and alpha, the mergeable statistics (summed over sequences) are
 
@@ -100,56 +102,85 @@ def similarity(dist: np.ndarray) -> np.ndarray:
     return np.maximum(0.0, 1.0 - np.asarray(dist, dtype=np.float64) / GATE)
 
 
-def _dense_index(joint: np.ndarray, track_id: np.ndarray) -> tuple[np.ndarray, int]:
-    """Index of each entry's (joint, track id) key among the sequence's keys, and the key count."""
-    _, id_rank = np.unique(track_id, return_inverse=True)
-    num_ids = int(id_rank.max()) + 1 if id_rank.size else 1
-    keys, key_index = np.unique(joint.astype(np.int64) * num_ids + id_rank, return_inverse=True)
-    return key_index.reshape(-1), keys.size
+def _id_rank(track_id: np.ndarray) -> tuple[np.ndarray, int]:
+    """Dense rank of each entry's track id and the number of distinct ids (at least 1)."""
+    _, rank = np.unique(track_id, return_inverse=True)
+    return rank.reshape(-1), int(rank.max()) + 1 if rank.size else 1
 
 
-def _group_positions(group: np.ndarray) -> np.ndarray:
-    """Position of each entry among the entries of its group, in entry order."""
-    order = np.argsort(group, kind="stable")
-    sorted_group = group[order]
-    starts = np.searchsorted(sorted_group, sorted_group, side="left")
-    positions = np.empty(group.size, dtype=np.intp)
-    positions[order] = np.arange(group.size) - starts
-    return positions
+def _rank_within(component: np.ndarray, entry: np.ndarray) -> np.ndarray:
+    """Rank of each (component, entry) among the distinct entries of its component, by entry index."""
+    keys = component.astype(np.int64) * (int(entry.max()) + 1) + entry
+    unique_keys, inverse = np.unique(keys, return_inverse=True)
+    comp_of_key = unique_keys // (int(entry.max()) + 1)
+    first = np.searchsorted(comp_of_key, comp_of_key, side="left")
+    return (np.arange(unique_keys.size) - first)[inverse.reshape(-1)]
+
+
+def _components(gt: np.ndarray, pred: np.ndarray) -> np.ndarray:
+    """Connected-component label (0..C-1) of each pair of the bipartite graph of entries.
+
+    Min-label propagation: every pair takes the smallest label reachable through its GT entry and
+    its prediction entry; it converges in (component diameter) rounds, a few for real frames.
+    """
+    label = np.arange(gt.size)
+    while True:
+        by_gt = np.full(int(gt.max()) + 1, gt.size)
+        np.minimum.at(by_gt, gt, label)
+        by_pred = np.full(int(pred.max()) + 1, gt.size)
+        np.minimum.at(by_pred, pred, label)
+        new = np.minimum(by_gt[gt], by_pred[pred])
+        if np.array_equal(new, label):
+            break
+        label = new
+    return np.unique(label, return_inverse=True)[1].reshape(-1)
 
 
 def _match(inp: TrackingInput, gt: np.ndarray, pred: np.ndarray, score: np.ndarray) -> np.ndarray:
-    """Mask of the pairs in the per-frame assignment maximising sum A * S (pairs with score > 0)."""
+    """Mask of the pairs in the per-frame assignment maximising sum A * S (all scores > 0).
+
+    The per-frame optimum splits over the connected components of the frame's pair graph, so a pair
+    without conflict is matched outright; components with at most two GT and two prediction entries
+    take the better of their two diagonals; larger ones go to ``linear_sum_assignment``. Only among
+    several optimal assignments (exactly equal sums) can the choice differ from TrackEval's solver.
+    """
     gt_uses = np.bincount(gt, minlength=inp.gt_joint.size)[gt]
     pred_uses = np.bincount(pred, minlength=inp.pred_joint.size)[pred]
-    group = inp.gt_joint[gt].astype(np.int64) * max(inp.num_frames, 1) + inp.gt_frame[gt]
-    conflicted_groups = np.unique(group[(gt_uses > 1) | (pred_uses > 1)])
-    matched = ~np.isin(group, conflicted_groups)
-    if conflicted_groups.size == 0:
+    conflicted = np.flatnonzero((gt_uses > 1) | (pred_uses > 1))
+    matched = np.ones(gt.size, dtype=bool)
+    if conflicted.size == 0:
         return matched
-    # Full GT x prediction matrices of the conflicted (joint, frame) groups, in entry order.
-    gt_group = inp.gt_joint.astype(np.int64) * max(inp.num_frames, 1) + inp.gt_frame
-    pred_group = inp.pred_joint.astype(np.int64) * max(inp.num_frames, 1) + inp.pred_frame
-    gt_pos = _group_positions(gt_group)
-    pred_pos = _group_positions(pred_group)
-    gt_sizes = dict(zip(*np.unique(gt_group[np.isin(gt_group, conflicted_groups)], return_counts=True)))
-    pred_sizes = dict(
-        zip(*np.unique(pred_group[np.isin(pred_group, conflicted_groups)], return_counts=True))
-    )
-    in_conflict = np.flatnonzero(~matched)
-    in_conflict = in_conflict[np.argsort(group[in_conflict], kind="stable")]
-    bounds = np.searchsorted(group[in_conflict], conflicted_groups, side="left").tolist()
-    bounds.append(in_conflict.size)
-    for k, key in enumerate(conflicted_groups.tolist()):
-        pairs = in_conflict[bounds[k] : bounds[k + 1]]
-        rows, cols = gt_pos[gt[pairs]], pred_pos[pred[pairs]]
-        scores = np.zeros((gt_sizes[key], pred_sizes[key]))
-        scores[rows, cols] = score[pairs]
-        pair_at = np.full(scores.shape, -1, dtype=np.intp)
-        pair_at[rows, cols] = pairs
-        r, c = linear_sum_assignment(-scores)
-        chosen = pair_at[r, c]
-        matched[chosen[chosen >= 0]] = True
+    matched[conflicted] = False
+    c_gt, c_pred, c_score = gt[conflicted], pred[conflicted], score[conflicted]
+    component = _components(c_gt, c_pred)
+    row = _rank_within(component, c_gt)
+    col = _rank_within(component, c_pred)
+    num_components = int(component.max()) + 1
+    rows = np.zeros(num_components, dtype=np.intp)
+    cols = np.zeros(num_components, dtype=np.intp)
+    np.maximum.at(rows, component, row + 1)
+    np.maximum.at(cols, component, col + 1)
+    small = (rows[component] <= 2) & (cols[component] <= 2)
+    # Small components: the optimum is one of the two diagonals (missing pairs score 0).
+    table = np.zeros((num_components, 2, 2))
+    table[component[small], row[small], col[small]] = c_score[small]
+    main = table[:, 0, 0] + table[:, 1, 1]
+    anti = table[:, 0, 1] + table[:, 1, 0]
+    on_main = row == col
+    matched[conflicted[small]] = np.where(main[component[small]] >= anti[component[small]], on_main[small], ~on_main[small])
+    large = np.flatnonzero(~small)
+    if large.size:
+        order = large[np.argsort(component[large], kind="stable")]
+        bounds = np.flatnonzero(np.diff(component[order])) + 1
+        for pairs in np.split(order, bounds):
+            k = component[pairs[0]]
+            scores = np.zeros((rows[k], cols[k]))
+            scores[row[pairs], col[pairs]] = c_score[pairs]
+            pair_at = np.full(scores.shape, -1, dtype=np.intp)
+            pair_at[row[pairs], col[pairs]] = pairs
+            r, c = linear_sum_assignment(-scores)
+            chosen = pair_at[r, c]
+            matched[conflicted[chosen[chosen >= 0]]] = True
     return matched
 
 
@@ -172,15 +203,19 @@ def hota_stats(inp: TrackingInput) -> HotaStats:
     pred_sim_sum = np.bincount(pred, weights=sims, minlength=inp.pred_joint.size)
     denom = gt_sim_sum[gt] + pred_sim_sum[pred] - sims
     sim_iou = np.where(denom > _EPS, sims / np.where(denom > _EPS, denom, 1.0), 0.0)
-    gt_key, num_gt_keys = _dense_index(inp.gt_joint, inp.gt_id)
-    pred_key, num_pred_keys = _dense_index(inp.pred_joint, inp.pred_id)
-    gt_key_count = np.bincount(gt_key, minlength=num_gt_keys).astype(np.float64)
-    pred_key_count = np.bincount(pred_key, minlength=num_pred_keys).astype(np.float64)
-    pair_gk, pair_pk = gt_key[gt], pred_key[pred]
-    id_pair, id_pair_index = np.unique(pair_gk.astype(np.int64) * num_pred_keys + pair_pk, return_inverse=True)
+    gt_rank, num_gt_ids = _id_rank(inp.gt_id)
+    pred_rank, num_pred_ids = _id_rank(inp.pred_id)
+    # (joint, id) keys index dense tables; (joint, GT id, predicted id) keys are compacted.
+    gt_key = inp.gt_joint.astype(np.int64) * num_gt_ids + gt_rank
+    pred_key = inp.pred_joint.astype(np.int64) * num_pred_ids + pred_rank
+    gt_key_count = np.bincount(gt_key, minlength=NUM_JOINTS * num_gt_ids).astype(np.float64)
+    pred_key_count = np.bincount(pred_key, minlength=NUM_JOINTS * num_pred_ids).astype(np.float64)
+    id_pair, id_pair_index = np.unique(gt_key[gt] * num_pred_ids + pred_rank[pred], return_inverse=True)
     id_pair_index = id_pair_index.reshape(-1)
     potential = np.bincount(id_pair_index, weights=sim_iou, minlength=id_pair.size)
-    id_pair_gk, id_pair_pk = id_pair // num_pred_keys, id_pair % num_pred_keys
+    id_pair_gk = id_pair // num_pred_ids
+    id_pair_joint = (id_pair_gk // num_gt_ids).astype(np.intp)
+    id_pair_pk = id_pair_joint * num_pred_ids + id_pair % num_pred_ids
     union = gt_key_count[id_pair_gk] + pred_key_count[id_pair_pk] - potential
     alignment = potential / union
     score = alignment[id_pair_index] * sims
@@ -205,12 +240,12 @@ def hota_stats(inp: TrackingInput) -> HotaStats:
     gk_count = gt_key_count[id_pair_gk][:, None]
     pk_count = pred_key_count[id_pair_pk][:, None]
     squared = matches * matches
-    id_pair_joint = inp.gt_joint[gt][np.unique(id_pair_index, return_index=True)[1]].astype(np.intp)
 
     def per_joint(values: np.ndarray) -> np.ndarray:
-        out = np.zeros(shape)
-        np.add.at(out, id_pair_joint, values)
-        return out
+        # id pairs are sorted by joint: sum each joint's contiguous rows.
+        bounds = np.searchsorted(id_pair_joint, np.arange(NUM_JOINTS + 1))
+        cumulative = np.concatenate([np.zeros((1, NUM_ALPHAS)), np.cumsum(values, axis=0)])
+        return cumulative[bounds[1:]] - cumulative[bounds[:-1]]
 
     assa_sum = per_joint(squared / np.maximum(1.0, gk_count + pk_count - matches))
     assre_sum = per_joint(squared / np.maximum(1.0, gk_count))
