@@ -75,3 +75,18 @@ def test_lift3d_command_exits_2_without_2d_joints(tmp_path, scene):
     res = CliRunner().invoke(cli, ["lift3d", str(tmp_path / "in.json"), str(tmp_path / "out.json")])
     assert res.exit_code == 2
     assert "frames[0].people[0].joints_2d" in res.output
+
+
+def test_body_split_gt_projects_to_its_2d_and_evidence_has_no_3d(tmp_path):
+    from baselines.lift3d.heldout import write_body_split
+
+    gt_dir, ev_dir = write_body_split(tmp_path, num_sequences=2, frames_per_sequence=5)
+    gt, report = read_body3d(gt_dir, require=("joints_3d", "joints_2d"))
+    ev, ev_report = read_body3d(ev_dir, require=("joints_2d",))
+    assert report.ok and ev_report.ok and sorted(gt) == sorted(ev)
+    for name, seq in gt.items():
+        fx, fy, cx, cy = seq.camera
+        uv = np.array([fx, fy]) * seq.joints_3d[..., :2] / seq.joints_3d[..., 2:] + np.array([cx, cy])
+        np.testing.assert_allclose(uv, seq.joints_2d, atol=1e-5)
+        assert np.isnan(ev[name].joints_3d).all()
+        assert 0 < np.abs(ev[name].joints_2d - seq.joints_2d).mean() < 10  # 5 px noise

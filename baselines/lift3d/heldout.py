@@ -50,3 +50,48 @@ def random_views(poses: np.ndarray, skeleton: str, rng: np.random.Generator) -> 
 def contiguous_blocks(num_poses: int, num_blocks: int) -> np.ndarray:
     """(num_poses,) block id of each pose in time order (held-out motions of a single clip)."""
     return np.minimum(np.arange(num_poses) * num_blocks // max(num_poses, 1), num_blocks - 1)
+
+
+def sequence_camera(poses: np.ndarray, skeleton: str, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """One random perspective camera for a whole clip (the body-3d format has one per sequence):
+    rotation (3, 3), translation (3,) and intrinsics (4,), looking at the clip's mean root."""
+    centre = SKELETONS[skeleton].root(poses).mean(axis=0)
+    rotation = _roll(np.radians(rng.uniform(-5, 5, 1))) @ camera_rotation(rng.uniform(-5, 45, 1), rng.uniform(0, 360, 1))
+    translation = np.array([rng.uniform(-300, 300), rng.uniform(-300, 300), rng.uniform(3500, 6000)]) - rotation[0] @ centre
+    fx = rng.uniform(900, 1400)
+    return rotation[0], translation, np.array([fx, fx, 640 + rng.uniform(-10, 10), 360 + rng.uniform(-10, 10)])
+
+
+def write_body_split(out_dir, *, skeleton: str = "h36m17", num_sequences: int = 6, frames_per_sequence: int = 60,
+                     seed: int = 1, sigma_2d: float = 5.0) -> tuple:
+    """Write ``gt/`` (joints_3d and joints_2d) and ``evidence/`` (noisy joints_2d only) body-3d files.
+
+    Clips are synthetic motions drawn with ``seed`` (the default lifting library uses seed 0, so
+    the split's motions are held out from it), one per motion kind in turn, each seen by its own
+    fixed random camera.
+    """
+    from pathlib import Path
+
+    from evaluator.pose3d.formats import BodySequence, write_body3d
+
+    from .motions import MOTION_KINDS, synthetic_points, to_skeleton
+
+    out_dir = Path(out_dir)
+    gt_dir, ev_dir = out_dir / "gt", out_dir / "evidence"
+    gt_dir.mkdir(parents=True, exist_ok=True)
+    ev_dir.mkdir(parents=True, exist_ok=True)
+    rng = np.random.default_rng(seed)
+    for s in range(num_sequences):
+        kind = MOTION_KINDS[s % len(MOTION_KINDS)]
+        world = to_skeleton(synthetic_points(kind, frames_per_sequence, seed * 1000 + 500 + s), skeleton)
+        rotation, translation, intrinsics = sequence_camera(world, skeleton, rng)
+        cam = world @ rotation.T + translation
+        uv = intrinsics[:2] * cam[..., :2] / cam[..., 2:] + intrinsics[2:]
+        frames = np.arange(frames_per_sequence, dtype=np.int64)
+        tracks = np.ones(frames_per_sequence, dtype=np.int64)
+        name = f"body_{s:04d}_{kind}"
+        write_body3d(BodySequence(name, "synthetic", skeleton, intrinsics, frames, frames, tracks, cam, uv), gt_dir / f"{name}.json")
+        noisy = uv + rng.normal(size=uv.shape) * sigma_2d
+        write_body3d(BodySequence(name, "synthetic", skeleton, intrinsics, frames, frames, tracks, np.full_like(cam, np.nan), noisy),
+                     ev_dir / f"{name}.json")
+    return gt_dir, ev_dir
