@@ -148,3 +148,22 @@ def detection_input(joint: Seq[int], score: Seq[float], is_tp: Seq[bool], num_gt
         is_tp=np.asarray(is_tp, dtype=bool),
         num_gt=np.asarray(num_gt, dtype=np.int64),
     )
+
+
+def perfect_copy(rng: np.random.Generator, num_frames: int = 5, num_tracks: int = 4, spread: float = 2.0) -> TrackingInput:
+    """Random GT scene (tracks that drift, vanish and return) predicted exactly, under other ids."""
+    centres = rng.uniform(0, spread, size=(num_tracks, 2))
+    pred_ids = rng.permutation(num_tracks) + 50
+    frames = []
+    for _ in range(num_frames):
+        gts, preds = {}, {}
+        for t in range(num_tracks):
+            centres[t] += rng.normal(0, 0.1, size=2)
+            if rng.random() < 0.2:
+                continue  # the track is absent in this frame
+            points = centres[t] + rng.normal(0, 0.3, size=(NUM_JOINTS, 2))
+            points[rng.random(NUM_JOINTS) < 0.2] = np.nan
+            gts[t + 1] = points
+            preds[int(pred_ids[t])] = points.copy()
+        frames.append((gts, preds))
+    return tracking_input(frames)

@@ -13,7 +13,7 @@ from scipy.optimize import linear_sum_assignment
 from evaluator.joints import NUM_JOINTS
 from evaluator.metrics.hota import ALPHAS, HotaStats, hota_result, hota_stats, merge_hota_stats
 from evaluator.metrics.inputs import TrackingInput
-from metric_builders import pose, random_tracking_input, relabel, tracking_input
+from metric_builders import perfect_copy, pose, random_tracking_input, relabel, tracking_input
 
 EPS = np.finfo(float).eps
 
@@ -227,3 +227,11 @@ def test_far_away_false_positive_never_raises_hota(seed, joint):
     after = hota_result(hota_stats(extra))
     for name in ("hota", "deta"):
         assert after[name]["total"] <= before[name]["total"] + 1e-12
+
+
+@settings(max_examples=25, deadline=None)
+@given(seed=st.integers(0, 2**31 - 1))
+def test_perfect_predictions_of_random_scenes_score_100(seed):
+    result = hota_result(hota_stats(perfect_copy(np.random.default_rng(seed))))
+    for name in ("hota", "deta", "assa", "loca"):
+        assert result[name]["total"] == pytest.approx(100.0)

@@ -13,7 +13,7 @@ from hypothesis import strategies as st
 from evaluator.joints import NUM_JOINTS
 from evaluator.metrics.idf1 import IdStats, idf1_result, idf1_stats, merge_id_stats
 from evaluator.metrics.inputs import TrackingInput
-from metric_builders import pose, random_tracking_input, relabel, tracking_input
+from metric_builders import perfect_copy, pose, random_tracking_input, relabel, tracking_input
 
 
 def one_joint(frames, joint=0):
@@ -132,3 +132,11 @@ def test_far_away_false_positive_never_raises_idf1(seed, joint):
     before = idf1_result(idf1_stats(inp))["idf1"]["total"]
     after = idf1_result(idf1_stats(extra))["idf1"]["total"]
     assert after <= before
+
+
+@settings(max_examples=25, deadline=None)
+@given(seed=st.integers(0, 2**31 - 1))
+def test_perfect_predictions_of_random_scenes_score_100(seed):
+    result = idf1_result(idf1_stats(perfect_copy(np.random.default_rng(seed))))
+    assert result["idf1"]["total"] == 100.0
+    assert result["idp"]["total"] == 100.0 and result["idr"]["total"] == 100.0
