@@ -111,13 +111,15 @@ def time_evaluate(gt_dir: Path, pred_dir: Path, extra: list[str]) -> float:
 
 
 def peak_memory(gt_dir: Path, pred_dir: Path, extra: list[str]) -> int:
-    """Peak RSS (bytes) of a fresh evaluation process minus that of a bare interpreter importing it."""
+    """Peak RSS (bytes) of a fresh evaluation process above that of the interpreter with the
+    evaluator imported. Read from /proc (VmHWM), since ru_maxrss survives exec on Linux."""
     code = (
-        "import resource,sys;from click.testing import CliRunner;from evaluator.cli import cli;"
-        "import evaluator.commands.evaluate;"
-        "base=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss;"
+        "import re;from click.testing import CliRunner;from evaluator.cli import cli;"
+        "import evaluator.commands.evaluate, evaluator.results;"
+        "hwm=lambda: int(re.search(r'VmHWM:\\s+(\\d+)', open('/proc/self/status').read()).group(1));"
+        "base=hwm();"
         f"r=CliRunner().invoke(cli,['evaluate',{str(gt_dir)!r},{str(pred_dir)!r},'--quiet',*{extra!r}]);"
-        "print(base, resource.getrusage(resource.RUSAGE_SELF).ru_maxrss, r.exit_code)"
+        "print(base, hwm(), r.exit_code)"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, check=True).stdout.split()
     return (int(out[1]) - int(out[0])) * 1024
@@ -133,15 +135,19 @@ def main() -> None:
     gt_dir, pred_dir = generate(args.cache, args.sequences)
     files = sorted(gt_dir.glob("*.json")) + sorted(pred_dir.glob("*.json"))
     size = sum(f.stat().st_size for f in files)
-    extra = ["--protocol", args.protocol]
+    core = ["--protocol", args.protocol, "--basic"]
+    full = ["--protocol", args.protocol, "--bootstrap", "1000"]
     ref = min(time_json_load(files) for _ in range(args.repeat))
-    ours = min(time_evaluate(gt_dir, pred_dir, extra) for _ in range(args.repeat))
-    peak = peak_memory(gt_dir, pred_dir, extra)
+    ours_core = min(time_evaluate(gt_dir, pred_dir, core) for _ in range(args.repeat))
+    ours_full = min(time_evaluate(gt_dir, pred_dir, full) for _ in range(args.repeat))
+    peak = peak_memory(gt_dir, pred_dir, full)
     print(f"data: {args.sequences} sequences, {len(files)} files, {size / 1e6:.1f} MB JSON")
     print(f"json.load (reference): {ref:.3f} s CPU")
-    print(f"posetrack-eval evaluate ({args.protocol}, both tasks): {ours:.3f} s CPU")
-    print(f"ratio evaluate / json.load: {ours / ref:.2f}x   (official poseval: ~57x; target <= 1.1x)")
-    print(f"peak memory above interpreter: {peak / 1e6:.0f} MB = {peak / size:.2f}x the JSON size (target < 3x)")
+    print(f"evaluate --basic (mAP + CLEAR MOT, both tasks): {ours_core:.3f} s CPU, "
+          f"ratio {ours_core / ref:.2f}x (official poseval ~57x; target <= 1.1x)")
+    print(f"evaluate, everything (+ OKS-AP, PCKh, MT/ML/FM, MOTA sweep, HOTA, IDF1, 1000 bootstrap resamples): "
+          f"{ours_full:.3f} s CPU, ratio {ours_full / ref:.2f}x (target <= 2.0x)")
+    print(f"peak memory above interpreter (everything): {peak / 1e6:.0f} MB = {peak / size:.2f}x the JSON size (target < 3x)")
 
 
 if __name__ == "__main__":

@@ -114,3 +114,17 @@ def test_validate_command(tmp_path):
     (pred / "000001_mpii_test.json").write_text("{}")
     bad = CliRunner().invoke(cli, ["validate", str(pred), "--gt", str(gt)])
     assert bad.exit_code == 2 and "000001_mpii_test.json" in bad.output
+
+
+def test_plot_writes_non_empty_figures_and_rejects_other_json(tmp_path):
+    gt, pred = make_case(tmp_path)
+    out_json = tmp_path / "r.json"
+    assert CliRunner().invoke(cli, ["evaluate", str(gt), str(pred), "-q", "--output-json", str(out_json)]).exit_code == 0
+    result = CliRunner().invoke(cli, ["plot", str(out_json), "--out", str(tmp_path / "plots"), "--format", "svg"])
+    assert result.exit_code == 0, result.output
+    files = sorted(p.name for p in (tmp_path / "plots").iterdir())
+    assert files == ["map_vs_mota.svg", "mota_vs_threshold.svg", "per_joint.svg"]
+    assert all((tmp_path / "plots" / f).stat().st_size > 1000 for f in files)
+    (tmp_path / "other.json").write_text("[1, 2]")
+    bad = CliRunner().invoke(cli, ["plot", str(tmp_path / "other.json"), "--out", str(tmp_path / "x")])
+    assert bad.exit_code == 2 and "expected a file written by evaluate" in bad.output
