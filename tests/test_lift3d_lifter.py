@@ -15,6 +15,7 @@ from evaluator.pose3d.evaluate import body_errors
 from evaluator.pose3d.formats import read_body3d
 from evaluator.pose3d.metrics import joint_errors, similarity_procrustes
 from evaluator.pose3d.skeletons import SKELETONS
+from tests.conftest import shared_path
 
 SK = "posetrack15"
 
@@ -90,3 +91,19 @@ def test_body_split_gt_projects_to_its_2d_and_evidence_has_no_3d(tmp_path):
         np.testing.assert_allclose(uv, seq.joints_2d, atol=1e-5)
         assert np.isnan(ev[name].joints_3d).all()
         assert 0 < np.abs(ev[name].joints_2d - seq.joints_2d).mean() < 10  # 5 px noise
+
+
+def test_lift3d_command_with_the_cmu_library(tmp_path):
+    from baselines.lift3d.motions import load_bvh_poses
+
+    bvh = shared_path("data", "cmu_mocap", "01_01.bvh")
+    poses = load_bvh_poses(bvh, SK, step=40)
+    views = random_views(poses[::10], SK, np.random.default_rng(2))
+    _input_file(tmp_path / "in.json", views)
+    res = CliRunner().invoke(cli, ["lift3d", str(tmp_path / "in.json"), str(tmp_path / "out.json"), "--library", str(bvh),
+                                   "--step", "8", "--k", "64"])
+    assert res.exit_code == 0, res.output
+    assert "41280 entries" in res.output  # 2751 frames after the T-pose at step 8: 344 poses x 120 cameras
+    [seq] = read_body3d(tmp_path / "out.json")[0].values()
+    pa = joint_errors(views.poses_cam[:3], similarity_procrustes(seq.joints_3d, views.poses_cam[:3]))
+    assert pa.mean() < 60.0  # library poses seen again: PA-MPJPE well under a body part's length
