@@ -1,0 +1,1 @@
+"""HTML pages of the evaluation server: leaderboards, plots, submission pages and forms."""

@@ -1,0 +1,252 @@
+"""The leaderboard section of a challenge page: columns, ordered rows and plots for one task and
+split, assembled from the leaderboard service's rows and the stored results' summaries.
+
+Cached per process: the section is rebuilt only when the service returns a new body for this
+board or for the partner board of the same split (the service returns the same ``bytes`` object
+while a split's ``leaderboard_version`` is unchanged), so a warm page costs two cache lookups.
+"""
+
+from __future__ import annotations
+
+import threading
+from dataclasses import dataclass
+from urllib.parse import urlencode
+
+import orjson
+
+from evaluator.errors import Problem
+from evaluator.joints import JOINT_NAMES
+from evaluator.report import COLUMNS, column_values
+
+from ..services.errors import InvalidUpload
+from . import plots
+from .summaries import SUMMARIES, ResultSummary
+
+DEFAULT_ROWS = 100
+PARTNER = {"pose-estimation": "pose-tracking", "pose-tracking": "pose-estimation"}
+TASK_TITLES = {"pose-estimation": "Pose estimation", "pose-tracking": "Pose tracking",
+               "body-3d": "3D body pose", "hand-3d": "3D hand pose"}
+
+
+@dataclass(frozen=True)
+class Column:
+    key: str
+    label: str
+    title: str  # what the number means, shown as the header's tooltip and in the legend
+    numeric: bool = True
+    ci: str = ""  # key of its bootstrap interval in ``ci95``, when the evaluator reports one
+
+
+def columns_for(task: str) -> list[Column]:
+    card = [Column("rank", "#", "Rank by the task's headline metric; ties share a rank"),
+            Column("method_name", "Method", "Method name; open the card for details", numeric=False),
+            Column("team", "Team", "Submitting team", numeric=False)]
+    tail = [Column("submitted_at", "Submitted", "Upload time (UTC)", numeric=False)]
+    if task == "pose-estimation":
+        metrics = [Column("ap", "Total mAP", "Mean over the 15 joints of the per-joint average precision (%) at PCKh@0.5",
+                          ci="total_map")]
+        metrics += [Column(f"ap.{c}", c, f"AP (%) of the {c} joints (mean over the joints of the column)") for c in COLUMNS]
+        metrics += [Column("precision", "Prec", "Precision (%) of the predicted joints at PCKh@0.5"),
+                    Column("recall", "Rec", "Recall (%) of the annotated joints at PCKh@0.5")]
+    elif task == "pose-tracking":
+        metrics = [Column("mota", "MOTA", "Multi-object tracking accuracy (%), 1 - (FN + FP + IDSW) / GT joints, "
+                                          "mean over the 15 joints", ci="mota"),
+                   Column("motp", "MOTP", "Multi-object tracking precision (%), 1 - mean normalised distance of matches"),
+                   Column("precision", "Prec", "Matches / (matches + false positives), %"),
+                   Column("recall", "Rec", "Matches / GT joints, %"),
+                   Column("hota", "HOTA", "Keypoint HOTA (%), geometric mean of detection and association accuracy",
+                          ci="hota"),
+                   Column("idf1", "IDF1", "Keypoint identity F1 (%)", ci="idf1")]
+        metrics += [Column(f"mota.{c}", c, f"MOTA (%) of the {c} joints (mean over the joints of the column)")
+                    for c in COLUMNS]
+    else:
+        metrics = []
+    return card + metrics + tail
+
+
+@dataclass(frozen=True)
+class BoardRow:
+    submission_id: int
+    values: dict
+    intervals: dict  # column key -> (low, high)
+    is_baseline: bool
+    description: str
+    paper_url: str
+    code_url: str
+    extra_data: str
+
+
+@dataclass(frozen=True)
+class Board:
+    challenge: str
+    task: str
+    split: str
+    columns: list[Column]
+    rows: list[BoardRow]  # the shown rows, in display order
+    total_rows: int
+    sort_key: str
+    descending: bool
+    complete: bool  # every row is shown, so the browser may re-sort without a reload
+    plots: dict[str, str]  # name -> inline SVG
+    links: dict[str, str]
+
+
+def parse_sort(task: str, sort: str | None, columns: list[Column]) -> tuple[str, bool]:
+    """``sort=KEY`` or ``KEY:asc`` / ``KEY:desc`` over any column; numbers default to descending."""
+    keys = {c.key: c for c in columns}
+    default = "ap" if task == "pose-estimation" else "mota" if task == "pose-tracking" else "submitted_at"
+    name, _, direction = (sort or default).strip().partition(":")
+    problems = []
+    if name not in keys:
+        problems.append(Problem("query", "sort", repr(name), f"one of {', '.join(keys)}"))
+    if direction not in ("", "asc", "desc"):
+        problems.append(Problem("query", "sort", repr(direction), "'asc' or 'desc' after ':'"))
+    if problems:
+        raise InvalidUpload("invalid sort", problems)
+    descending = (keys[name].numeric and name != "rank") if not direction else direction == "desc"
+    return name, descending
+
+
+def _row_values(row: dict, task: str, summary: ResultSummary | None) -> dict:
+    values = {"rank": row["rank"], "method_name": row["method_name"], "team": row["team"],
+              "submitted_at": row["submitted_at"][:16].replace("T", " ")}
+    values.update(row["metrics"])
+    for metric, per_joint in row["per_joint"].items():
+        if any(v is not None for v in per_joint.values()):
+            # The evaluator's own column grouping (mean over the column's joints).
+            groups = column_values({**per_joint, "total": row["metrics"].get(metric)})
+            values.update({f"{metric}.{c}": (None if v != v else v) for c, v in zip(COLUMNS, groups)})
+    if task == "pose-tracking":
+        values["hota"] = summary.hota if summary else None
+        values["idf1"] = summary.idf1 if summary else None
+    return values
+
+
+def _ordered(rows: list[BoardRow], key: str, descending: bool) -> list[BoardRow]:
+    """Stable; missing values last in either direction; earlier submissions first among equals."""
+    present = [r for r in rows if r.values.get(key) is not None]
+    missing = [r for r in rows if r.values.get(key) is None]
+    present.sort(key=lambda r: (r.values["submitted_at"], r.submission_id))
+    present.sort(key=lambda r: r.values[key], reverse=descending)
+    return present + missing
+
+
+def _plots(challenge: str, task: str, split: str, ordered: list[BoardRow], partner_rows: list[dict],
+           summaries: dict[int, ResultSummary]) -> dict[str, str]:
+    out = {}
+    # mAP vs MOTA: a method is the same (team, method name) on both tasks of this split; its
+    # best-ranked submission of each task stands for it.
+    own = {}
+    for r in sorted(ordered, key=lambda r: r.values["rank"]):
+        own.setdefault((r.values["team"], r.values["method_name"]), r)
+    other = {}
+    for r in sorted(partner_rows, key=lambda r: r["rank"]):
+        other.setdefault((r["team"], r["method_name"]), r)
+    points = []
+    for ident, r in own.items():
+        if ident not in other:
+            continue
+        mine, theirs = r.values.get(task_headline(task)), other[ident]["metrics"].get(task_headline(PARTNER.get(task, "")))
+        ap, mota = (mine, theirs) if task == "pose-estimation" else (theirs, mine)
+        points.append(plots.Point(f"{ident[1]} ({ident[0]})", ap, mota, r.is_baseline, f"/submissions/{r.submission_id}"))
+    out["scatter"] = plots.scatter(points, title=f"mAP vs MOTA on {split}", x_label="mAP (%)", y_label="MOTA (%)")
+
+    # Difficulty: sequences by the mean of the evaluator's per-sequence headline over all submissions.
+    metric = "mota" if task == "pose-tracking" else "mAP"
+    by_sequence: dict[str, list[float]] = {}
+    for r in ordered:
+        summary = summaries.get(r.submission_id)
+        for name, value in (summary.per_sequence.items() if summary else ()):
+            if value is not None:
+                by_sequence.setdefault(name, []).append(value)
+    means = sorted((sum(v) / len(v), name) for name, v in by_sequence.items())
+    shown = means[:20]
+    out["difficulty"] = plots.bars([plots.Bar(name, mean) for mean, name in shown],
+                                   title=f"Sequence difficulty ({len(shown)} hardest of {len(means)})",
+                                   value_label=f"mean {metric.upper() if metric == 'mota' else metric} over "
+                                               f"{len(ordered)} submissions (%)", kind="difficulty")
+    if task == "pose-tracking":
+        series = []
+        for r in ordered:
+            curve = summaries.get(r.submission_id).curve if summaries.get(r.submission_id) else None
+            if curve is None:
+                continue
+            best = max(range(len(curve.mota)), key=lambda i: -1e18 if curve.mota[i] is None else curve.mota[i])
+            series.append(plots.Series(f"{r.values['method_name']} (best {curve.best_mota or 0:.1f} at "
+                                       f"t={curve.best_threshold if curve.best_threshold is not None else 0:g})",
+                                       curve.thresholds, curve.mota, best))
+            if len(series) == 6:
+                break
+        out["threshold"] = plots.curves(series, title="MOTA vs person-score threshold (first rows in this order)",
+                                        x_label="score threshold", y_label="MOTA (%)")
+    if ordered:
+        leader = ordered[0]
+        per_joint_metric = "ap" if task == "pose-estimation" else "mota"
+        joints = leader.values.get("_per_joint", {})
+        out["joints"] = plots.bars([plots.Bar(j, joints.get(j)) for j in JOINT_NAMES],
+                                   title=f"Per-joint {per_joint_metric.upper()} of {leader.values['method_name']}",
+                                   value_label=f"{per_joint_metric.upper()} (%)", kind="joints")
+    return out
+
+
+def task_headline(task: str) -> str:
+    return {"pose-estimation": "ap", "pose-tracking": "mota"}.get(task, "")
+
+
+def board_query(task: str, split: str, **extra) -> str:
+    return urlencode({"task": task, "split": split, **{k: v for k, v in extra.items() if v}})
+
+
+class BoardCache:
+    def __init__(self):
+        self._items: dict[tuple, tuple[tuple, Board]] = {}
+        self._lock = threading.Lock()
+
+    def board(self, runtime, challenge: str, task: str, split: str, sort: str | None, rows: str | None) -> Board:
+        columns = columns_for(task)
+        sort_key, descending = parse_sort(task, sort, columns)
+        limit = None if rows == "all" else DEFAULT_ROWS
+        if rows not in (None, "", "all"):
+            raise InvalidUpload("invalid rows", [Problem("query", "rows", repr(rows), "'all' or nothing")])
+        body = runtime.leaderboards.render(runtime.db, challenge, task, split, None, "json")
+        partner_body = b""
+        if task in PARTNER:
+            try:
+                partner_body = runtime.leaderboards.render(runtime.db, challenge, PARTNER[task], split, None, "json")
+            except Exception:  # noqa: BLE001 - a challenge may have only one of the two tasks
+                partner_body = b""
+        key = (challenge, task, split, sort_key, descending, limit)
+        stamp = (id(body), id(partner_body))
+        with self._lock:
+            cached = self._items.get(key)
+        if cached is not None and cached[0][0] is body and cached[0][1] is partner_body:
+            return cached[1]
+        board = self._build(runtime, challenge, task, split, columns, sort_key, descending, limit, body, partner_body)
+        with self._lock:
+            # Holding the bodies keeps their identity meaningful for the next comparison.
+            self._items[key] = ((body, partner_body, stamp), board)
+        return board
+
+    def _build(self, runtime, challenge, task, split, columns, sort_key, descending, limit, body, partner_body) -> Board:
+        service_rows = orjson.loads(body)["rows"]
+        partner_rows = orjson.loads(partner_body)["rows"] if partner_body else []
+        summaries = SUMMARIES.for_submissions(runtime.db, [r["submission_id"] for r in service_rows])
+        per_joint_metric = task_headline(task)
+        built = []
+        for r in service_rows:
+            summary = summaries.get(r["submission_id"])
+            values = _row_values(r, task, summary)
+            values["_per_joint"] = r["per_joint"].get(per_joint_metric, {})
+            intervals = {c.key: summary.ci95[c.ci] for c in columns if c.ci and summary and c.ci in summary.ci95}
+            built.append(BoardRow(r["submission_id"], values, intervals, r["is_baseline"], r["description"] or "",
+                                  r["paper_url"] or "", r["code_url"] or "", r["extra_data"] or ""))
+        ordered = _ordered(built, sort_key, descending)
+        shown = ordered if limit is None else ordered[:limit]
+        api = f"/api/v1/challenges/{challenge}/leaderboard?"
+        links = {"csv": api + board_query(task, split, format="csv"), "json": api + board_query(task, split, format="json"),
+                 "all_rows": f"/challenges/{challenge}?" + board_query(task, split, sort=f"{sort_key}:{'desc' if descending else 'asc'}", rows="all")}
+        return Board(challenge, task, split, columns, shown, len(ordered), sort_key, descending,
+                     len(shown) == len(ordered), _plots(challenge, task, split, ordered, partner_rows, summaries), links)
+
+
+BOARDS = BoardCache()

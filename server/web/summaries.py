@@ -1,0 +1,104 @@
+"""The parts of a stored evaluator result that pages show beyond the leaderboard service's rows:
+HOTA / IDF1 totals, bootstrap confidence intervals, the MOTA-vs-score-threshold curve and the
+per-sequence headline numbers (for the difficulty ranking).
+
+Numbers are read from ``Evaluation.results_json`` exactly as the evaluator wrote them; nothing is
+recomputed here. A finished evaluation's JSON only changes when it is re-run, which also changes
+``finished_at``, so summaries are cached per process on (evaluation id, finished_at) and a new
+leaderboard version only parses the results it has not seen.
+"""
+
+from __future__ import annotations
+
+import threading
+from dataclasses import dataclass, field
+
+import orjson
+from sqlalchemy import select
+
+from ..db import Database
+from ..models import Evaluation, Submission
+
+# Sequence-level headline per task in the evaluator's ``analysis.difficulty_ranking``.
+SEQUENCE_METRIC = {"pose-estimation": "map", "pose-tracking": "mota"}
+
+
+@dataclass(frozen=True)
+class ThresholdCurve:
+    """``pose_tracking.mota_vs_threshold``: MOTA (%) at every person-score threshold."""
+
+    thresholds: tuple[float, ...]
+    mota: tuple[float | None, ...]
+    best_threshold: float | None
+    best_mota: float | None
+    mean_mota: float | None
+
+
+@dataclass(frozen=True)
+class ResultSummary:
+    hota: float | None = None
+    idf1: float | None = None
+    ci95: dict[str, tuple[float | None, float | None]] = field(default_factory=dict)
+    ci_level: float | None = None
+    curve: ThresholdCurve | None = None
+    sequence_metric: str = ""
+    per_sequence: dict[str, float | None] = field(default_factory=dict)
+
+
+def _number(value) -> float | None:
+    return float(value) if isinstance(value, (int, float)) and not isinstance(value, bool) and value == value else None
+
+
+def summarize(results: dict) -> ResultSummary:
+    """Pick the displayed extras out of one evaluator result document (missing parts stay empty)."""
+    tracking = results.get("pose_tracking") or {}
+    hota = ((tracking.get("hota") or {}).get("hota") or {}).get("total")
+    idf1 = ((tracking.get("idf1") or {}).get("idf1") or {}).get("total")
+    ci = results.get("ci95") or {}
+    intervals = {key: (_number(pair[0]), _number(pair[1])) for key, pair in ci.items()
+                 if isinstance(pair, list) and len(pair) == 2}
+    curve = None
+    sweep = tracking.get("mota_vs_threshold")
+    if isinstance(sweep, dict) and sweep.get("thresholds"):
+        curve = ThresholdCurve(tuple(float(t) for t in sweep["thresholds"]),
+                               tuple(_number(m) for m in sweep.get("mota", ())),
+                               _number(sweep.get("best_threshold")), _number(sweep.get("best_mota")),
+                               _number(sweep.get("mean_mota")))
+    analysis = results.get("analysis") or {}
+    metric = analysis.get("ranked_by") or ""
+    per_sequence = {entry["sequence"]: _number(entry.get(metric)) for entry in analysis.get("difficulty_ranking") or ()
+                    if isinstance(entry, dict) and "sequence" in entry}
+    return ResultSummary(_number(hota), _number(idf1), intervals, _number(ci.get("level")), curve, metric, per_sequence)
+
+
+class SummaryCache:
+    """Per-process summaries of the current evaluation of submissions, keyed by submission id."""
+
+    def __init__(self):
+        self._items: dict[int, tuple[tuple[int, object], ResultSummary]] = {}
+        self._lock = threading.Lock()
+
+    def for_submissions(self, db: Database, submission_ids: list[int]) -> dict[int, ResultSummary]:
+        if not submission_ids:
+            return {}
+        with db.read_session() as session:
+            stamps = session.execute(
+                select(Submission.id, Evaluation.id, Evaluation.finished_at)
+                .join(Evaluation, Evaluation.id == Submission.current_evaluation_id)
+                .where(Submission.id.in_(submission_ids))).all()
+            stale = [(sid, (eid, finished)) for sid, eid, finished in stamps
+                     if self._items.get(sid, (None,))[0] != (eid, finished)]
+            fresh: dict[int, tuple[tuple[int, object], ResultSummary]] = {}
+            for start in range(0, len(stale), 500):  # bounded IN lists
+                chunk = dict(stale[start:start + 500])
+                evaluation_ids = {eid: sid for sid, (eid, _) in chunk.items()}
+                for eid, text in session.execute(select(Evaluation.id, Evaluation.results_json)
+                                                 .where(Evaluation.id.in_(list(evaluation_ids)))).all():
+                    sid = evaluation_ids[eid]
+                    fresh[sid] = (chunk[sid], summarize(orjson.loads(text)) if text else ResultSummary())
+        with self._lock:
+            self._items.update(fresh)
+            return {sid: self._items[sid][1] for sid, _, _ in stamps if sid in self._items}
+
+
+SUMMARIES = SummaryCache()
