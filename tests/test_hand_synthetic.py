@@ -59,3 +59,18 @@ def test_sequences_have_one_camera_per_frame_and_at_most_one_hand_per_side():
     keys = list(zip(seq.frame_ids.tolist(), seq.sides.tolist()))
     assert len(set(keys)) == len(keys)
     np.testing.assert_array_equal(seq.cameras, seq.frame_cameras[seq.frame_ids])
+
+
+def test_hand_split_is_deterministic_and_evidence_carries_only_noisy_25d(tmp_path):
+    from baselines.hands.synthetic import write_hand_split
+    from evaluator.pose3d.formats import read_hand3d
+
+    gt_a, ev_a = write_hand_split(tmp_path / "a", num_sequences=2, frames_per_sequence=4, seed=5)
+    gt_b, _ = write_hand_split(tmp_path / "b", num_sequences=2, frames_per_sequence=4, seed=5)
+    assert [f.read_bytes() for f in sorted(gt_a.iterdir())] == [f.read_bytes() for f in sorted(gt_b.iterdir())]
+    gt, _ = read_hand3d(gt_a, require=("keypoints_2d", "keypoints_3d", "keypoints_25d"))
+    ev, report = read_hand3d(ev_a, require=("keypoints_25d",))
+    assert report.ok
+    for name, seq in gt.items():
+        assert np.isnan(ev[name].keypoints_3d).all() and np.isnan(ev[name].keypoints_2d).all()
+        assert 0 < np.abs(ev[name].keypoints_25d[..., :2] - seq.keypoints_25d[..., :2]).mean() < 6  # 3 px noise

@@ -152,3 +152,16 @@ def test_hand3d_command_exits_2_on_missing_field(tmp_path):
     res = CliRunner().invoke(cli, ["hand3d", str(tmp_path / "gt.json"), str(tmp_path / "pred.json")])
     assert res.exit_code == 2
     assert "frames[0].hands[0].keypoints_3d" in res.stderr
+
+
+def test_error_arrays_survive_serialisation_and_merge_to_the_same_summary():
+    from evaluator.pose3d.evaluate import BodyErrors, body_errors, merge_body_errors, summarize_body
+    from evaluator.pose3d.skeletons import SKELETONS
+
+    gt = _gt_poses(6)
+    pred = gt + np.random.default_rng(1).normal(size=gt.shape) * 20
+    w = SKELETONS["h36m17"].root_weights
+    parts = [body_errors(gt[:2], pred[:2], w), body_errors(gt[2:], pred[2:], w)]
+    restored = [BodyErrors.from_bytes(p.to_bytes()) for p in parts]
+    whole = summarize_body(body_errors(gt, pred, w), H36M17_NAMES)
+    assert summarize_body(merge_body_errors(restored), H36M17_NAMES) == whole

@@ -19,6 +19,7 @@ the root joint is included (its root-relative error is 0 by construction, as in 
 
 from __future__ import annotations
 
+import io
 from dataclasses import dataclass, fields
 from pathlib import Path
 
@@ -78,9 +79,23 @@ def _concat(items: list, cls):
     return cls(**{f.name: np.concatenate([getattr(i, f.name) for i in items]) for f in fields(cls)})
 
 
+class _ErrorArrays:
+    """Serialisation of per-sequence error arrays (for map/reduce evaluation across workers)."""
+
+    def to_bytes(self) -> bytes:
+        buffer = io.BytesIO()
+        np.savez(buffer, **{f.name: getattr(self, f.name) for f in fields(self)})
+        return buffer.getvalue()
+
+    @classmethod
+    def from_bytes(cls, data: bytes):
+        with np.load(io.BytesIO(data), allow_pickle=False) as arrays:
+            return cls(**{f.name: arrays[f.name] for f in fields(cls)})
+
+
 # ---- body ------------------------------------------------------------------------------------
 @dataclass(frozen=True, eq=False)
-class BodyErrors:
+class BodyErrors(_ErrorArrays):
     """Per matched pose and joint (mm): absolute, root-aligned and Procrustes-aligned errors."""
 
     absolute: np.ndarray  # (N, J)
@@ -149,7 +164,7 @@ def evaluate_body3d(gt_path: str | Path, pred_path: str | Path, *, per_sequence:
 
 # ---- hands -----------------------------------------------------------------------------------
 @dataclass(frozen=True, eq=False)
-class HandErrors:
+class HandErrors(_ErrorArrays):
     """Per matched hand and keypoint: 2D (px) and 3D (mm) errors, absolute and root-relative."""
 
     absolute_2d: np.ndarray  # (N, 21)
