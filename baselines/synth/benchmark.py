@@ -42,8 +42,8 @@ SIZES: dict[str, BenchmarkSize] = {
     "tiny": BenchmarkSize({"train": 2, "val": 3, "test": 3}, SceneSpec(frames=(20, 40), people=(2, 5))),
     # The server demo.
     "small": BenchmarkSize({"train": 8, "val": 8, "test": 8}, SceneSpec(frames=(40, 100), people=(2, 10))),
-    # PoseTrack-val scale: 170 val sequences of 80-150 frames (20-38 labeled), 3-12 people.
-    "val": BenchmarkSize({"train": 30, "val": 170, "test": 30}, SceneSpec(frames=(80, 150), people=(3, 12))),
+    # PoseTrack-val scale: 170 val sequences of 80-150 frames (20-38 labeled), 2-16 people.
+    "val": BenchmarkSize({"train": 30, "val": 170, "test": 30}, SceneSpec(frames=(80, 150), people=(2, 16))),
 }
 
 

@@ -3,14 +3,14 @@
 Joint candidates (a multi-person heatmap detector after non-maximum suppression), per joint inside
 the image of every present person (crowd members included, they are in ignore regions):
 
-- detected with probability ``DETECT[j] * (0.55 if occluded) * clip((s - 4) / 16, 0.2, 1)``
+- detected with probability ``DETECT[j] * (0.7 if occluded) * clip((s - 4) / 12, 0.3, 1)``
   (``s`` = head size in px: small people are missed more);
-- localised with Gaussian noise ``sigma = sqrt((SIGMA[j] s (1 + 1.5 occ) d)^2 + 1.5^2)`` px,
-  ``d`` a per person-frame difficulty (log-normal, blur), 4x sigma for gross errors (4%, 12% if
+- localised with Gaussian noise ``sigma = sqrt((SIGMA[j] s (1 + 0.8 occ) d)^2 + 1.5^2)`` px,
+  ``d`` a per person-frame difficulty (log-normal, blur), 4x sigma for gross errors (3%, 8% if
   occluded), the 1.5 px floor for the heatmap stride;
-- typed as the mirrored joint (left/right confusion) with probability ``0.04 + 0.10 |sin yaw|``
+- typed as the mirrored joint (left/right confusion) with probability ``0.02 + 0.06 |sin yaw|``
   for limbs (profile views are the ambiguous ones);
-- scored ``sigmoid(2.2 - 3 e / 0.42 - occ - 0.8 (1 - small) + N(0, 0.7))`` with ``e`` the error in
+- scored ``sigmoid(2.2 - 3 e / 0.42 - occ - 0.8 (1 - small) - 0.5 swapped + N(0, 0.7))`` with ``e`` the error in
   head sizes, so confidence is informative but imperfect;
 - plus duplicates (20%, offset 0.35 s, lower score), extra mirror-type candidates on limbs (8%),
   and clutter per frame (Poisson ``2 + 0.3 n_people``, half on people, half on background).
@@ -42,9 +42,9 @@ from ..evidence import MAX_CORRESPONDENCE_GAP, Evidence
 from .scene import Scene
 
 J = JOINT_INDEX
-_BY_PART = {"ankle": 0.82, "knee": 0.88, "hip": 0.90, "wrist": 0.80, "elbow": 0.88, "shoulder": 0.95}
+_BY_PART = {"ankle": 0.90, "knee": 0.93, "hip": 0.94, "wrist": 0.90, "elbow": 0.94, "shoulder": 0.97}
 _SIGMA_BY_PART = {"ankle": 0.14, "knee": 0.12, "hip": 0.15, "wrist": 0.16, "elbow": 0.12, "shoulder": 0.10}
-DETECT = np.array([_BY_PART.get(n.split("_")[-1], 0.96) for n in J])
+DETECT = np.array([_BY_PART.get(n.split("_")[-1], 0.98) for n in J])
 SIGMA = np.array([_SIGMA_BY_PART.get(n.split("_")[-1], 0.08) for n in J])
 IS_LIMB = MIRROR != np.arange(NUM_JOINTS)
 CORRECT_RADIUS = 0.42  # PCKh@0.5 in head sizes: 0.5 * 0.6 * head-box diagonal (1.39 s)
@@ -57,7 +57,7 @@ def _sigmoid(x):
 
 
 def _small_factor(s):
-    return np.clip((s - 4.0) / 16.0, 0.2, 1.0)
+    return np.clip((s - 4.0) / 12.0, 0.3, 1.0)
 
 
 def _candidates(scene: Scene, rng: np.random.Generator):
@@ -67,16 +67,16 @@ def _candidates(scene: Scene, rng: np.random.Generator):
     s = scene.head_size[f, p]
     occ = scene.occluded[f, p, j].astype(np.float64)
     small = _small_factor(s)
-    detected = rng.random(f.size) < DETECT[j] * np.where(occ > 0, 0.55, 1.0) * small
+    detected = rng.random(f.size) < DETECT[j] * np.where(occ > 0, 0.7, 1.0) * small
     difficulty = np.exp(rng.normal(0, 0.3, size=scene.present.shape))[f, p]
-    sigma = np.hypot(SIGMA[j] * s * (1 + 1.5 * occ) * difficulty, 1.5)
-    gross = rng.random(f.size) < np.where(occ > 0, 0.12, 0.04)
+    sigma = np.hypot(SIGMA[j] * s * (1 + 0.8 * occ) * difficulty, 1.5)
+    gross = rng.random(f.size) < np.where(occ > 0, 0.08, 0.03)
     sigma = np.where(gross, 4 * sigma, sigma)
     true_xy = scene.joints[f, p, j]
     xy = true_xy + rng.normal(size=(f.size, 2)) * sigma[:, None]
     err = np.linalg.norm(xy - true_xy, axis=1) / s
     profile = np.abs(np.sin(scene.yaw_to_camera[f, p]))
-    swapped = IS_LIMB[j] & (rng.random(f.size) < 0.04 + 0.10 * profile)
+    swapped = IS_LIMB[j] & (rng.random(f.size) < 0.02 + 0.06 * profile)
     label = np.where(swapped, MIRROR[j], j)
     logit = 2.2 - 3.0 * err / CORRECT_RADIUS - occ - 0.8 * (1 - small) - 0.5 * swapped + rng.normal(0, 0.7, f.size)
     score = _sigmoid(logit)

@@ -21,8 +21,8 @@ import numpy as np
 from evaluator.joints import JOINT_INDEX, NUM_JOINTS
 
 J = JOINT_INDEX
-DEPTH_MARGIN = 0.10  # m; parts closer in depth than this do not hide each other (side by side)
-NOSE_MARGIN = 0.03  # m behind the head axis -> looking away
+DEPTH_MARGIN = 0.15  # m; parts closer in depth than this do not hide each other (side by side)
+NOSE_MARGIN = 0.05  # m behind the head axis -> looking away
 
 # Body parts (a joint is never hidden by a segment of its own part, except by the torso column).
 PART_OF_JOINT = np.array(
@@ -101,22 +101,27 @@ def body_capsules(joints: np.ndarray, joint_depth: np.ndarray, head_size: np.nda
 
 def _hidden_by(points, point_depth, caps_start, caps_end, za, zb, radius):
     """(m, S) bool for m joint entries: points (m, 2), depths (m,), occluder capsules (m, S, ...)."""
-    ab = caps_end - caps_start  # (m, S, 2)
-    ap = points[:, None] - caps_start
-    denom = np.maximum(np.einsum("msk,msk->ms", ab, ab), 1e-9)
-    t = np.clip(np.einsum("msk,msk->ms", ap, ab) / denom, 0.0, 1.0)
-    d = ap - t[..., None] * ab
-    dist2 = np.einsum("msk,msk->ms", d, d)
+    ax, ay = caps_start[..., 0], caps_start[..., 1]
+    abx, aby = caps_end[..., 0] - ax, caps_end[..., 1] - ay
+    apx, apy = points[:, 0:1] - ax, points[:, 1:2] - ay
+    t = np.clip((apx * abx + apy * aby) / np.maximum(abx * abx + aby * aby, 1e-9), 0.0, 1.0)
+    dx, dy = apx - t * abx, apy - t * aby
     z_seg = za + t * (zb - za)
     with np.errstate(invalid="ignore"):
-        return (dist2 < radius * radius) & (z_seg < point_depth[:, None] - DEPTH_MARGIN)
+        return (dx * dx + dy * dy < radius * radius) & (z_seg < point_depth[:, None] - DEPTH_MARGIN)
 
 
 def occlusion_flags(
-    joints: np.ndarray, joint_depth: np.ndarray, head_size: np.ndarray, present: np.ndarray
+    joints: np.ndarray,
+    joint_depth: np.ndarray,
+    head_size: np.ndarray,
+    present: np.ndarray,
+    independent: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Occlusion of every joint of every present person.
 
+    ``independent`` (P, P) bool marks pairs of different people not to test against each other
+    (crowd members among themselves: never annotated, and they would dominate the cost).
     Returns ``occluded`` (F, P, 15) bool and ``occluder`` (F, P, 15) intp: the index of the
     nearest person (possibly the joint's own person) with a capsule hiding it, -1 when visible.
     """
@@ -137,6 +142,8 @@ def occlusion_flags(
         & ok[:, :, None]
         & ok[:, None, :]
     )
+    if independent is not None:
+        overlap &= ~(independent & ~np.eye(P, dtype=bool))[None]
     f, i, k = np.nonzero(overlap)
     # Only joints inside the occluder's padded box can be hidden by it.
     pts = joints[f, i]  # (n, 15, 2)

@@ -126,7 +126,9 @@ def _sample_shot(rng, T, image_size, spec: SceneSpec):
     dt = 1.0 / FPS
     people = _ShotPeople([], [], [], [], [], [])
 
-    n = int(rng.integers(spec.people[0], spec.people[1] + 1))
+    # Skewed towards few people (mode at a quarter of the range), as in PoseTrack.
+    lo, hi = spec.people
+    n = min(hi, int(rng.triangular(lo, lo + 0.25 * (hi - lo), hi + 1)))
     n_groups = int(rng.integers(1, 4))
     group_u = rng.uniform(0.15, 0.85, n_groups) * width
     group_depth = np.exp(rng.uniform(np.log(3.5), np.log(14.0), n_groups))
@@ -236,7 +238,8 @@ def sample_scene(rng: np.random.Generator, spec: SceneSpec) -> Scene:
     joints[~present] = np.nan
     depth[~present] = np.nan
     head_size[~present] = np.nan
-    occluded, occluder = occlusion_flags(joints, depth, head_size, present)
+    in_crowd = crowd_group >= 0
+    occluded, occluder = occlusion_flags(joints, depth, head_size, present, in_crowd[:, None] & in_crowd[None, :])
     return Scene(
         image_size=image_size,
         shot_of_frame=shot_of_frame,
