@@ -27,7 +27,8 @@ def read_bone_lengths(path: Path) -> np.ndarray:
         report.error(str(path), "", f"unreadable JSON ({exc})", expected)
         raise InvalidInput(report) from exc
     if not isinstance(value, list) or len(value) != 20:
-        report.error(str(path), "", f"{type(value).__name__} of length {len(value) if isinstance(value, list) else '-'}", expected)
+        length = len(value) if isinstance(value, list) else "-"
+        report.error(str(path), "", f"{type(value).__name__} of length {length}", expected)
         raise InvalidInput(report)
     for i, v in enumerate(value):
         if not isinstance(v, (int, float)) or isinstance(v, bool) or not np.isfinite(v) or v <= 0:

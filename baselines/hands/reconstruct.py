@@ -98,7 +98,10 @@ def bone_lengths(points: np.ndarray) -> np.ndarray:
 
 
 def fit_scale(normalised_lengths: np.ndarray, prior: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Least-squares s = sum l L / sum l^2 (prior L broadcasts: (20,) or per hand) and the relative residual min_s ||s l - L||^2 / ||L||^2."""
+    """Least-squares s = sum l L / sum l^2 and the relative residual min_s ||s l - L||^2 / ||L||^2.
+
+    The prior L broadcasts: (20,) for all hands or one row per hand.
+    """
     ll = np.sum(normalised_lengths * normalised_lengths, axis=-1)
     scale = np.sum(normalised_lengths * prior, axis=-1) / ll
     residual = np.sum((scale[..., None] * normalised_lengths - prior) ** 2, axis=-1) / np.sum(prior * prior, axis=-1)
@@ -118,9 +121,9 @@ def refine_root_depths(rays: np.ndarray, z_rel: np.ndarray, zeta: np.ndarray, pr
     Bone j's normalised vector is v_j(zeta) = zeta (r_j - r_p) + (z_j r_j - z_p r_p), r = (x, y, 1);
     the residuals are ||v_j|| - L_j / L_5 (1 for bone 5, the quadratic's equation), weighted
     1 / 1e-14 for bone 5 (input rounding) and 1 / ``prior_sigma`` for the others. Where the
-    quadratic is well conditioned bone 5 dominates and its root is kept; where the normalisation bone points along the viewing ray its
-    equation flattens (exactly along the ray it reads 0 = 0 and the 2.5D input leaves zeta free) and
-    the other bones fix zeta. With the true lengths every residual vanishes at the true depth.
+    quadratic is well conditioned bone 5 dominates and its root is kept; where the normalisation
+    bone points along the viewing ray its equation flattens (exactly along the ray it reads 0 = 0
+    and the 2.5D input leaves zeta free) and the other bones fix zeta. With the true lengths every residual vanishes at the true depth.
     """
     weights = np.full(20, 1.0 / prior_sigma)
     weights[HAND_NORMALISATION_KEYPOINT - 1] = 1.0 / _SIGMA_NORMALISATION_BONE

@@ -90,8 +90,10 @@ def write_body_split(out_dir, *, skeleton: str = "h36m17", num_sequences: int = 
         frames = np.arange(frames_per_sequence, dtype=np.int64)
         tracks = np.ones(frames_per_sequence, dtype=np.int64)
         name = f"body_{s:04d}_{kind}"
-        write_body3d(BodySequence(name, "synthetic", skeleton, intrinsics, frames, frames, tracks, cam, uv), gt_dir / f"{name}.json")
+        gt = BodySequence(name, "synthetic", skeleton, intrinsics, frames, frames, tracks, cam, uv)
+        write_body3d(gt, gt_dir / f"{name}.json")
         noisy = uv + rng.normal(size=uv.shape) * sigma_2d
-        write_body3d(BodySequence(name, "synthetic", skeleton, intrinsics, frames, frames, tracks, np.full_like(cam, np.nan), noisy),
-                     ev_dir / f"{name}.json")
+        evidence = BodySequence(name, "synthetic", skeleton, intrinsics, frames, frames, tracks,
+                                np.full_like(cam, np.nan), noisy)
+        write_body3d(evidence, ev_dir / f"{name}.json")
     return gt_dir, ev_dir

@@ -203,7 +203,8 @@ def _read_body_file(file: Path, require: tuple[str, ...], report: Report) -> Bod
     for f, frame in enumerate(_frames(doc, name, report)):
         fpath = f"frames[{f}]"
         if not isinstance(frame, dict) or not _is_int(frame.get("frame_id")):
-            report.error(name, f"{fpath}.frame_id", repr(frame.get("frame_id") if isinstance(frame, dict) else frame), "an integer")
+            found = frame.get("frame_id") if isinstance(frame, dict) else frame
+            report.error(name, f"{fpath}.frame_id", repr(found), "an integer")
             continue
         frame_list.append(frame["frame_id"])
         people = frame.get("people")
@@ -213,7 +214,8 @@ def _read_body_file(file: Path, require: tuple[str, ...], report: Report) -> Bod
         for p, person in enumerate(people):
             ppath = f"{fpath}.people[{p}]"
             if not isinstance(person, dict) or not _is_int(person.get("track_id")):
-                report.error(name, f"{ppath}.track_id", repr(person.get("track_id") if isinstance(person, dict) else person), "an integer")
+                found = person.get("track_id") if isinstance(person, dict) else person
+                report.error(name, f"{ppath}.track_id", repr(found), "an integer")
                 continue
             key = (frame["frame_id"], person["track_id"])
             if key in seen:
@@ -265,7 +267,9 @@ def write_body3d(seq: BodySequence, path: str | Path) -> None:
 
 
 # ---- hand-3d ---------------------------------------------------------------------------------
-def read_hand3d(path: str | Path, *, require: Iterable[str] = ("keypoints_2d", "keypoints_3d")) -> tuple[dict[str, HandSequence], Report]:
+def read_hand3d(
+    path: str | Path, *, require: Iterable[str] = ("keypoints_2d", "keypoints_3d")
+) -> tuple[dict[str, HandSequence], Report]:
     """Read every hand-3d file under ``path``; returns sequences by name and all problems."""
     report = Report()
     require = tuple(require)
@@ -289,7 +293,8 @@ def _read_hand_file(file: Path, require: tuple[str, ...], report: Report) -> Han
     for f, frame in enumerate(_frames(doc, name, report)):
         fpath = f"frames[{f}]"
         if not isinstance(frame, dict) or not _is_int(frame.get("frame_id")):
-            report.error(name, f"{fpath}.frame_id", repr(frame.get("frame_id") if isinstance(frame, dict) else frame), "an integer")
+            found = frame.get("frame_id") if isinstance(frame, dict) else frame
+            report.error(name, f"{fpath}.frame_id", repr(found), "an integer")
             continue
         camera = _camera(frame.get("camera"), name, f"{fpath}.camera", report)
         hands = frame.get("hands")
@@ -381,7 +386,8 @@ def pair_sequences(gt: dict, pred: dict, key_of, what: str, pred_root: str, repo
                          f"a prediction for every GT {what}")
         extra = len(pred_keys) - int((rows >= 0).sum())
         if extra:
-            report.warning(p.source, "frames", f"{extra} {what}(s) that are not in the GT", "only GT entries (extra ones are ignored)")
+            report.warning(p.source, "frames", f"{extra} {what}(s) that are not in the GT",
+                           "only GT entries (extra ones are ignored)")
         pairs[name] = rows
     for name in pred.keys() - gt.keys():
         report.warning(pred[name].source, "", "a sequence that is not in the GT", "GT sequence names (ignored)")
