@@ -6,10 +6,12 @@ PoseTrack 2018 GT and prediction files those persons would fill, and times in th
 
 * reference: ``json.load`` of all those files (what any evaluator must at least do);
 * ``hota_stats`` + ``idf1_stats`` of every sequence, and their results;
-* the bootstrap intervals (1,000 resamples) of Total mAP, MOTA, HOTA and IDF1.
+* the bootstrap intervals (1,000 resamples) of Total mAP, MOTA, HOTA and IDF1;
+* and, separately, the COCO keypoint evaluation (``posetrack-eval coco``'s code) on a random
+  COCO-style file pair against pycocotools on the same files (when pycocotools is installed).
 
-Prints each time and its ratio to the json.load time. Usage: ``python bench/metrics_speed.py
-[--sequences 170] [--repeat 3]`` (best of ``repeat`` for every timing).
+Prints each time and its ratio to its reference. Usage: ``python bench/metrics_speed.py
+[--sequences 170] [--repeat 3] [--coco-images 1000]`` (best of ``repeat`` for every timing).
 """
 
 from __future__ import annotations
@@ -115,6 +117,70 @@ def posetrack_documents(seq: int, scene_arrays) -> tuple[dict, dict]:
     return gt_doc, pred_doc
 
 
+def coco_documents(rng: np.random.Generator, num_images: int) -> tuple[dict, list]:
+    """Random COCO keypoint GT (1-6 people per image, all sizes, some crowds) and noisy results."""
+    images, anns, results = [], [], []
+    for i in range(num_images):
+        images.append({"id": i + 1, "width": 640, "height": 480})
+        for _ in range(int(rng.integers(1, 7))):
+            scale = float(rng.choice([25.0, 60.0, 140.0]))
+            xy = rng.uniform(0, 500, size=2) + rng.normal(0, scale / 3, size=(17, 2))
+            v = rng.choice([0, 2], size=17, p=[0.25, 0.75])
+            kp = np.concatenate([np.where(v[:, None] > 0, xy, 0), v[:, None]], axis=1)
+            x0, y0 = xy.min(axis=0)
+            x1, y1 = xy.max(axis=0)
+            anns.append({"id": len(anns) + 1, "image_id": i + 1, "category_id": 1, "iscrowd": int(rng.random() < 0.03),
+                         "keypoints": np.round(kp, 2).ravel().tolist(), "num_keypoints": int((v > 0).sum()),
+                         "area": float((x1 - x0) * (y1 - y0) * 0.6), "bbox": [float(x0), float(y0), float(x1 - x0), float(y1 - y0)]})
+            for _ in range(int(rng.integers(1, 4))):
+                noisy = xy + rng.normal(0, scale * 0.08, size=(17, 2))
+                results.append({"image_id": i + 1, "category_id": 1, "score": float(rng.random()),
+                                "keypoints": np.round(np.concatenate([noisy, np.ones((17, 1))], axis=1), 2).ravel().tolist()})
+    return {"images": images, "annotations": anns, "categories": [{"id": 1, "name": "person"}]}, results
+
+
+def coco_comparison(num_images: int, repeat: int) -> None:
+    import contextlib
+    import io
+
+    from evaluator.errors import Report
+    from evaluator.formats.coco import read_coco_ground_truth, read_coco_results
+    from evaluator.metrics.oks import coco_keypoint_eval
+
+    try:
+        from pycocotools.coco import COCO
+        from pycocotools.cocoeval import COCOeval
+    except ImportError:
+        print("COCO keypoints: pycocotools not installed, comparison skipped")
+        return
+    gt_doc, results = coco_documents(np.random.default_rng(7), num_images)
+    with tempfile.TemporaryDirectory() as folder:
+        gt_path, res_path = Path(folder) / "gt.json", Path(folder) / "res.json"
+        gt_path.write_text(json.dumps(gt_doc))
+        res_path.write_text(json.dumps(results))
+
+        def ours():
+            report = Report()
+            gt = read_coco_ground_truth(gt_path, report)
+            return coco_keypoint_eval(gt, read_coco_results(res_path, gt, report)).stats
+
+        def theirs():
+            with contextlib.redirect_stdout(io.StringIO()):
+                coco_gt = COCO(str(gt_path))
+                ev = COCOeval(coco_gt, coco_gt.loadRes(str(res_path)), "keypoints")
+                ev.evaluate()
+                ev.accumulate()
+                ev.summarize()
+            return ev.stats
+
+        t_ours, stats = best_of(repeat, ours)
+        t_theirs, reference = best_of(1, theirs)
+    worst = max(abs(stats[name] - value) for name, value in zip(stats, reference))
+    print(f"COCO keypoints, {num_images} images, {len(gt_doc['annotations'])} GT, {len(results)} results "
+          f"(reading included): own {t_ours:.3f} s, pycocotools {t_theirs:.3f} s, "
+          f"own / pycocotools {t_ours / t_theirs:.3f}; largest difference {worst:.1e}")
+
+
 def best_of(repeat: int, fn):
     times, result = [], None
     for _ in range(repeat):
@@ -128,6 +194,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--sequences", type=int, default=170)
     parser.add_argument("--repeat", type=int, default=3)
+    parser.add_argument("--coco-images", type=int, default=1000)
     args = parser.parse_args()
     rng = np.random.default_rng(2024)
     built = [metric_inputs(rng, s) for s in range(args.sequences)]
@@ -185,6 +252,8 @@ def main() -> None:
           f"MOTA {ci_mota}, HOTA {ci_hota}, IDF1 {ci_idf1}")
     print(f"mAP interval with 100 resamples: exact {t_ci_exact:.3f} s {ci_exact}, binned {t_ci_binned100:.3f} s "
           f"(exact / binned time {t_ci_exact / t_ci_binned100:.1f} x)")
+    if args.coco_images > 0:
+        coco_comparison(args.coco_images, args.repeat)
 
 
 if __name__ == "__main__":
