@@ -150,3 +150,9 @@ def test_perfect_predictions_give_100_intervals_everywhere():
     assert set(cis) == {"total_map", "mota", "hota", "idf1"}
     for low_high in cis.values():
         assert low_high == pytest.approx([100.0, 100.0])
+
+
+def test_no_sequences_give_nan_intervals():
+    empty = np.zeros((0, NUM_JOINTS))
+    for interval in (idf1_ci([]), hota_ci([]), map_ci([]), mota_ci(empty, empty, empty, empty, n=10)):
+        assert all(math.isnan(v) for v in interval)

@@ -88,7 +88,8 @@ def bootstrap_ci(
     """
     stats = np.asarray(per_sequence_stats, dtype=np.float64)
     weights = resample_weights(stats.shape[0], n, seed)
-    sums = (weights @ stats.reshape(stats.shape[0], -1)).reshape((n,) + stats.shape[1:])
+    width = int(np.prod(stats.shape[1:]))
+    sums = (weights @ stats.reshape(stats.shape[0], width)).reshape((n,) + stats.shape[1:])
     return percentile_interval(statistic_fn(sums), level)
 
 
@@ -101,8 +102,8 @@ def mota_total(counts: np.ndarray) -> np.ndarray:
     with np.errstate(invalid="ignore", divide="ignore"):
         per_joint = 100.0 * (1.0 - (misses + false_positives + switches) / np.where(objects > 0, objects, np.nan))
     defined = np.isfinite(per_joint)
-    total = np.where(defined, per_joint, 0.0).sum(axis=-1) / np.where(defined.any(axis=-1), defined.sum(axis=-1), np.nan)
-    return total
+    counted = np.where(defined.any(axis=-1), defined.sum(axis=-1), np.nan)
+    return np.where(defined, per_joint, 0.0).sum(axis=-1) / counted
 
 
 def mota_ci(objects, misses, false_positives, switches, n: int = DEFAULT_RESAMPLES, seed: int = 0,
@@ -122,6 +123,8 @@ def idf1_total(counts: np.ndarray) -> np.ndarray:
 
 def idf1_ci(stats: Seq[IdStats], n: int = DEFAULT_RESAMPLES, seed: int = 0, level: float = DEFAULT_LEVEL) -> tuple[float, float]:
     """Interval of Total IDF1 from per-sequence ``IdStats``."""
+    if not stats:
+        return float("nan"), float("nan")
     return bootstrap_ci(np.stack([s.to_array() for s in stats]), idf1_total, n, seed, level)
 
 
@@ -133,9 +136,10 @@ def hota_total(counts: np.ndarray) -> np.ndarray:
 
 def hota_ci(stats: Seq[HotaStats], n: int = DEFAULT_RESAMPLES, seed: int = 0, level: float = DEFAULT_LEVEL) -> tuple[float, float]:
     """Interval of Total HOTA from per-sequence ``HotaStats`` (pooled over joints first)."""
+    if not stats:
+        return float("nan"), float("nan")
     pooled = np.stack([s.to_array().sum(axis=1) for s in stats])  # (S, 7, 19)
-    empty = pooled[:, :3].sum(axis=(1, 2)).sum() == 0
-    if empty:
+    if pooled[:, :3].sum() == 0:  # no GT and no prediction anywhere: nothing to score
         return float("nan"), float("nan")
     return bootstrap_ci(pooled, hota_total, n, seed, level)
 
