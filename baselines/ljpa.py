@@ -75,11 +75,66 @@ def _rows(num_rows: int, num_cols: int, entries: list[tuple[np.ndarray, np.ndarr
     return sp.csr_matrix((vals, (rows, cols)), shape=(num_rows, num_cols))
 
 
+def fix_persistent(problem: LjpaProblem) -> np.ndarray:
+    """(n,) int8: 1 / 0 for candidates whose value is the same in every optimum, -1 when open.
+
+    With the others' values unknown, a candidate's marginal cost lies in
+    ``[c_d + sum_d' min(0, c_dd'), c_d + sum_d' max(0, c_dd')]`` (sums over open or kept d').
+    If the lower end is > 0, dropping d always lowers the cost: v_d = 0. If the upper end is < 0,
+    keeping d always lowers it: v_d = 1. Fixing one candidate tightens the others' ranges, so the
+    rules are applied until nothing changes. Exact: no optimum is cut off.
+    """
+    n = problem.size
+    state = np.full(n, -1, dtype=np.int8)
+    cost = np.zeros((n, n))
+    cost[problem.pair_i, problem.pair_j] = problem.pair_cost
+    cost += cost.T
+    while True:
+        open_ = state == -1
+        if not open_.any():
+            return state
+        active = state != 0  # open or kept: the candidates whose pairs can still count
+        kept_part = cost[:, state == 1].sum(axis=1)
+        open_cost = cost[:, open_]
+        low = problem.unary + kept_part + np.minimum(open_cost, 0.0).sum(axis=1)
+        high = problem.unary + kept_part + np.maximum(open_cost, 0.0).sum(axis=1)
+        # A candidate's own (zero) diagonal entry adds nothing to either sum.
+        drop = open_ & active & (low > 0)
+        keep = open_ & (high < 0) & ~drop
+        if not drop.any() and not keep.any():
+            return state
+        state[drop] = 0
+        state[keep] = 1
+
+
 def solve_reduced(problem: LjpaProblem) -> np.ndarray:
-    """Exact optimum of the reduced formulation; returns the (n,) boolean selection v."""
+    """Exact optimum of the reduced formulation; returns the (n,) boolean selection v.
+
+    Candidates fixed by :func:`fix_persistent` are removed first (the kept ones' pair costs fold
+    into the unary costs of the rest); HiGHS solves what remains.
+    """
     n = problem.size
     if n == 0:
         return np.zeros(0, dtype=bool)
+    state = fix_persistent(problem)
+    if (state >= 0).all():
+        return state == 1
+    if (state >= 0).any():
+        rest = np.flatnonzero(state == -1)
+        kept = state == 1
+        cost = np.zeros((n, n))
+        cost[problem.pair_i, problem.pair_j] = problem.pair_cost
+        cost += cost.T
+        sub = LjpaProblem.complete(problem.unary[rest] + cost[np.ix_(rest, np.flatnonzero(kept))].sum(axis=1),
+                                   cost[np.ix_(rest, rest)])
+        out = kept.copy()
+        out[rest] = _solve_milp(sub)
+        return out
+    return _solve_milp(problem)
+
+
+def _solve_milp(problem: LjpaProblem) -> np.ndarray:
+    n = problem.size
     nonzero = problem.pair_cost != 0
     pi, pj, pc = problem.pair_i[nonzero], problem.pair_j[nonzero], problem.pair_cost[nonzero]
     p = pc.size

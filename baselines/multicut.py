@@ -457,8 +457,8 @@ def solve_ilp(
     than x_uv, the inequality of that path. Phase 2 solves the MILP (relative gap 0, so HiGHS stops
     on its absolute gap 1e-6: the relative gap is meaningless with the objective's constant offset),
     and adds the cycles closed by every cut edge inside a component of joined edges, until the integer
-    solution is a valid multicut, which is then optimal. On time-out the bound is the last
-    relaxation's dual bound.
+    solution is a valid multicut, which is then optimal. On time-out the bound is the best of the LP
+    relaxations' optima and the last MILP's dual bound (each relaxes the full problem).
     """
     start = time.perf_counter()
     n, e, w = problem.num_nodes, problem.edges, problem.weights
@@ -476,11 +476,14 @@ def solve_ilp(
         return [LinearConstraint(sp.vstack(blocks).tocsr(), lb=0.0, ub=np.inf)]
 
     rounds = 0
+    lp_bound = -np.inf
     for _ in range(lp_rounds):
         rounds += 1
         res = milp(w, constraints=constraints(), bounds=bounds, integrality=np.zeros(m))
         if res.x is None:
             break
+        # Any relaxation with a subset of the cycle rows bounds the optimum from below.
+        lp_bound = max(lp_bound, float(res.fun))
         x = np.clip(res.x, 0.0, 1.0)
         # Shortest paths under lengths x (tiny epsilon keeps zero-length edges in the sparse graph).
         graph = sp.csr_matrix((x + 1e-12, (e[:, 0], e[:, 1])), shape=(n, n))
@@ -499,7 +502,7 @@ def solve_ilp(
         if time.perf_counter() - start > time_limit:
             break
 
-    bound = -np.inf
+    bound = lp_bound
     best_labels = np.arange(n, dtype=np.int64)
     best_energy = energy(problem, best_labels)
     optimal = False

@@ -1,0 +1,193 @@
+"""Solver speed and optimality of the 2D baselines, measured in one run on one core.
+
+Prints, for the largest 31-frame windows of the benchmark's test split (the thesis's windows have
+~2,090 nodes): the time per window of the numpy GAEC (the reference every ratio is against), numpy
+GAEC + Kernighan-Lin and bioimage-cpp GAEC + KLj; the exact cutting-plane ILP's time, bound and
+status under a time limit; and each heuristic's gap to the best ILP bound,
+``gap = (obj_heuristic - bound) / |bound|`` with obj the thesis ILP's edge term ``sum_e c_e s_e``.
+Because the full windows rarely finish, the same is done on 3-frame sub-windows, where the ILP
+proves optimality. Then L-JPA per person box (reduced ILP) against argmax-only, and the full
+formulation on the boxes small enough for it.
+
+    python bench/solver_speed.py [--benchmark DIR] [--windows 4] [--ilp-time 60]
+
+Without --benchmark it generates the ``small`` benchmark (seed 0) in a temporary folder.
+Targets (issue 7): heuristic <= 0.2 s per window, within 0.5 % of the ILP optimum where it
+finishes; L-JPA <= 20 ms per box.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+os.environ.setdefault("OMP_NUM_THREADS", "1")  # one core, as the targets say
+
+import numpy as np  # noqa: E402
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+from baselines.bbox_tracking import frame_boxes  # noqa: E402
+from baselines.evidence import evidence_path, read_evidence  # noqa: E402
+from baselines.ljpa import argmax_pose, associate_box, box_problem, objective, select_in_box, solve_full, solve_reduced  # noqa: E402
+from baselines.multicut import MulticutProblem, bioimage_available, gaec, join_cost, kernighan_lin, solve, solve_ilp  # noqa: E402
+from baselines.pairwise import train_from_benchmark  # noqa: E402
+from baselines.runner import split_sequences  # noqa: E402
+from baselines.stgraph import build_graph, build_window  # noqa: E402
+
+
+def timed(func, *args, repeat: int = 3, **kwargs):
+    """(result, median seconds over ``repeat`` runs)."""
+    times, result = [], None
+    for _ in range(repeat):
+        start = time.perf_counter()
+        result = func(*args, **kwargs)
+        times.append(time.perf_counter() - start)
+    return result, float(np.median(times))
+
+
+def windows_of(benchmark: Path, split: str, models, frames: int):
+    """(name, window) for the first window of each sequence, starting at frame 0."""
+    for name in split_sequences(benchmark, split):
+        evidence = read_evidence(evidence_path(benchmark, split, name))
+        graph = build_graph(evidence, models)
+        labels = np.full(graph.num_nodes, -1, dtype=np.int64)
+        for start in range(0, int(graph.frame.max()) + 1 if graph.num_nodes else 0, 31):
+            window = build_window(graph, models, labels, start, frames)
+            yield name, start, window
+
+
+def heuristics(problem: MulticutProblem):
+    rows = {}
+    labels, t = timed(gaec, problem)
+    rows["gaec (numpy)"] = (join_cost(problem, labels), t)
+    labels, t = timed(lambda p: kernighan_lin(p, gaec(p)), problem)
+    rows["gaec+kl (numpy)"] = (join_cost(problem, labels), t)
+    if bioimage_available():
+        labels, t = timed(solve, problem, solver="bioimage")
+        rows["gaec+klj (bioimage-cpp)"] = (join_cost(problem, labels), t)
+    return rows
+
+
+def report_window(title: str, problem: MulticutProblem, ilp_time: float) -> dict:
+    rows = heuristics(problem)
+    offset = float(problem.weights.sum())
+    ilp = solve_ilp(problem, time_limit=ilp_time)
+    bound = ilp.bound - offset
+    ref_t = rows["gaec (numpy)"][1]
+    print(f"\n{title}: {problem.num_nodes} nodes, {problem.edges.shape[0]} edges")
+    status = "optimal" if ilp.optimal else f"not finished in {ilp_time:g} s"
+    print(f"  ILP: {status}, {ilp.seconds:.2f} s ({ilp.seconds / ref_t:,.0f}x gaec), bound {bound:.4f}, "
+          f"best {ilp.energy - offset:.4f}, {ilp.num_cycle_constraints} cycle rows, {ilp.rounds} rounds")
+    gaps = {}
+    for name, (obj, t) in rows.items():
+        gap = (obj - bound) / abs(bound) if np.isfinite(bound) and bound != 0 else float("nan")
+        gaps[name] = gap
+        print(f"  {name:24s} {t * 1e3:8.1f} ms  ({t / ref_t:5.2f}x gaec)  objective {obj:.4f}  "
+              f"gap to bound {100 * gap:7.3f} %")
+    return {"optimal": ilp.optimal, "gaps": gaps, "times": {k: v[1] for k, v in rows.items()}}
+
+
+def ljpa_boxes(benchmark: Path, split: str, models, limit: int = 300):
+    """(xy, joint, score, box) of up to ``limit`` person boxes of the split."""
+    out = []
+    for name in split_sequences(benchmark, split):
+        evidence = read_evidence(evidence_path(benchmark, split, name))
+        starts = evidence.candidate_slices()
+        for f, boxes in enumerate(frame_boxes(evidence)):
+            lo, hi = starts[f], starts[f + 1]
+            for b in boxes:
+                out.append((evidence.cand_xy[lo:hi], evidence.cand_joint[lo:hi], evidence.cand_score[lo:hi],
+                            evidence.box_xyxy[b]))
+                if len(out) >= limit:
+                    return out
+    return out
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--benchmark", type=Path, default=None)
+    parser.add_argument("--split", default="test")
+    parser.add_argument("--windows", type=int, default=4, help="largest full windows to report")
+    parser.add_argument("--ilp-time", type=float, default=60.0, help="ILP time limit per full window (s)")
+    parser.add_argument("--sub-windows", type=int, default=6, help="3-frame sub-windows solved exactly")
+    args = parser.parse_args()
+
+    with tempfile.TemporaryDirectory() as tmp:
+        benchmark = args.benchmark
+        if benchmark is None:
+            from baselines.synth import generate_benchmark
+
+            benchmark = generate_benchmark("small", 0, Path(tmp) / "small")
+            print(f"generated the 'small' benchmark (seed 0) in {benchmark}")
+        models = train_from_benchmark(benchmark)
+
+        full = sorted(windows_of(benchmark, args.split, models, 31), key=lambda w: -w[2].problem.num_nodes)
+        print(f"== multicut on the {args.windows} largest 31-frame windows of {args.split} "
+              f"(of {len(full)}; bioimage-cpp {'available' if bioimage_available() else 'not installed'})")
+        summary = []
+        for name, start, window in full[: args.windows]:
+            summary.append(report_window(f"{name} frames {start}-{start + 30} "
+                                         f"({window.num_spatial} spatial, {window.num_temporal} temporal edges)",
+                                         window.problem, args.ilp_time))
+        small = sorted(windows_of(benchmark, args.split, models, 3), key=lambda w: -w[2].problem.num_nodes)
+        print(f"\n== multicut on the {args.sub_windows} largest 3-frame sub-windows (exact ILP, 600 s limit)")
+        sub = []
+        for name, start, window in small[: args.sub_windows]:
+            sub.append(report_window(f"{name} frames {start}-{start + 2}", window.problem, 600.0))
+
+        print("\n== summary")
+        for label, rows in (("31-frame windows", summary), ("3-frame sub-windows", sub)):
+            if not rows:
+                continue
+            for solver in rows[0]["times"]:
+                times = [r["times"][solver] for r in rows]
+                gaps = [r["gaps"][solver] for r in rows if r["optimal"]]
+                gap_text = (f"max gap to optimum {100 * max(gaps):.3f} % on {len(gaps)} solved"
+                            if gaps else "no window solved to optimality")
+                print(f"  {label:20s} {solver:24s} median {np.median(times) * 1e3:7.1f} ms/window, "
+                      f"max {max(times) * 1e3:7.1f} ms; {gap_text}")
+
+        boxes = ljpa_boxes(benchmark, args.split, models)
+        print(f"\n== L-JPA on {len(boxes)} person boxes of {args.split}")
+        start = time.perf_counter()
+        for xy, joint, score, box in boxes:
+            argmax_pose(xy, joint, score, select_in_box(xy, joint, score, box))
+        t_argmax = (time.perf_counter() - start) / max(len(boxes), 1)
+        per_box, sizes = [], []
+        for xy, joint, score, box in boxes:
+            start = time.perf_counter()
+            result = associate_box(xy, joint, score, box, models)
+            per_box.append(time.perf_counter() - start)
+            sizes.append(result.candidates.size)
+        per_box = np.array(per_box)
+        print(f"  argmax-only (reference)  {t_argmax * 1e3:7.3f} ms/box")
+        print(f"  L-JPA reduced ILP        median {np.median(per_box) * 1e3:6.2f} ms/box "
+              f"({np.median(per_box) / t_argmax:,.0f}x argmax), p90 {np.percentile(per_box, 90) * 1e3:.2f} ms, "
+              f"max {per_box.max() * 1e3:.2f} ms; candidates per box median {np.median(sizes):.0f}, max {max(sizes)}")
+        agree, t_full, t_red = 0, [], []
+        checked = 0
+        for xy, joint, score, box in boxes:
+            sel = select_in_box(xy, joint, score, box)
+            if not 3 <= sel.size <= 12 or checked >= 10:
+                continue
+            checked += 1
+            j = joint[sel].astype(np.intp)
+            problem = box_problem(xy[sel], j, models.unary_probability(j, score[sel]), box, models)
+            v_red, tr = timed(solve_reduced, problem, repeat=1)
+            (v_full, _), tf = timed(solve_full, problem, repeat=1)
+            agree += abs(objective(problem, v_red) - objective(problem, v_full)) < 1e-7
+            t_red.append(tr)
+            t_full.append(tf)
+        if checked:
+            print(f"  full formulation on {checked} boxes with 3-12 candidates: optima agree on {agree}/{checked}; "
+                  f"median {np.median(t_full) * 1e3:.1f} ms vs reduced {np.median(t_red) * 1e3:.1f} ms "
+                  f"({np.median(t_full) / np.median(t_red):.1f}x)")
+
+
+if __name__ == "__main__":
+    main()
