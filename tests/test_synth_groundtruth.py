@@ -160,3 +160,15 @@ def test_annotated_people_are_big_enough_and_crowds_are_ignore_regions(sequences
             assert hit.mean() > 0.95
             covered += len(points)
     assert covered > 0
+
+
+def test_people_enter_and_leave_the_frame(sequences):
+    """Some present person is fully outside the image at one time and inside at another."""
+    crossings = 0
+    for s in sequences:
+        seen = s.scene.in_image().any(-1)  # (F, P)
+        for p in np.flatnonzero(s.scene.crowd_group < 0):
+            frames = np.flatnonzero(s.scene.present[:, p])
+            visible = seen[frames, p]
+            crossings += int(np.count_nonzero(visible[1:] != visible[:-1]))
+    assert crossings > 0
