@@ -41,6 +41,16 @@ def test_gt_files_pass_the_evaluators_gt_reader_without_problems(tiny, split):
     assert all(seq.has_occlusion_flags for seq in collection.values())
 
 
+@pytest.mark.parametrize("split", ["train", "val", "test"])
+def test_posetrack_eval_validate_accepts_the_gt(tiny, split):
+    from click.testing import CliRunner
+
+    from evaluator.cli import cli
+
+    run = CliRunner().invoke(cli, ["validate", str(tiny / split / "gt"), "--role", "gt"])
+    assert run.exit_code == 0, run.output
+
+
 def test_benchmark_json_names_size_seed_and_posetrack_like_sequences(tiny):
     meta = orjson.loads((tiny / "benchmark.json").read_bytes())
     assert (meta["size"], meta["seed"], meta["generator_version"]) == ("tiny", 0, "1")

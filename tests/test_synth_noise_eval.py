@@ -80,3 +80,11 @@ def test_posetrack_eval_cli_agrees_on_noisy_predictions(val_gt, tmp_path, result
     result = orjson.loads(out.read_bytes())
     assert result["pose_estimation"]["ap"]["total"] == pytest.approx(results[2]["pose_estimation"]["ap"]["total"], abs=1e-6)
     assert result["pose_tracking"]["mota"]["total"] == pytest.approx(results[2]["pose_tracking"]["mota"]["total"], abs=1e-6)
+
+
+def test_noisy_predictions_pass_submission_validation(val_gt):
+    from evaluator.validation import validate_submission
+
+    _, gt = val_gt
+    report = validate_submission(gt, noisy_predictions(gt, 0.3))
+    assert report.errors == []
