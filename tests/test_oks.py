@@ -224,7 +224,8 @@ def test_cli_exits_2_with_every_problem(tmp_path):
 # --- PoseTrack collections -----------------------------------------------------------------
 
 
-def sequence(name: str, frames: list[list[tuple[int, np.ndarray]]], *, scores=None, boxes: bool = True) -> Sequence:
+def sequence(name: str, frames: list[list[tuple[int, np.ndarray]]], *, scores=None, boxes: bool = True,
+             regions: tuple = ()) -> Sequence:
     """Sequence with one labeled frame per entry; each person (track id, (15, 2) joints, NaN = absent)."""
     persons = [(f, tid, pts) for f, people in enumerate(frames) for tid, pts in people]
     n = len(persons)
@@ -245,7 +246,8 @@ def sequence(name: str, frames: list[list[tuple[int, np.ndarray]]], *, scores=No
     return Sequence(
         name=name, source=f"{name}.json", image_ids=np.arange(num_frames, dtype=np.int64) + 1000,
         frame_ids=np.arange(num_frames, dtype=np.int64), file_names=tuple(f"{k}.jpg" for k in range(num_frames)),
-        is_labeled=np.ones(num_frames, dtype=bool), ignore_regions=tuple(() for _ in range(num_frames)), **arrays,
+        is_labeled=np.ones(num_frames, dtype=bool),
+        ignore_regions=tuple(regions[k] if k < len(regions) else () for k in range(num_frames)), **arrays,
     )
 
 
@@ -288,3 +290,17 @@ def test_posetrack_missing_predicted_joints_lower_oks():
     assert result["AP50"] == pytest.approx(100.0)
     assert result["AP75"] == 0.0
     assert result["AP"] == pytest.approx(10.0)
+
+
+def test_posetrack_ignore_regions_remove_gt_and_predicted_joints_inside():
+    a, b = person(0, 0), person(300, 0)
+    square = np.array([[-10.0, -10.0], [150.0, -10.0], [150.0, 150.0], [-10.0, 150.0]])
+    clutter_square = np.array([[590.0, 590.0], [800.0, 590.0], [800.0, 800.0], [590.0, 800.0]])
+    pred = {"a": sequence("a", [[(7, b), (8, person(600, 600))]], scores=[0.9, 0.95], boxes=False)}
+    without = posetrack_oks_ap({"a": sequence("a", [[(1, a), (2, b)]])}, pred)
+    regions = ((square, clutter_square),)
+    with_regions = posetrack_oks_ap({"a": sequence("a", [[(1, a), (2, b)]], regions=regions)}, pred)
+    # Without regions: person a is missed and the clutter is a false positive ahead of b.
+    assert without["AR"] == pytest.approx(50.0)
+    # With them: a is ignored (no joints left) and the clutter inside a region is dropped.
+    assert with_regions["AP"] == pytest.approx(100.0) and with_regions["AR"] == pytest.approx(100.0)

@@ -34,8 +34,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..geometry import strictly_inside
 from ..joints import JOINT_NAMES
-from ..model import Collection, Sequence
+from ..model import Collection
 
 # COCO's 17 keypoint sigmas (pycocotools Params.kpt_oks_sigmas), in COCO keypoint order.
 COCO_SIGMAS = np.array([0.26, 0.25, 0.25, 0.35, 0.35, 0.79, 0.79, 0.72, 0.72, 0.62, 0.62, 1.07, 1.07, 0.87, 0.87, 0.89, 0.89]) / 10.0
@@ -308,13 +309,28 @@ def _extent(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return box, (x1 - x0) * (y1 - y0)
 
 
-def _person_scores(seq: Sequence) -> np.ndarray:
-    """Annotation ``score``, else the mean of the keypoint scores, else 0."""
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)  # persons without joint scores give NaN
-        mean_joint = np.nanmean(seq.joint_scores, axis=1) if seq.num_persons else np.zeros(0)
-    scores = np.where(np.isnan(seq.person_scores), mean_joint, seq.person_scores)
-    return np.nan_to_num(scores, nan=0.0)
+def _person_scores(person_scores: np.ndarray, joint_scores: np.ndarray, present: np.ndarray) -> np.ndarray:
+    """Annotation ``score``, else the mean score of the present joints, else 0."""
+    given = np.where(present, joint_scores, np.nan)
+    counts = np.count_nonzero(~np.isnan(given), axis=1)
+    mean_joint = np.where(counts > 0, np.nansum(given, axis=1) / np.maximum(counts, 1), np.nan)
+    return np.nan_to_num(np.where(np.isnan(person_scores), mean_joint, person_scores), nan=0.0)
+
+
+def _inside_ignore_regions(points: np.ndarray, frame: np.ndarray, regions: tuple) -> np.ndarray:
+    """(N, K) mask of the joints strictly inside an ignore polygon of their frame."""
+    inside = np.zeros(points.shape[:2], dtype=bool)
+    for f in np.unique(frame).tolist():
+        polygons = regions[f]
+        if not polygons:
+            continue
+        rows = np.flatnonzero(frame == f)
+        flat = points[rows].reshape(-1, 2)
+        hit = np.zeros(flat.shape[0], dtype=bool)
+        for polygon in polygons:
+            hit |= strictly_inside(flat, polygon)
+        inside[rows] = hit.reshape(rows.size, -1)
+    return inside
 
 
 def posetrack_keypoint_sets(gt: Collection, pred: Collection) -> tuple[KeypointGroundTruth, KeypointDetections]:
@@ -325,6 +341,9 @@ def posetrack_keypoint_sets(gt: Collection, pred: Collection) -> tuple[KeypointG
     GT area: the person box (w * h) when the file gives one, else the extent of the labeled
     joints (COCO's segment area does not exist in PoseTrack, so OKS is looser than on COCO for the
     same pixel error). Detection area: the extent of the predicted joints (pycocotools' rule).
+    GT ignore regions remove the GT and predicted joints strictly inside them (the PoseTrack
+    protocols' rule); a GT person left without joints is ignored (COCO's ``num_keypoints == 0``),
+    a predicted person left without joints is dropped.
     """
     g_parts, d_parts = [], []
     next_image = 0
@@ -336,24 +355,30 @@ def posetrack_keypoint_sets(gt: Collection, pred: Collection) -> tuple[KeypointG
         next_image += labeled.size
         g_img = image_of_frame[seq.person_frame]
         keep = g_img >= 0
-        vis = seq.visibility[keep] > 0
-        points = np.where(vis[..., None], seq.keypoints[keep], np.nan)
-        ext_box, ext_area = _extent(points)
+        labeled_joints = seq.visibility[keep] > 0
+        ext_box, ext_area = _extent(np.where(labeled_joints[..., None], seq.keypoints[keep], np.nan))
         box = seq.boxes[keep]
         has_box = np.isfinite(box).all(axis=1) & (box[:, 2] > 0) & (box[:, 3] > 0)
         area = np.where(has_box, box[:, 2] * box[:, 3], ext_area)
         bbox = np.where(has_box[:, None], box, ext_box)
+        vis = labeled_joints & ~_inside_ignore_regions(seq.keypoints[keep], seq.person_frame[keep], seq.ignore_regions)
         kp = np.concatenate([np.nan_to_num(seq.keypoints[keep]), vis[..., None].astype(np.float64) * 2], axis=2)
         g_parts.append((g_img[keep], kp, vis.sum(axis=1), np.nan_to_num(area), np.nan_to_num(bbox)))
         p = pred.get(name)
         if p is None or p.num_persons == 0:
             continue
-        frame_of_image = dict(zip(seq.image_ids[labeled].tolist(), image_of_frame[labeled].tolist()))
-        p_frame_image = np.array([frame_of_image.get(i, -1) for i in p.image_ids.tolist()], dtype=np.int64)
-        d_img = p_frame_image[p.person_frame]
-        keep_d = d_img >= 0
-        _, d_area = _extent(p.keypoints[keep_d])
-        d_parts.append((d_img[keep_d], p.keypoints[keep_d], _person_scores(p)[keep_d], np.nan_to_num(d_area)))
+        frame_of_image = dict(zip(seq.image_ids[labeled].tolist(), labeled.tolist()))
+        p_gt_frame = np.array([frame_of_image.get(i, -1) for i in p.image_ids.tolist()], dtype=np.int64)
+        d_frame = p_gt_frame[p.person_frame]
+        rows = np.flatnonzero(d_frame >= 0)
+        points = p.keypoints[rows].copy()
+        points[_inside_ignore_regions(points, d_frame[rows], seq.ignore_regions)] = np.nan
+        present = ~np.isnan(points[:, :, 0])
+        has_joints = present.any(axis=1)
+        rows, points, present = rows[has_joints], points[has_joints], present[has_joints]
+        _, d_area = _extent(points)
+        scores = _person_scores(p.person_scores[rows], p.joint_scores[rows], present)
+        d_parts.append((image_of_frame[d_frame[rows]], points, scores, np.nan_to_num(d_area)))
     k = POSETRACK_SIGMAS.size
     if g_parts:
         image, kp, num_kp, area, bbox = (np.concatenate(col) for col in zip(*g_parts))
@@ -380,8 +405,7 @@ def posetrack_oks_ap(gt: Collection, pred: Collection, sigmas: np.ndarray = POSE
     """OKS-AP / AR summary (percent) of PoseTrack collections with the 15 PoseTrack joints.
 
     Uses :data:`POSETRACK_SIGMAS` (COCO's for shared joints; head_bottom 0.08, head_top 0.06) and
-    the areas of :func:`posetrack_keypoint_sets`. GT ignore regions are not applied (OKS matching is
-    per person; poseval's per-joint removal has no OKS counterpart). -1 where undefined, as COCO.
+    the areas and ignore-region rule of :func:`posetrack_keypoint_sets`. -1 where undefined.
     """
     gt_set, det_set = posetrack_keypoint_sets(gt, pred)
     stats = coco_keypoint_eval(gt_set, det_set, sigmas).stats
