@@ -31,6 +31,7 @@ from server_helpers import (  # noqa: E402
     api_server,
     celery_worker,
     fresh_postgres_database,
+    fresh_redis_db,
     postgres_reachable,
     redis_reachable,
     run_cli,
@@ -195,11 +196,8 @@ def main() -> None:
     if args.skip_celery or reason:
         print(f"celery    skipped: {reason or '--skip-celery'}")
         return
-    with fresh_postgres_database() as database_url:
-        import redis
-
-        redis.Redis(host="127.0.0.1", port=6379, db=12).flushdb()
-        env = server_env(run_dir / "celery", database_url, "redis://127.0.0.1:6379/12", daily_quota=10000,
+    with fresh_postgres_database() as database_url, fresh_redis_db() as broker:
+        env = server_env(run_dir / "celery", database_url, broker, daily_quota=10000,
                          total_quota=10000, write_rate_per_minute=0)
         token = setup_server_data(env, gt)
         with celery_worker(env, args.work_dir / "celery-worker.log", concurrency=2), \

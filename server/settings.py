@@ -36,6 +36,8 @@ class Settings(BaseSettings):
     task_soft_time_limit: int = 1800
     task_hard_time_limit: int = 1900
     broker_visibility_timeout: int = 3600
+    # How often a worker looks for messages of dead workers whose visibility timeout expired.
+    broker_restore_interval_seconds: int = 60
     # Submissions with more sequences than this are evaluated as a chord over chunks.
     chord_min_sequences: int = 64
     chord_chunk_sequences: int = 32

@@ -24,7 +24,7 @@ import pytest
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
 PG_ADMIN_DSN = "host=127.0.0.1 port=5432 user=postgres dbname=postgres connect_timeout=2"
-REDIS_DB = 11  # dedicated to the server tests
+REDIS_DBS = range(8, 16)  # dedicated to the server tests; each test session claims one
 
 
 def free_port() -> int:
@@ -71,13 +71,29 @@ def fresh_postgres_database():
             connection.execute(f'DROP DATABASE IF EXISTS "{name}" WITH (FORCE)')
 
 
-def redis_url() -> str:
+@contextmanager
+def fresh_redis_db():
+    """Yield the URL of a Redis db claimed for this test session (a lock key, so concurrent test
+    sessions never share a queue), flushed before and after use."""
     import redis
 
     if reason := redis_reachable():
         pytest.skip(reason)
-    redis.Redis(host="127.0.0.1", port=6379, db=REDIS_DB).flushdb()
-    return f"redis://127.0.0.1:6379/{REDIS_DB}"
+    owner = uuid.uuid4().hex
+    for db in REDIS_DBS:
+        client = redis.Redis(host="127.0.0.1", port=6379, db=db)
+        if client.set("posetrack-test-session", owner, nx=True, ex=1800):
+            break
+    else:
+        pytest.skip(f"every Redis db in {list(REDIS_DBS)} is in use by another test session")
+    for key in client.keys("*"):
+        if key != b"posetrack-test-session":
+            client.delete(key)
+    try:
+        yield f"redis://127.0.0.1:6379/{db}"
+    finally:
+        client.flushdb()
+        client.close()
 
 
 def server_env(data_dir: Path, database_url: str | None = None, broker_url: str | None = None, **extra) -> dict:

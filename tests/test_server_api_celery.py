@@ -15,7 +15,7 @@ from server_helpers import (
     celery_worker,
     fresh_postgres_database,
     offline_results,
-    redis_url,
+    fresh_redis_db,
     run_cli,
     server_env,
     submit,
@@ -45,8 +45,8 @@ def two_sequences(tmp_path_factory, basic):
 @pytest.fixture(scope="module")
 def stack(tmp_path_factory, basic, two_sequences):
     data_dir = tmp_path_factory.mktemp("celery")
-    with fresh_postgres_database() as database_url:
-        env = server_env(data_dir, database_url, redis_url(), chord_min_sequences=3, chord_chunk_sequences=2,
+    with fresh_postgres_database() as database_url, fresh_redis_db() as broker:
+        env = server_env(data_dir, database_url, broker, chord_min_sequences=3, chord_chunk_sequences=2,
                          write_rate_per_minute=0)
         assert run_cli(["migrate"], env).returncode == 0
         created = run_cli(["create-user", "carol", "--team", "team-c"], env)

@@ -36,7 +36,11 @@ def make_celery(settings: Settings) -> Celery:
         worker_prefetch_multiplier=1,
         task_soft_time_limit=settings.task_soft_time_limit,
         task_time_limit=settings.task_hard_time_limit,
-        broker_transport_options={"visibility_timeout": settings.broker_visibility_timeout},
+        # A killed worker's unacknowledged message becomes visible again after the visibility
+        # timeout; workers scan for such messages every restore interval (no throttling).
+        broker_transport_options={"visibility_timeout": settings.broker_visibility_timeout,
+                                  "unacked_restore_interval": settings.broker_restore_interval_seconds,
+                                  "unacked_restore_throttle": 1},
         result_backend_transport_options={"visibility_timeout": settings.broker_visibility_timeout},
         result_expires=24 * 3600,
         task_serializer="json",

@@ -1,0 +1,76 @@
+"""Faults with the real services: a submission made while no worker runs waits in the queue, and
+a worker killed (SIGKILL) right after taking a message loses nothing -- the message is
+redelivered (acks_late, visibility timeout) and exactly one result is written."""
+
+from __future__ import annotations
+
+import time
+
+import pytest
+from conftest import shared_path
+from server_helpers import celery_worker, fresh_postgres_database, prepare_database, fresh_redis_db, submit, wait_status, zip_folder
+from sqlalchemy import func, select
+
+from server.models import Evaluation, ResultRow
+
+pytestmark = pytest.mark.services
+
+
+@pytest.fixture(scope="module")
+def stack(tmp_path_factory):
+    from fastapi.testclient import TestClient
+
+    from server.api.app import create_app
+    from server.settings import Settings
+    from server_helpers import server_env
+
+    basic = shared_path("conformance", "poseval", "basic")
+    data_dir = tmp_path_factory.mktemp("faults")
+    with fresh_postgres_database() as database_url, fresh_redis_db() as broker:
+        limits = dict(task_soft_time_limit=3, task_hard_time_limit=4, broker_visibility_timeout=6,
+                      broker_restore_interval_seconds=1)
+        settings = Settings(database_url=database_url, broker_url=broker, data_dir=data_dir, daily_quota=50,
+                            total_quota=100, write_rate_per_minute=0, **limits)
+        db, admin_token, user_token, _ = prepare_database(
+            settings, [("f", "pose-tracking", "test", basic / "gt", "posetrack")])
+        env = server_env(data_dir, database_url, broker, **limits)
+        with TestClient(create_app(settings)) as client:
+            yield {"client": client, "db": db, "token": user_token, "env": env, "dir": data_dir, "basic": basic}
+        db.dispose()
+
+
+def result_counts(db, submission_id) -> tuple[int, int]:
+    with db.read_session() as session:
+        evaluations = session.scalars(select(Evaluation).where(Evaluation.submission_id == submission_id)).all()
+        rows = session.scalar(select(func.count()).where(ResultRow.evaluation_id.in_([e.id for e in evaluations])))
+        return sum(e.status == "finished" for e in evaluations), rows
+
+
+def test_submission_made_without_a_worker_is_evaluated_when_one_starts(stack):
+    response = submit(stack["client"], "", stack["token"], "f", "pose-tracking", "test", zip_folder(stack["basic"] / "pred"))
+    submission_id = response.json()["id"]
+    time.sleep(0.5)
+    assert stack["client"].get(f"/api/v1/submissions/{submission_id}",
+                               headers={"Authorization": f"Bearer {stack['token']}"}).json()["status"] == "queued"
+    with celery_worker(stack["env"], stack["dir"] / "w1.log"):
+        body = wait_status(stack["client"], "", submission_id, token=stack["token"], timeout=60)
+    assert body["status"] == "finished"
+
+
+def test_worker_killed_after_taking_the_message_loses_nothing_and_writes_once(stack):
+    response = submit(stack["client"], "", stack["token"], "f", "pose-tracking", "test", zip_folder(stack["basic"] / "pred"))
+    submission_id = response.json()["id"]
+    message = f"Task server.evaluate[outbox-{submission_id}] received"  # one outbox row per submission here
+    with celery_worker(stack["env"], stack["dir"] / "w2.log") as worker:
+        worker.wait_for_log(message, timeout=30)
+        worker.kill()
+    with celery_worker(stack["env"], stack["dir"] / "w3.log"):
+        body = wait_status(stack["client"], "", submission_id, token=stack["token"], timeout=90)
+    assert (body["status"], body["error"]) == ("finished", None)
+    finished, rows = result_counts(stack["db"], submission_id)
+    assert finished == 1
+    with stack["db"].read_session() as session:
+        duplicated = session.execute(
+            select(ResultRow.evaluation_id, ResultRow.metric, ResultRow.joint, func.count())
+            .group_by(ResultRow.evaluation_id, ResultRow.metric, ResultRow.joint).having(func.count() > 1)).all()
+    assert rows > 0 and duplicated == []
