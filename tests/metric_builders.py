@@ -114,7 +114,7 @@ def random_tracking_input(
             preds[int(pred_ids[t])] = points
         frames.append((gts, preds))
     # Sometimes two predicted tracks swap identities for one frame (an ID switch and its return).
-    if rng.random() < 0.5:
+    if num_pred_tracks >= 2 and rng.random() < 0.5:
         f = int(rng.integers(0, num_frames))
         a, b = rng.choice(pred_ids, size=2, replace=False)
         gts, preds = frames[f]
