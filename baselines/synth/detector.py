@@ -15,8 +15,8 @@ the image of every present person (crowd members included, they are in ignore re
 - plus duplicates (20%, offset 0.35 s, lower score), extra mirror-type candidates on limbs (8%),
   and clutter per frame (Poisson ``2 + 0.3 n_people``, half on people, half on background).
 
-Person boxes: per person with >= 3 joints inside the image, the joints' box padded by 15% and
-jittered by 5%; detected with probability ``0.95 (1 - 0.5 occluded fraction) small(s)``, 0.75x if
+Person boxes: per person with >= 3 joints inside the image, the joints' box padded by 5% (+0.15 s)
+and jittered by 5%; detected with probability ``0.95 (1 - 0.5 occluded fraction) small(s)``, 0.75x if
 truncated; duplicates (5%), false positives (Poisson 0.4 per frame) and merged boxes around two
 overlapping people (20% of strongly overlapping pairs).
 
@@ -164,10 +164,10 @@ def _boxes(scene: Scene, rng: np.random.Generator):
     lo, hi = np.nanmin(pts, 1), np.nanmax(pts, 1)
     s = scene.head_size[f, p]
     size = hi - lo
-    pad = 0.15 * size + 0.3 * s[:, None]
+    pad = 0.05 * size + 0.15 * s[:, None]
     lo = lo - pad
     hi = hi + pad
-    lo[:, 1] -= 0.3 * s  # hair above head_top
+    lo[:, 1] -= 0.2 * s  # hair above head_top
     occ_frac = (scene.occluded[f, p] & inside[f, p]).sum(-1) / counts[f, p]
     truncated = counts[f, p] < 12
     small = _small_factor(s)
