@@ -238,3 +238,11 @@ def test_redelivered_finished_evaluation_is_skipped_and_writes_no_second_result(
     with env.db.session() as session:
         rows_after = session.scalar(select(func.count()).where(ResultRow.evaluation_id == evaluation_id))
     assert rows_before == rows_after > 0
+
+
+def test_write_rate_limit_is_429(tmp_path, basic):
+    with embedded_env(tmp_path / "rate", [("r", "pose-estimation", "test", basic / "gt", "posetrack")],
+                      start_worker=False, write_rate_per_minute=2) as limited:
+        codes = [submit(limited.client, "", limited.user_token, "r", "pose-estimation", "test", b"{}", filename="x.json").status_code
+                 for _ in range(3)]
+    assert codes == [422, 422, 429]

@@ -3,6 +3,8 @@ HTTP (uvicorn subprocess, SQLite, in-process worker), which applies migrations o
 
 from __future__ import annotations
 
+import sys
+
 import httpx
 import pytest
 from conftest import shared_path
@@ -84,3 +86,32 @@ def test_serve_embedded_migrates_on_start_and_evaluates_uploads(env, tmp_path):
             body = wait_status(client, base, response.json()["id"], token=token)
     expected = offline_results(basic / "gt", basic / "pred", "posetrack", "pose-estimation", tmp_path / "r.json")
     assert body["results"] == expected
+
+
+def test_serve_refuses_an_unmigrated_database_outside_embedded_mode(tmp_path):
+    env = server_env(tmp_path / "data", database_url=f"sqlite:///{tmp_path / 'plain.sqlite3'}")
+    done = run_cli(["serve", "--port", "1"], env, timeout=60)
+    assert done.returncode == 1
+    assert "database schema is not at the latest revision; run `posetrack-server migrate`" in done.stderr
+
+
+def test_standalone_embedded_worker_picks_up_queued_submissions(tmp_path):
+    from fastapi.testclient import TestClient
+    from server_helpers import Process, make_settings, prepare_database
+
+    from server.api.app import create_app
+
+    basic = shared_path("conformance", "poseval", "basic")
+    settings = make_settings(tmp_path / "data")
+    db, _, user_token, _ = prepare_database(settings, [("w", "pose-estimation", "test", basic / "gt", "posetrack")])
+    with TestClient(create_app(settings, start_worker=False)) as client:
+        response = submit(client, "", user_token, "w", "pose-estimation", "test", zip_folder(basic / "pred"))
+        env = server_env(tmp_path / "data")
+        env["POSETRACK_EMBEDDED"] = "true"
+        worker = Process([sys.executable, "-m", "server.cli", "worker"], env, tmp_path / "worker.log")
+        try:
+            body = wait_status(client, "", response.json()["id"], token=user_token, timeout=60)
+        finally:
+            worker.stop()
+    assert (body["status"], body["error"]) == ("finished", None)
+    db.dispose()
