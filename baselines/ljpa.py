@@ -335,11 +335,11 @@ class BoxAssociation:
 
 def box_problem(xy: np.ndarray, joint: np.ndarray, unary_p: np.ndarray, box_xyxy: np.ndarray, models) -> LjpaProblem:
     """Costs of one box's candidates: unary from the calibrated probability, pairs from the
-    spatial model with the box height as the scale."""
+    spatial model with the box height as the scale and the in-box prior."""
     n = xy.shape[0]
     i, j = np.triu_indices(n, k=1)
     height = max(float(box_xyxy[3] - box_xyxy[1]), 1.0)
-    p = models.spatial_probability(joint[i], xy[i], joint[j], xy[j], np.full(i.size, height))
+    p = models.box_spatial_probability(joint[i], xy[i], joint[j], xy[j], np.full(i.size, height))
     return LjpaProblem(cost_from_probability(unary_p), i, j, cost_from_probability(p))
 
 

@@ -13,7 +13,9 @@ Three scikit-learn models, deterministic (fixed seeds, lbfgs), each queried in o
   no meaning). On the tiny benchmark the trees reach a val AUC of 0.96 against 0.90 for per-pair
   logistic regressions on quadratic offset features (:class:`SpatialLogistic`, kept for hand-set
   models in tests). The trees are tabulated once on a 0.1-height offset grid per type pair
-  (:class:`SpatialGrid`), so a query is a bilinear lookup;
+  (:class:`SpatialGrid`), so a query is a bilinear lookup. L-JPA asks about pairs inside one
+  person box, where the prior of "same person" is higher than among all pairs of a frame; it adds
+  ``logit(prior_box) - logit(prior_frame)`` (both measured on the train split) to the log-odds;
 * **temporal** p(two same-type candidates in frames f < f' <= f + 3 are the same joint): one model
   on ``phi = (m, m^2, r, r^2, min(s_a, s_b), s_a s_b, m r, [f' - f == 1], [== 2], [== 3])`` with m the
   dense-correspondence cue and r the displacement over the scale.
@@ -232,6 +234,9 @@ class PairwiseModels:
     temporal_coef: np.ndarray  # (10,)
     temporal_intercept: float
     info: dict  # training-set sizes and the benchmark it came from
+    # logit(in-box prior) - logit(in-frame prior) of "same person" among true-joint pairs: L-JPA
+    # asks about pairs inside one person box, where most pairs do belong together.
+    box_prior_shift: float = 0.0
 
     def unary_probability(self, joint: np.ndarray, score: np.ndarray) -> np.ndarray:
         joint = np.asarray(joint, dtype=np.intp)
@@ -240,6 +245,12 @@ class PairwiseModels:
 
     def spatial_probability(self, joint_a, xy_a, joint_b, xy_b, scale) -> np.ndarray:
         return self.spatial.probability(*spatial_offsets(joint_a, xy_a, joint_b, xy_b, scale))
+
+    def box_spatial_probability(self, joint_a, xy_a, joint_b, xy_b, scale) -> np.ndarray:
+        """Spatial probability for two candidates inside one person box (Bayes prior correction:
+        the geometry's likelihood ratio is kept, the prior becomes the in-box one)."""
+        p = self.spatial_probability(joint_a, xy_a, joint_b, xy_b, scale)
+        return _sigmoid(_logit(p) + self.box_prior_shift)
 
     def temporal_probability(self, corr, gap, xy_a, xy_b, score_a, score_b, scale) -> np.ndarray:
         feats = temporal_features(corr, gap, xy_a, xy_b, score_a, score_b, scale)
@@ -338,11 +349,28 @@ def _frame_pairs(cand_frame: np.ndarray, keep: np.ndarray) -> tuple[np.ndarray, 
     return np.concatenate(ia), np.concatenate(ib)
 
 
+def _box_pair_labels(evidence, labels: np.ndarray, usable: np.ndarray) -> np.ndarray:
+    """Same-person labels of the pairs of usable candidates inside each person box (score >= 0.5)."""
+    out = []
+    starts = evidence.candidate_slices()
+    for b in np.flatnonzero(evidence.box_score >= 0.5):
+        f = int(evidence.box_frame[b])
+        idx = np.arange(starts[f], starts[f + 1])
+        idx = idx[usable[idx]]
+        x1, y1, x2, y2 = evidence.box_xyxy[b]
+        xy = evidence.cand_xy[idx]
+        idx = idx[(xy[:, 0] >= x1) & (xy[:, 0] <= x2) & (xy[:, 1] >= y1) & (xy[:, 1] <= y2)]
+        i, j = np.triu_indices(idx.size, k=1)
+        out.append(labels[idx[i]] == labels[idx[j]])
+    return np.concatenate(out) if out else np.zeros(0, dtype=bool)
+
+
 def train_models(pairs_of_evidence_and_gt, *, seed: int = 0, info: dict | None = None) -> PairwiseModels:
     """Fit the three models on ``[(evidence, gt_sequence), ...]`` (the train split)."""
     ux, uy, uj = [], [], []
     sx, sy, slo, shi = [], [], [], []
     tx, ty = [], []
+    box_same = []
     for evidence, gt in pairs_of_evidence_and_gt:
         labels = match_candidates(evidence, gt)
         labeled_frame = np.zeros(evidence.image_ids.shape[0], dtype=bool)
@@ -362,6 +390,7 @@ def train_models(pairs_of_evidence_and_gt, *, seed: int = 0, info: dict | None =
         )
         feats = tree_features(lo, hi, d)
         sx.append(feats)
+        box_same.append(_box_pair_labels(evidence, labels, usable & (labels >= 0)))
         sy.append((labels[a] >= 0) & (labels[a] == labels[b]))
         slo.append(lo)
         shi.append(hi)
@@ -386,13 +415,19 @@ def train_models(pairs_of_evidence_and_gt, *, seed: int = 0, info: dict | None =
     unary_intercept = intercept + coef[UNARY_DIM:]
     spatial = SpatialGrid.from_trees(_fit_trees(sx, sy, seed + 100))
     temporal_coef, temporal_intercept = _fit_logistic(tx, ty, seed + 1000)
+    box_same = np.concatenate(box_same)
+    frame_rate = (sy.sum() + 1.0) / (sy.size + 2.0)
+    box_rate = (box_same.sum() + 1.0) / (box_same.size + 2.0)
+    box_prior_shift = float(_logit(np.array(box_rate)) - _logit(np.array(frame_rate)))
     details = dict(info or {})
     details.update(
         unary_samples=int(uy.size), unary_positive_rate=float(uy.mean()) if uy.size else 0.0,
         spatial_samples=int(sy.size), spatial_positive_rate=float(sy.mean()) if sy.size else 0.0,
         temporal_samples=int(ty.size), temporal_positive_rate=float(ty.mean()) if ty.size else 0.0,
+        box_pairs=int(box_same.size), box_positive_rate=float(box_rate), box_prior_shift=box_prior_shift,
     )
-    return PairwiseModels(unary_coef, unary_intercept, spatial, temporal_coef, temporal_intercept, details)
+    return PairwiseModels(unary_coef, unary_intercept, spatial, temporal_coef, temporal_intercept, details,
+                          box_prior_shift)
 
 
 def train_from_benchmark(benchmark_dir: Path, *, progress: bool = False) -> PairwiseModels:

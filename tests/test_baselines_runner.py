@@ -94,3 +94,16 @@ def test_run_command_exits_2_on_a_missing_benchmark(tmp_path):
                                                 "--out", str(tmp_path / "pred"), "--no-progress"])
     assert result.exit_code == 2
     assert "nope/benchmark.json" in result.output
+
+
+def test_a_sequence_without_persons_is_written_and_reads_back_empty(tiny_benchmark, tmp_path):
+    from baselines.evidence import evidence_path, read_evidence
+    from baselines.predictions import prediction_sequence, write_prediction
+
+    evidence = read_evidence(evidence_path(tiny_benchmark, "val", "000003_synth_val"))
+    empty = prediction_sequence(evidence, "val", np.zeros(0), np.zeros(0), np.zeros((0, 15, 2)), np.zeros((0, 15)),
+                                np.zeros(0))
+    pred, report = load_collection(write_prediction(empty, tmp_path), "pred")
+    assert report.ok
+    assert pred["000003_synth_val"].num_persons == 0
+    assert pred["000003_synth_val"].num_frames == evidence.num_frames
