@@ -44,7 +44,9 @@ def _keypoint_matrix(rows: list, width: int, file: str, paths: list[str], report
     return np.zeros((len(rows), width))
 
 
-def read_coco_ground_truth(path: Path, report: Report, num_keypoints: int = COCO_NUM_KEYPOINTS) -> KeypointGroundTruth | None:
+def read_coco_ground_truth(
+    path: Path, report: Report, num_keypoints: int = COCO_NUM_KEYPOINTS
+) -> KeypointGroundTruth | None:
     """Read a COCO keypoint GT file; None (with problems in ``report``) when it is invalid."""
     file = str(path)
     doc = read_json(Path(path), report)
@@ -69,12 +71,14 @@ def read_coco_ground_truth(path: Path, report: Report, num_keypoints: int = COCO
     category_ids: list[int] = []
     for i, category in enumerate(doc["categories"]):
         if not isinstance(category, dict) or not is_int(category.get("id")):
-            report.error(file, f"categories[{i}].id", describe(category.get("id") if isinstance(category, dict) else category), "an integer category id")
+            found = describe(category.get("id") if isinstance(category, dict) else category)
+            report.error(file, f"categories[{i}].id", found, "an integer category id")
             continue
         category_ids.append(category["id"])
         names = category.get("keypoints")
         if names is not None and (not isinstance(names, list) or len(names) != num_keypoints):
-            report.error(file, f"categories[{i}].keypoints", describe(names), f"a list of {num_keypoints} keypoint names (one OKS sigma each)")
+            report.error(file, f"categories[{i}].keypoints", describe(names),
+                         f"a list of {num_keypoints} keypoint names (one OKS sigma each)")
     if not category_ids:
         report.error(file, "categories", "no category", "at least one category with an integer id")
     known_images, known_categories = set(image_ids), set(category_ids)
@@ -168,7 +172,8 @@ def read_coco_results(path: Path, gt: KeypointGroundTruth, report: Report) -> Ke
         if area_from_box:
             box = res.get("bbox")
             if not _finite_numbers(box, 4):
-                report.error(file, f"{where}.bbox", describe(box), "a list of 4 finite numbers [x, y, w, h] (the first result has one)")
+                report.error(file, f"{where}.bbox", describe(box),
+                             "a list of 4 finite numbers [x, y, w, h] (the first result has one)")
                 box = [0.0, 0.0, 0.0, 0.0]
             boxes.append(box)
         rows.append(res.get("keypoints"))

@@ -121,7 +121,9 @@ def idf1_total(counts: np.ndarray) -> np.ndarray:
         return np.where(denom > 0, 100.0 * 2 * idtp / np.where(denom > 0, denom, 1), np.nan)
 
 
-def idf1_ci(stats: Seq[IdStats], n: int = DEFAULT_RESAMPLES, seed: int = 0, level: float = DEFAULT_LEVEL) -> tuple[float, float]:
+def idf1_ci(
+    stats: Seq[IdStats], n: int = DEFAULT_RESAMPLES, seed: int = 0, level: float = DEFAULT_LEVEL
+) -> tuple[float, float]:
     """Interval of Total IDF1 from per-sequence ``IdStats``."""
     if not stats:
         return float("nan"), float("nan")
@@ -134,7 +136,9 @@ def hota_total(counts: np.ndarray) -> np.ndarray:
     return 100.0 * values.mean(axis=-1)
 
 
-def hota_ci(stats: Seq[HotaStats], n: int = DEFAULT_RESAMPLES, seed: int = 0, level: float = DEFAULT_LEVEL) -> tuple[float, float]:
+def hota_ci(
+    stats: Seq[HotaStats], n: int = DEFAULT_RESAMPLES, seed: int = 0, level: float = DEFAULT_LEVEL
+) -> tuple[float, float]:
     """Interval of Total HOTA from per-sequence ``HotaStats`` (pooled over joints first)."""
     if not stats:
         return float("nan"), float("nan")
@@ -317,7 +321,9 @@ def _map_values(ranked: _RankedDetections, weights: np.ndarray, resolution: int 
     return np.concatenate(values) if values else np.zeros(0)
 
 
-def weighted_total_map(detections: Seq[DetectionInput], weights: np.ndarray, resolution: int | None = None) -> np.ndarray:
+def weighted_total_map(
+    detections: Seq[DetectionInput], weights: np.ndarray, resolution: int | None = None
+) -> np.ndarray:
     """Total mAP (percent) for each row of (n, S) sequence weights; exact when resolution is None."""
     ranked = _RankedDetections(detections)
     return _map_values(ranked, np.atleast_2d(np.asarray(weights, dtype=np.float64)), resolution)

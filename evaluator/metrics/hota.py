@@ -167,7 +167,8 @@ def _match(inp: TrackingInput, gt: np.ndarray, pred: np.ndarray, score: np.ndarr
     main = table[:, 0, 0] + table[:, 1, 1]
     anti = table[:, 0, 1] + table[:, 1, 0]
     on_main = row == col
-    matched[conflicted[small]] = np.where(main[component[small]] >= anti[component[small]], on_main[small], ~on_main[small])
+    take_main = main[component[small]] >= anti[component[small]]
+    matched[conflicted[small]] = np.where(take_main, on_main[small], ~on_main[small])
     large = np.flatnonzero(~small)
     if large.size:
         order = large[np.argsort(component[large], kind="stable")]
