@@ -100,15 +100,18 @@ def body_capsules(joints: np.ndarray, joint_depth: np.ndarray, head_size: np.nda
 
 
 def _hidden_by(points, point_depth, caps_start, caps_end, za, zb, radius):
-    """(m, S) bool for m joint entries: points (m, 2), depths (m,), occluder capsules (m, S, ...)."""
+    """Capsule test, broadcasting: points (..., 2) and depths (...) against capsules (..., S, ...).
+
+    Returns (..., S) bool: inside the capsule and behind it by more than DEPTH_MARGIN.
+    """
     ax, ay = caps_start[..., 0], caps_start[..., 1]
     abx, aby = caps_end[..., 0] - ax, caps_end[..., 1] - ay
-    apx, apy = points[:, 0:1] - ax, points[:, 1:2] - ay
+    apx, apy = points[..., 0, None] - ax, points[..., 1, None] - ay
     t = np.clip((apx * abx + apy * aby) / np.maximum(abx * abx + aby * aby, 1e-9), 0.0, 1.0)
     dx, dy = apx - t * abx, apy - t * aby
     z_seg = za + t * (zb - za)
     with np.errstate(invalid="ignore"):
-        return (dx * dx + dy * dy < radius * radius) & (z_seg < point_depth[:, None] - DEPTH_MARGIN)
+        return (dx * dx + dy * dy < radius * radius) & (z_seg < point_depth[..., None] - DEPTH_MARGIN)
 
 
 def occlusion_flags(
@@ -143,23 +146,32 @@ def occlusion_flags(
         & ok[:, None, :]
     )
     if independent is not None:
-        overlap &= ~(independent & ~np.eye(P, dtype=bool))[None]
+        overlap &= ~independent[None]
+    overlap &= ~np.eye(P, dtype=bool)[None]  # self-occlusion is tested below, all joints at once
+
+    # Other people: only joints inside the occluder's padded box can be hidden by it.
     f, i, k = np.nonzero(overlap)
-    # Only joints inside the occluder's padded box can be hidden by it.
     pts = joints[f, i]  # (n, 15, 2)
     with np.errstate(invalid="ignore"):
         inside = ((pts >= lo[f, k][:, None]) & (pts <= hi[f, k][:, None])).all(-1)
     n_idx, j_idx = np.nonzero(inside)
-    if n_idx.size:
-        fn, inn, kn = f[n_idx], i[n_idx], k[n_idx]
-        hidden = _hidden_by(
-            joints[fn, inn, j_idx], joint_depth[fn, inn, j_idx], caps.start[fn, kn], caps.end[fn, kn],
-            caps.start_depth[fn, kn], caps.end_depth[fn, kn], caps.radius[fn, kn],
-        )
-        same = inn == kn
-        hidden[same] &= SELF_MAY_HIDE[j_idx[same]]
-        hit = hidden.any(-1)
-        fn, inn, kn, jn = fn[hit], inn[hit], kn[hit], j_idx[hit]
+    fn, inn, kn = f[n_idx], i[n_idx], k[n_idx]
+    hidden = _hidden_by(
+        joints[fn, inn, j_idx], joint_depth[fn, inn, j_idx], caps.start[fn, kn], caps.end[fn, kn],
+        caps.start_depth[fn, kn], caps.end_depth[fn, kn], caps.radius[fn, kn],
+    ).any(-1)
+    # Own body: every joint against every capsule of the same person, minus its own part.
+    fs, ps = np.nonzero(ok)
+    own = _hidden_by(
+        joints[fs, ps], joint_depth[fs, ps], caps.start[fs, ps][:, None], caps.end[fs, ps][:, None],
+        caps.start_depth[fs, ps][:, None], caps.end_depth[fs, ps][:, None], caps.radius[fs, ps][:, None],
+    )
+    own_n, own_j = np.nonzero((own & SELF_MAY_HIDE[None]).any(-1))
+    fn = np.concatenate([fn[hidden], fs[own_n]])
+    inn = np.concatenate([inn[hidden], ps[own_n]])
+    kn = np.concatenate([kn[hidden], ps[own_n]])
+    jn = np.concatenate([j_idx[hidden], own_j])
+    if fn.size:
         # Per joint keep the nearest occluder: sort hidden (joint, occluder) entries by depth.
         torso = [J["right_hip"], J["left_hip"], J["right_shoulder"], J["left_shoulder"]]
         k_depth = joint_depth[fn, kn][:, torso].mean(-1)
