@@ -128,3 +128,16 @@ def test_bioimage_solver_agrees_with_numpy_on_easy_graph():
 def test_problem_rejects_unordered_edges():
     with pytest.raises(ValueError, match="u >= v"):
         MulticutProblem(2, np.array([[1, 0]]), np.array([1.0]))
+
+
+def test_heuristic_reaches_the_ilp_optimum_on_planted_clusters():
+    # Three planted groups of five: +2 inside, -2 across, with a few noisy flips of +-0.5.
+    rng = np.random.default_rng(0)
+    truth = np.repeat(np.arange(3), 5)
+    iu, ju = np.triu_indices(15, 1)
+    w = np.where(truth[iu] == truth[ju], 2.0, -2.0) + rng.choice([-0.5, 0.0, 0.5], iu.size)
+    problem = MulticutProblem.from_pairs(15, iu, ju, w)
+    exact = solve_ilp(problem, time_limit=30)
+    assert exact.optimal
+    assert energy(problem, solve(problem)) == pytest.approx(exact.energy, abs=1e-9)
+    assert solve(problem).tolist() == truth.tolist()
