@@ -147,6 +147,16 @@ def test_sweep_gives_up_after_three_lost_attempts(env, basic):
     assert (body["status"], body["error"]) == ("failed", "gave up after 3 attempts (worker lost or timed out)")
 
 
+def test_redelivery_after_three_claims_fails_the_submission_instead_of_looping(env, basic):
+    submission_id = new_submission(env, basic)
+    evaluation_id, delivery = env.client.app.state.runtime.dispatcher.take()
+    for _ in range(3):  # e.g. the hard time limit killed the worker each time
+        assert evaluation.claim(env.db, env.settings, evaluation_id, delivery) is not None
+    assert evaluation.claim(env.db, env.settings, evaluation_id, delivery) is None
+    body = env.client.get(f"/api/v1/submissions/{submission_id}", headers=auth(env.admin_token)).json()
+    assert (body["status"], body["error"]) == ("failed", "gave up after 3 attempts (worker lost or timed out)")
+
+
 def test_unpublished_outbox_message_is_sent_by_the_next_sweep(env, basic):
     runtime = env.client.app.state.runtime
     real = runtime.dispatcher

@@ -158,6 +158,7 @@ def claim(db: Database, settings: Settings, evaluation_id: int, delivery: str) -
             update(Evaluation)
             .where(
                 Evaluation.id == evaluation_id,
+                Evaluation.attempts < MAX_ATTEMPTS,  # e.g. killed by the hard time limit each time
                 or_(
                     Evaluation.status == "queued",
                     (Evaluation.status == "running") & (Evaluation.claimed_by == delivery),
@@ -168,6 +169,7 @@ def claim(db: Database, settings: Settings, evaluation_id: int, delivery: str) -
                     lease_expires_at=now + timedelta(seconds=settings.running_lease_seconds))
         ).rowcount
         if claimed != 1:
+            _give_up_if_exhausted(session, evaluation_id, now)
             return None
         row = session.execute(
             select(Evaluation.submission_id, GtVersion.storage_dir, GtVersion.protocol, Task.kind,
@@ -182,6 +184,21 @@ def claim(db: Database, settings: Settings, evaluation_id: int, delivery: str) -
                         .values(status="running", updated_at=now))
     return Plan(evaluation_id, row[0], delivery, settings.data_dir / row[1], settings.data_dir / row[4],
                 row[2], row[3], row[5])
+
+
+def _give_up_if_exhausted(session: Session, evaluation_id: int, now) -> None:
+    evaluation = session.get(Evaluation, evaluation_id)
+    if evaluation is not None and evaluation.status not in TERMINAL and evaluation.attempts >= MAX_ATTEMPTS:
+        give_up(session, evaluation, now)
+
+
+def give_up(session: Session, evaluation: Evaluation, now) -> None:
+    """Fail an evaluation that was claimed MAX_ATTEMPTS times without finishing."""
+    evaluation.status, evaluation.finished_at, evaluation.lease_expires_at = "failed", now, None
+    evaluation.error = f"gave up after {evaluation.attempts} attempts (worker lost or timed out)"
+    session.execute(update(Submission).where(Submission.id == evaluation.submission_id,
+                                             Submission.current_evaluation_id.is_(None))
+                    .values(status="failed", error=evaluation.error, updated_at=now))
 
 
 def record_success(db: Database, plan: Plan, results: dict) -> bool:

@@ -16,12 +16,12 @@ import logging
 from datetime import timedelta
 from typing import Protocol
 
-from sqlalchemy import func, select, update
+from sqlalchemy import func, select
 
 from ..db import Database
-from ..models import Evaluation, OutboxMessage, Submission, utcnow
+from ..models import Evaluation, OutboxMessage, utcnow
 from ..settings import Settings
-from .evaluation import MAX_ATTEMPTS, delivery_id
+from .evaluation import MAX_ATTEMPTS, delivery_id, give_up
 
 log = logging.getLogger(__name__)
 
@@ -78,11 +78,7 @@ def sweep(db: Database, dispatcher: Dispatcher, settings: Settings, *, redeliver
             Evaluation.status == "running", Evaluation.lease_expires_at < now)).all()
         for evaluation in stale:
             if evaluation.attempts >= MAX_ATTEMPTS:
-                evaluation.status, evaluation.finished_at = "failed", now
-                evaluation.error = f"gave up after {evaluation.attempts} attempts (worker lost or timed out)"
-                session.execute(update(Submission).where(Submission.id == evaluation.submission_id,
-                                                         Submission.current_evaluation_id.is_(None))
-                                .values(status="failed", error=evaluation.error, updated_at=now))
+                give_up(session, evaluation, now)
                 gave_up += 1
             else:
                 evaluation.status, evaluation.claimed_by, evaluation.lease_expires_at = "queued", None, None

@@ -105,8 +105,9 @@ def create_submission(db: Database, settings: Settings, dispatcher, principal: P
     stored = storage.store_upload(upload, filename, settings.data_dir, _limits(settings))
     try:
         pred = validate_upload(settings.data_dir / gt.storage_dir, stored.files_dir, gt.protocol, ref.task)
-        # Hand the parsed predictions to an in-process worker, which then skips re-parsing.
-        evaluation.COLLECTIONS.put(stored.files_dir, "pred", pred)
+        if getattr(dispatcher, "name", "") == "embedded":
+            # Hand the parsed predictions to the in-process worker, which then skips re-parsing.
+            evaluation.COLLECTIONS.put(stored.files_dir, "pred", pred)
         lock = _SQLITE_QUOTA_LOCK if is_sqlite(db.engine) else None
         if lock:
             lock.acquire()
@@ -158,7 +159,7 @@ def submission_view(db: Database, submission_id: int, principal: Principal | Non
             "id": submission.id,
             "status": submission.status,
             "error": submission.error,
-            "results": results if submission.status == "finished" or results is not None else None,
+            "results": results,  # during a rescore: the previous results until the new ones finish
             "challenge": ref.challenge, "task": ref.task, "split": ref.split,
             "method_name": submission.method_name, "team": submission.team.name,
             "is_baseline": submission.is_baseline, "public": submission.is_public,
