@@ -110,6 +110,7 @@ def _mot_of(records: list[dict[str, np.ndarray]], prefix: str) -> MotCounts:
 
 
 THRESHOLDS = np.round(np.arange(0.0, 0.96, 0.05), 2)  # person-score thresholds of the MOTA sweep
+DEFAULT_BOOTSTRAP = 1000  # resamples of the ci95 intervals, for the CLI, the server and the API alike
 STANDARD_GATE = 0.5  # HOTA and IDF1 are defined with the 0.5 gate
 
 
@@ -235,13 +236,14 @@ def evaluate(
     progress: Callable[[Iterator], Iterator] | None = None,
     chunk_size: int = 32,
     threshold: float = THRESHOLD,
-    bootstrap: int = 0,
+    bootstrap: int | None = None,
     seed: int = 0,
     extended: bool = True,
 ) -> dict:
     """Evaluate predictions against GT (both keyed by sequence name); see ``results.finalize``.
 
-    ``bootstrap``: number of resamples for the ``ci95`` intervals (0: none).
+    ``bootstrap``: number of resamples for the ``ci95`` intervals (0: none; default
+    ``DEFAULT_BOOTSTRAP`` when extended metrics are computed, else 0).
     """
     names = sorted(gt)
     chunks = [names[i : i + chunk_size] for i in range(0, len(names), chunk_size)]
@@ -260,7 +262,7 @@ def evaluate(
     return finalize(merge_stats(parts), per_sequence=per_sequence, bootstrap=bootstrap, seed=seed)
 
 
-def finalize(stats: SequenceStats, *, per_sequence: bool = False, bootstrap: int = 0, seed: int = 0) -> dict:
+def finalize(stats: SequenceStats, *, per_sequence: bool = False, bootstrap: int | None = None, seed: int = 0) -> dict:
     """The result document of merged statistics (defined in ``evaluator.results``)."""
     from .results import finalize as _finalize
 

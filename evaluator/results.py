@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from . import __version__
-from .evaluate import MOT_FIELDS, THRESHOLDS, SequenceStats, _detection_of, _mot_of
+from .evaluate import DEFAULT_BOOTSTRAP, MOT_FIELDS, THRESHOLDS, SequenceStats, _detection_of, _mot_of
 from .joints import JOINT_NAMES, NUM_JOINTS
 from .metrics.average_precision import average_precision, merge_detections, nanmean_total
 from .metrics.clear_mot import MotCounts, mot_metrics
@@ -178,8 +178,15 @@ def _confidence_intervals(stats: SequenceStats, resamples: int, seed: int) -> di
     }
 
 
-def finalize(stats: SequenceStats, *, per_sequence: bool = False, bootstrap: int = 0, seed: int = 0) -> dict:
-    """The result document of merged statistics."""
+def finalize(stats: SequenceStats, *, per_sequence: bool = False, bootstrap: int | None = None, seed: int = 0) -> dict:
+    """The result document of merged statistics.
+
+    ``bootstrap=None``: ``DEFAULT_BOOTSTRAP`` resamples when the statistics hold the extended
+    metrics (the default evaluation), none for a ``--basic`` evaluation.
+    """
+    extended = bool(stats.records) and "hota" in stats.records[0] or bool(stats.records) and "oks.score" in stats.records[0]
+    if bootstrap is None:
+        bootstrap = DEFAULT_BOOTSTRAP if extended else 0
     result = {
         "protocol": stats.protocol,
         "evaluator_version": __version__,
@@ -190,7 +197,7 @@ def finalize(stats: SequenceStats, *, per_sequence: bool = False, bootstrap: int
     result.update(_blocks(stats, stats.records))
     if bootstrap and stats.records:
         result["ci95"] = _confidence_intervals(stats, bootstrap, seed)
-    if stats.records and "hota" in stats.records[0] or "oks.score" in (stats.records or [{}])[0]:
+    if extended:
         result["analysis"] = _analysis(stats)
     if per_sequence:
         result["per_sequence"] = {name: _blocks(stats, [rec]) for name, rec in zip(stats.names, stats.records)}

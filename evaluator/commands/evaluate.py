@@ -8,7 +8,7 @@ from pathlib import Path
 import click
 
 from ..errors import Report
-from ..evaluate import TASKS, evaluate, normalise_tasks
+from ..evaluate import DEFAULT_BOOTSTRAP, TASKS, evaluate, normalise_tasks
 from ..formats import load_collection
 from ..protocols import PROTOCOLS
 from ..report import format_tables, write_csv, write_json
@@ -54,7 +54,7 @@ def parse_tasks(ctx, param, value):
 @click.option("--output-csv", type=click.Path(dir_okay=False, path_type=Path), help="Write every table as CSV rows.")
 @click.option("--threshold", type=click.FloatRange(min=0, min_open=True), default=0.5, show_default=True,
               help="PCKh threshold as a fraction of the head size (0.5 = 30% of the head-box diagonal).")
-@click.option("--bootstrap", type=click.IntRange(min=0), default=1000, show_default=True,
+@click.option("--bootstrap", type=click.IntRange(min=0), default=DEFAULT_BOOTSTRAP, show_default=True,
               help="Bootstrap resamples over sequences for the 95% intervals (0: none).")
 @click.option("--seed", type=int, default=0, show_default=True, help="Seed of the bootstrap resampling.")
 @click.option("--basic", is_flag=True,
