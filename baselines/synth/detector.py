@@ -34,7 +34,6 @@ across a shot cut. Overlapping people therefore give ambiguous cues, as real flo
 from __future__ import annotations
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from evaluator.joints import JOINT_INDEX, MIRROR, NUM_JOINTS
 
@@ -220,13 +219,28 @@ def _boxes(scene: Scene, rng: np.random.Generator):
     )
 
 
+def _window_pairs(sorted_keys: np.ndarray, order: np.ndarray, query: np.ndarray, radius: float):
+    """Index pairs (query i, item j) with ``|key_j - query_i| <= radius`` over sorted keys."""
+    lo = np.searchsorted(sorted_keys, query - radius, side="left")
+    hi = np.searchsorted(sorted_keys, query + radius, side="right")
+    counts = hi - lo
+    i = np.repeat(np.arange(query.size), counts)
+    starts = np.repeat(np.cumsum(counts) - counts, counts)
+    j = order[np.repeat(lo, counts) + (np.arange(i.size) - starts)]
+    return i, j
+
+
 def _correspondences(scene: Scene, cand: dict, rng: np.random.Generator):
     frame, label, xy, side = cand["frame"], cand["label"], cand["xy"], cand["side"]
     person, joint, occ = cand["person"], cand["joint"], cand["occ"]
     F = scene.num_frames
-    big = 4.0 * max(scene.image_size) + 4.0 * float(side.max(initial=1.0))
     radius = float(side.max(initial=1.0))
-    tree_b = cKDTree(np.column_stack([xy, (frame * NUM_JOINTS + label) * big]))
+    # Pairs need the same (frame, joint type) key and |dx| < radius: one sorted 1-D search over
+    # key * span + x, with x kept inside its key's band by the 2-radius offset.
+    span = float(scene.image_size[0]) + 4 * radius + 1
+    key_b = (frame * NUM_JOINTS + label) * span + (xy[:, 0] + 2 * radius)
+    order = np.argsort(key_b, kind="stable")
+    sorted_b = key_b[order]
     all_a, all_b, all_v = [], [], []
     for gap in range(1, MAX_CORRESPONDENCE_GAP + 1):
         src = np.flatnonzero(frame + gap < F)
@@ -243,10 +257,13 @@ def _correspondences(scene: Scene, cand: dict, rng: np.random.Generator):
         moved[follows] += later[follows] - now[follows]
         background = ~follows & same_shot
         moved[background] = scene.background_flow(fa[background], fb[background], xy[src[background]])
-        tree_a = cKDTree(np.column_stack([moved, (fb * NUM_JOINTS + label[src]) * big]))
-        pairs = tree_a.sparse_distance_matrix(tree_b, radius, p=np.inf, output_type="ndarray")
-        ia, ib = pairs["i"].astype(np.intp), pairs["j"].astype(np.intp)
-        a, b = src[ia], ib
+        query = (fb * NUM_JOINTS + label[src]) * span + (np.clip(moved[:, 0], -radius, span - 3 * radius - 1) + 2 * radius)
+        ia, b = _window_pairs(sorted_b, order, query, radius)
+        close = np.abs(moved[ia, 1] - xy[b, 1]) < radius
+        ia, b = ia[close], b[close]
+        pair_order = np.lexsort((b, src[ia]))  # random draws in a fixed pair order
+        ia, b = ia[pair_order], b[pair_order]
+        a = src[ia]
         half_a, half_b = side[a] / 2, side[b] / 2
         overlap = np.clip(
             np.minimum(moved[ia] + half_a[:, None], xy[b] + half_b[:, None])
