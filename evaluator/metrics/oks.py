@@ -369,8 +369,13 @@ def posetrack_keypoint_sets(gt: Collection, pred: Collection) -> tuple[KeypointG
         p = pred.get(name)
         if p is None or p.num_persons == 0:
             continue
-        frame_of_image = dict(zip(seq.image_ids[labeled].tolist(), labeled.tolist()))
-        p_gt_frame = np.array([frame_of_image.get(i, -1) for i in p.image_ids.tolist()], dtype=np.int64)
+        # Same frame alignment as the PCKh metrics (image id, else frame id, else file name).
+        from ..prepare import align_frames
+
+        pred_of_gt, _ = align_frames(seq, p, "image")
+        aligned = labeled[pred_of_gt[labeled] >= 0]
+        p_gt_frame = np.full(p.num_frames, -1, dtype=np.int64)
+        p_gt_frame[pred_of_gt[aligned]] = aligned
         d_frame = p_gt_frame[p.person_frame]
         rows = np.flatnonzero(d_frame >= 0)
         points = p.keypoints[rows].copy()
