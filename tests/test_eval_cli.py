@@ -128,3 +128,18 @@ def test_plot_writes_non_empty_figures_and_rejects_other_json(tmp_path):
     (tmp_path / "other.json").write_text("[1, 2]")
     bad = CliRunner().invoke(cli, ["plot", str(tmp_path / "other.json"), "--out", str(tmp_path / "x")])
     assert bad.exit_code == 2 and "expected a file written by evaluate" in bad.output
+
+
+def test_writer_round_trips_a_sequence_without_persons(tmp_path):
+    import dataclasses
+
+    from evaluator.formats import write_sequence
+    from evaluator.model import Sequence
+
+    gt, _ = make_case(tmp_path)
+    seq = load_collection(gt, "gt")[0]["000001_mpii_test"]
+    empty = dataclasses.replace(seq, **Sequence.empty_persons(0))
+    write_sequence(empty, tmp_path / "out" / "000001_mpii_test.json")
+    back, report = load_collection(tmp_path / "out", "pred")
+    assert report.ok and back["000001_mpii_test"].num_persons == 0
+    assert back["000001_mpii_test"].num_frames == seq.num_frames

@@ -412,7 +412,7 @@ def sequence_to_posetrack18(seq: Sequence) -> dict:
     scores17 = np.zeros((n, len(POSETRACK18_KEYPOINTS)))
     scores17[:, POSETRACK18_FROM_INTERNAL] = np.nan_to_num(seq.joint_scores, nan=0.0)
     has_scores = ~np.isnan(seq.joint_scores).all(axis=1)
-    keypoint_lists = kp17.reshape(n, -1).tolist()
+    keypoint_lists = kp17.reshape(n, 3 * len(POSETRACK18_KEYPOINTS)).tolist()
     for row in keypoint_lists:  # visibility flags as integers, like the official files
         row[2::3] = [int(v) for v in row[2::3]]
     score_lists = scores17.tolist()
