@@ -1,7 +1,7 @@
 """Multi-person scenes: shots of people moving in front of a moving camera.
 
 A sequence is cut into 1-3 shots (a shot cut changes camera and people, so every person after a
-cut has a new track id). In each shot, foreground people stand in 1-3 groups at 3.5-16 m (so
+cut has a new track id). In each shot, foreground people stand in 1-4 groups at 3.5-14 m (so
 they overlap and occlude each other), walkers and runners cross the view (entering and leaving
 the frame), and with some probability a crowd stands far away (28-50 m): too small to annotate,
 it becomes an ignore region but still fires the detector.
@@ -129,14 +129,14 @@ def _sample_shot(rng, T, image_size, spec: SceneSpec):
     # Skewed towards few people (mode at a quarter of the range), as in PoseTrack.
     lo, hi = spec.people
     n = min(hi, int(rng.triangular(lo, lo + 0.25 * (hi - lo), hi + 1)))
-    n_groups = int(rng.integers(1, 4))
+    n_groups = int(rng.integers(1, 5))
     group_u = rng.uniform(0.15, 0.85, n_groups) * width
     group_depth = np.exp(rng.uniform(np.log(3.5), np.log(14.0), n_groups))
     for _ in range(n):
         g = int(rng.integers(n_groups))
         depth = float(np.clip(group_depth[g] * np.exp(rng.normal(0, 0.2)), 2.5, 20.0))
         activity = str(rng.choice(ACTIVITIES, p=ACTIVITY_WEIGHTS))
-        u = group_u[g] + rng.normal(0, 0.12 * width)
+        u = group_u[g] + rng.normal(0, 0.16 * width)
         t_mid = int(rng.integers(0, T))
         if MOVING[activity]:
             # Mostly across the view (profile, enters and leaves); else towards or away.
