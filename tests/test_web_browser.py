@@ -170,6 +170,12 @@ def page(browser):
     context.close()
 
 
+def open_board(site, page, task: str, split: str = "test") -> None:
+    """Open a leaderboard; one served while its rebuild runs reloads itself until fresh."""
+    page.goto(f"{site.base}/challenges/{CHALLENGE}?task={task}&split={split}")
+    page.wait_for_selector("#board-section[data-fresh=true]")
+
+
 def _board_methods(page) -> list[str]:
     return page.locator("#leaderboard tbody th[scope=row] > a").all_inner_texts()
 
@@ -208,7 +214,7 @@ def test_submission_page_refreshes_from_running_to_finished(site, page):
 @pytest.mark.parametrize("task", TASKS)
 def test_leaderboard_shows_every_baseline(site, page, task):
     site.wait_finished(site.baseline_ids)
-    page.goto(f"{site.base}/challenges/{CHALLENGE}?task={task}&split=test")
+    open_board(site, page, task)
     baseline_rows = page.locator("#leaderboard tbody tr.baseline")
     names = baseline_rows.locator("th[scope=row] > a").all_inner_texts()
     assert sorted(names) == sorted(site.baselines)
@@ -218,7 +224,7 @@ def test_leaderboard_shows_every_baseline(site, page, task):
 
 def test_sorting_by_a_column_reorders_rows(site, page):
     site.wait_finished(site.baseline_ids)
-    page.goto(f"{site.base}/challenges/{CHALLENGE}?task=pose-tracking&split=test")
+    open_board(site, page, "pose-tracking")
     assert page.locator("#leaderboard").get_attribute("data-complete") == "true"
     method = page.locator("#leaderboard thead th[data-key=method_name]")
     method.locator("a").click()
@@ -277,7 +283,7 @@ def test_failed_upload_shows_its_errors(site, page, tmp_path):
                                          ("pose-estimation", ("scatter", "difficulty", "joints"))])
 def test_plots_are_present_and_not_empty(site, page, task, plots):
     site.wait_finished(site.baseline_ids)
-    page.goto(f"{site.base}/challenges/{CHALLENGE}?task={task}&split=test")
+    open_board(site, page, task)
     for name in plots:
         svg = page.locator(f"#plot-{name} svg")
         box = svg.bounding_box()

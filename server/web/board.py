@@ -1,14 +1,16 @@
 """The leaderboard section of a challenge page: columns, ordered rows and plots for one task and
 split, assembled from the leaderboard service's rows and the stored results' summaries.
 
-Cached per process: the section is rebuilt only when the service returns a new body for this
-board or for the partner board of the same split (the service returns the same ``bytes`` object
-while a split's ``leaderboard_version`` is unchanged), so a warm page costs two cache lookups.
+Cached per process, rendered HTML included, and rebuilt off the request path when a split's
+``leaderboard_version`` changes (see :class:`BoardCache`).
 """
 
 from __future__ import annotations
 
 import threading
+import time
+from concurrent.futures import Future, ThreadPoolExecutor
+from concurrent.futures import TimeoutError as FutureTimeout
 from dataclasses import dataclass
 from urllib.parse import urlencode
 
@@ -18,8 +20,9 @@ from evaluator.errors import Problem
 from evaluator.joints import JOINT_NAMES
 from evaluator.report import COLUMNS, column_values
 
-from ..services.errors import InvalidUpload
+from ..services.errors import InvalidUpload, NotFound
 from . import plots
+from .readmodel import split_versions
 from .summaries import SUMMARIES, ResultSummary
 
 DEFAULT_ROWS = 100
@@ -111,14 +114,20 @@ def _row_values(row: dict, task: str, summary: ResultSummary | None) -> dict:
     values = {"rank": row["rank"], "method_name": row["method_name"], "team": row["team"],
               "submitted_at": row["submitted_at"][:16].replace("T", " ")}
     values.update(row["metrics"])
-    for metric, per_joint in row["per_joint"].items():
-        if any(v is not None for v in per_joint.values()):
-            # The evaluator's own column grouping (mean over the column's joints).
-            groups = column_values({**per_joint, "total": row["metrics"].get(metric)})
-            values.update({f"{metric}.{c}": (None if v != v else v) for c, v in zip(COLUMNS, groups)})
     if task == "pose-tracking":
         values["hota"] = summary.hota if summary else None
         values["idf1"] = summary.idf1 if summary else None
+    return values
+
+
+def _group_values(row: dict) -> dict:
+    """The official table columns (Head ... Ankl) of each per-joint metric, by the evaluator's
+    own grouping (mean over the column's joints)."""
+    values = {}
+    for metric, per_joint in row["per_joint"].items():
+        if any(v is not None for v in per_joint.values()):
+            groups = column_values({**per_joint, "total": row["metrics"].get(metric)})
+            values.update({f"{metric}.{c}": (None if v != v else v) for c, v in zip(COLUMNS, groups)})
     return values
 
 
@@ -197,41 +206,85 @@ def board_query(task: str, split: str, **extra) -> str:
     return urlencode({"task": task, "split": split, **{k: v for k, v in extra.items() if v}})
 
 
+@dataclass(frozen=True)
+class Section:
+    """A built board and its rendered HTML, for the split versions it was built from."""
+
+    board: Board
+    html: str
+    versions: dict
+    build_ms: float
+
+
 class BoardCache:
+    """Built and rendered board sections, per (challenge, task, split, order, row limit).
+
+    A section is reused while the ``leaderboard_version`` of every split it shows is unchanged
+    (one indexed query per request). After a change the section is rebuilt on a background
+    thread; the request waits up to ``WAIT_SECONDS`` for it and otherwise serves the previous
+    section marked as updating (the page's script reloads it), so a page never waits for a
+    large board's rebuild -- only the very first render of a board in a process does.
+    """
+
+    WAIT_SECONDS = 0.1
+
     def __init__(self):
-        self._items: dict[tuple, tuple[tuple, Board]] = {}
+        self._sections: dict[tuple, Section] = {}
+        self._building: dict[tuple, Future] = {}
+        self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="board-build")
         self._lock = threading.Lock()
 
-    def board(self, runtime, challenge: str, task: str, split: str, sort: str | None, rows: str | None) -> Board:
+    def section(self, runtime, challenge: str, task: str, split: str, sort: str | None, rows: str | None,
+                render) -> tuple[Section, bool]:
+        """(section, fresh); ``render(board) -> str`` renders the HTML of a newly built board."""
         columns = columns_for(task)
         sort_key, descending = parse_sort(task, sort, columns)
-        limit = None if rows == "all" else DEFAULT_ROWS
         if rows not in (None, "", "all"):
             raise InvalidUpload("invalid rows", [Problem("query", "rows", repr(rows), "'all' or nothing")])
-        body = runtime.leaderboards.render(runtime.db, challenge, task, split, None, "json")
-        partner_body = b""
-        if task in PARTNER:
-            try:
-                partner_body = runtime.leaderboards.render(runtime.db, challenge, PARTNER[task], split, None, "json")
-            except Exception:  # noqa: BLE001 - a challenge may have only one of the two tasks
-                partner_body = b""
+        limit = None if rows == "all" else DEFAULT_ROWS
+        versions = split_versions(runtime.db, challenge, split)
+        if task not in versions:
+            raise NotFound(f"no split {challenge}/{task}/{split}")
         key = (challenge, task, split, sort_key, descending, limit)
-        stamp = (id(body), id(partner_body))
         with self._lock:
-            cached = self._items.get(key)
-        if cached is not None and cached[0][0] is body and cached[0][1] is partner_body:
-            return cached[1]
-        board = self._build(runtime, challenge, task, split, columns, sort_key, descending, limit, body, partner_body)
-        with self._lock:
-            # Holding the bodies keeps their identity meaningful for the next comparison.
-            self._items[key] = ((body, partner_body, stamp), board)
-        return board
+            current = self._sections.get(key)
+            if current is not None and current.versions == versions:
+                return current, True
+            future = self._building.get(key)
+            if future is None:
+                future = self._pool.submit(self._rebuild, key, runtime, columns, sort_key, descending, limit,
+                                           versions, render)
+                self._building[key] = future
+        try:
+            section = future.result(timeout=None if current is None else self.WAIT_SECONDS)
+        except FutureTimeout:
+            return current, False
+        return section, section.versions == versions
 
-    def _build(self, runtime, challenge, task, split, columns, sort_key, descending, limit, body, partner_body) -> Board:
+    def _rebuild(self, key, runtime, columns, sort_key, descending, limit, versions, render) -> Section:
+        started = time.perf_counter()
+        try:
+            challenge, task, split = key[:3]
+            board = self._build(runtime, challenge, task, split, columns, sort_key, descending, limit, versions)
+            section = Section(board, render(board), versions, (time.perf_counter() - started) * 1000)
+            with self._lock:
+                self._sections[key] = section
+            return section
+        finally:
+            with self._lock:
+                self._building.pop(key, None)
+
+    def _build(self, runtime, challenge, task, split, columns, sort_key, descending, limit, versions) -> Board:
+        body = runtime.leaderboards.render(runtime.db, challenge, task, split, None, "json")
         service_rows = orjson.loads(body)["rows"]
-        partner_rows = orjson.loads(partner_body)["rows"] if partner_body else []
-        summaries = SUMMARIES.for_submissions(runtime.db, [r["submission_id"] for r in service_rows])
+        partner = PARTNER.get(task)
+        partner_rows = []
+        if partner in versions:
+            partner_rows = orjson.loads(runtime.leaderboards.render(runtime.db, challenge, partner, split, None,
+                                                                    "json"))["rows"]
+        summaries = SUMMARIES.for_split(runtime.db, versions[task][0])
         per_joint_metric = task_headline(task)
+        by_id = {r["submission_id"]: r for r in service_rows}
         built = []
         for r in service_rows:
             summary = summaries.get(r["submission_id"])
@@ -240,11 +293,19 @@ class BoardCache:
             intervals = {c.key: summary.ci95[c.ci] for c in columns if c.ci and summary and c.ci in summary.ci95}
             built.append(BoardRow(r["submission_id"], values, intervals, r["is_baseline"], r["description"] or "",
                                   r["paper_url"] or "", r["code_url"] or "", r["extra_data"] or ""))
+        grouped = "." in sort_key
+        if grouped:  # ordering by a column group needs it on every row
+            for row in built:
+                row.values.update(_group_values(by_id[row.submission_id]))
         ordered = _ordered(built, sort_key, descending)
         shown = ordered if limit is None else ordered[:limit]
+        if not grouped:  # otherwise only the shown rows need their column groups
+            for row in shown:
+                row.values.update(_group_values(by_id[row.submission_id]))
         api = f"/api/v1/challenges/{challenge}/leaderboard?"
+        order = f"{sort_key}:{'desc' if descending else 'asc'}"
         links = {"csv": api + board_query(task, split, format="csv"), "json": api + board_query(task, split, format="json"),
-                 "all_rows": f"/challenges/{challenge}?" + board_query(task, split, sort=f"{sort_key}:{'desc' if descending else 'asc'}", rows="all")}
+                 "all_rows": f"/challenges/{challenge}?" + board_query(task, split, sort=order, rows="all")}
         return Board(challenge, task, split, columns, shown, len(ordered), sort_key, descending,
                      len(shown) == len(ordered), _plots(challenge, task, split, ordered, partner_rows, summaries), links)
 

@@ -35,3 +35,14 @@ def team_submissions(db: Database, team_id: int, limit: int = 200) -> list[OwnSu
             .join(Challenge, Challenge.id == Task.challenge_id)
             .where(Submission.team_id == team_id).order_by(Submission.id.desc()).limit(limit)).all()
     return [OwnSubmission(r[0], r[1], r[2], r[3], r[4], r[5], r[6], as_utc(r[7])) for r in rows]
+
+
+def split_versions(db: Database, challenge: str, split: str) -> dict[str, tuple[int, int]]:
+    """{task: (split id, leaderboard_version)} of every task's ``split`` in ``challenge``: one
+    indexed query that tells whether any board a page shows has changed."""
+    with db.read_session() as session:
+        rows = session.execute(
+            select(Task.kind, Split.id, Split.leaderboard_version)
+            .join(Split, Split.task_id == Task.id).join(Challenge, Challenge.id == Task.challenge_id)
+            .where(Challenge.slug == challenge, Split.name == split)).all()
+    return {kind: (split_id, version) for kind, split_id, version in rows}

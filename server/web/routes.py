@@ -99,12 +99,16 @@ def challenge_page(request: Request, challenge: str, task: str | None = None, sp
         if (task, split) not in boards:
             raise NotFound(f"no leaderboard {challenge}/{task}/{split}",
                            [catalog_problem(task, split, boards)])
-        board = BOARDS.board(rt, challenge, task, split, sort, rows)
+        section, fresh = BOARDS.section(rt, challenge, task, split, sort, rows, _render_board)
     except ServiceError as exc:
         return _error_page(request, exc)
-    return _page(request, "challenge.html", {"challenge": challenge, "boards": boards, "board": board,
-                                             "plots": {k: Markup(v) for k, v in board.plots.items()}},
+    return _page(request, "challenge.html", {"challenge": challenge, "boards": boards, "board": section.board,
+                                             "section_html": Markup(section.html), "fresh": fresh},
                  started=started)
+
+
+def _render_board(board) -> str:
+    return templates.get_template("_board.html").render(challenge=board.challenge, board=board)
 
 
 def catalog_problem(task, split, boards):

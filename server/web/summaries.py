@@ -78,14 +78,13 @@ class SummaryCache:
         self._items: dict[int, tuple[tuple[int, object], ResultSummary]] = {}
         self._lock = threading.Lock()
 
-    def for_submissions(self, db: Database, submission_ids: list[int]) -> dict[int, ResultSummary]:
-        if not submission_ids:
-            return {}
+    def for_split(self, db: Database, split_id: int) -> dict[int, ResultSummary]:
+        """Summaries of every evaluated submission of the split (the board picks its rows)."""
         with db.read_session() as session:
             stamps = session.execute(
                 select(Submission.id, Evaluation.id, Evaluation.finished_at)
                 .join(Evaluation, Evaluation.id == Submission.current_evaluation_id)
-                .where(Submission.id.in_(submission_ids))).all()
+                .where(Submission.split_id == split_id)).all()
             stale = [(sid, (eid, finished)) for sid, eid, finished in stamps
                      if self._items.get(sid, (None,))[0] != (eid, finished)]
             fresh: dict[int, tuple[tuple[int, object], ResultSummary]] = {}

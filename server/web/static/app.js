@@ -72,4 +72,10 @@ function initStatus() {
   setTimeout(poll, 1000);
 }
 
-document.addEventListener("DOMContentLoaded", () => { initTables(); initStatus(); });
+// Leaderboards served while their rebuild is still running say so; fetch the fresh one shortly.
+function initUpdating() {
+  const section = document.getElementById("board-section");
+  if (section && section.dataset.fresh === "false") setTimeout(() => location.reload(), 1000);
+}
+
+document.addEventListener("DOMContentLoaded", () => { initTables(); initStatus(); initUpdating(); });
