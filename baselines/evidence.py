@@ -1,29 +1,32 @@
 """Simulated detector evidence of one sequence: what every baseline reads (never the GT).
 
-On disk each sequence is one ``.npz`` file (``DIR/<split>/evidence/<sequence>.npz``), written with
-fixed zip timestamps so equal evidence gives equal bytes. Members (``np.load`` reads them):
+On disk each sequence is one ``.npz`` file (``DIR/<split>/evidence/<sequence>.npz``), written
+uncompressed with fixed zip timestamps, so equal evidence gives equal bytes on every machine.
+Members (``np.load`` reads them):
 
-==================  =========  ==============================================================
-member              dtype      meaning
-==================  =========  ==============================================================
-``format_version``  int64 ()   :data:`FORMAT_VERSION`
-``sequence``        str ()     GT sequence name (file stem)
-``image_size``      int64 (2)  width, height in pixels
-``image_ids``       int64 (F)  the GT file's image ids, in frame order
-``cand_frame``      int32 (C)  frame index of each joint candidate (sorted ascending)
-``cand_joint``      int8 (C)   joint type, internal order of ``evaluator.joints``
-``cand_xy``         float32    (C, 2) pixel coordinates
-``cand_score``      float32    (C,) detector confidence in (0, 1]
-``box_frame``       int32 (B)  frame index of each person box (sorted ascending)
-``box_xyxy``        float32    (B, 4) x1, y1, x2, y2
-``box_score``       float32    (B,) in (0, 1]
-``corr_a``          int32 (E)  candidate index in an earlier frame
-``corr_b``          int32 (E)  candidate of the same joint type 1..3 frames later
-``corr_value``      float32    (E,) dense-correspondence cue in [0, 1]
-==================  =========  ==============================================================
+==================  ==============  =========================================================
+member              dtype (shape)   meaning
+==================  ==============  =========================================================
+``format_version``  int64 ()        :data:`FORMAT_VERSION`
+``sequence``        str ()          GT sequence name (file stem)
+``image_size``      int64 (2,)      width, height in pixels
+``image_ids``       int64 (F,)      the GT file's image ids, in frame order
+``cand_frame``      int32 (C,)      frame index of each joint candidate (sorted ascending)
+``cand_joint``      int8 (C,)       joint type, internal order of ``evaluator.joints``
+``cand_xy``         float32 (C, 2)  pixel coordinates
+``cand_score``      float32 (C,)    detector confidence in (0, 1]
+``box_frame``       int32 (B,)      frame index of each person box (sorted ascending)
+``box_xyxy``        float32 (B, 4)  x1, y1, x2, y2
+``box_score``       float32 (B,)    in (0, 1]
+``corr_count``      uint16 (C,)     correspondences starting at each candidate (``corr_a`` run
+                                    lengths: the pairs are stored sorted by ``(a, b)``)
+``corr_step``       int16 (E,)      ``corr_b - corr_a`` (int32 when a step does not fit)
+``corr_value_q``    uint16 (E,)     ``round(corr_value * 65535)``
+==================  ==============  =========================================================
 
 In memory (:class:`Evidence`) indices are ``intp`` and reals ``float64``; the generator rounds its
-values to float32 first, so reading a file gives back exactly what was written.
+values to the stored precision first (float32, and multiples of 1/65535 for the cue), so reading a
+file gives back exactly what was generated.
 """
 
 from __future__ import annotations
@@ -38,12 +41,13 @@ import numpy as np
 from evaluator.errors import InvalidInput, Report
 from evaluator.joints import NUM_JOINTS
 
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
+CUE_LEVELS = 65535  # corr_value is stored as round(value * CUE_LEVELS) in uint16
 EXTENSION = ".npz"
 MAX_CORRESPONDENCE_GAP = 3
 _ZIP_DATE = (1980, 1, 1, 0, 0, 0)  # fixed member timestamps: same evidence, same bytes
 
-# member -> (in-memory dtype, on-disk dtype, trailing shape)
+# Members stored as they are: member -> (in-memory dtype, on-disk dtype, trailing shape).
 _ARRAYS: dict[str, tuple[type, type, tuple[int, ...]]] = {
     "image_ids": (np.int64, np.int64, ()),
     "cand_frame": (np.intp, np.int32, ()),
@@ -53,10 +57,8 @@ _ARRAYS: dict[str, tuple[type, type, tuple[int, ...]]] = {
     "box_frame": (np.intp, np.int32, ()),
     "box_xyxy": (np.float64, np.float32, (4,)),
     "box_score": (np.float64, np.float32, ()),
-    "corr_a": (np.intp, np.int32, ()),
-    "corr_b": (np.intp, np.int32, ()),
-    "corr_value": (np.float64, np.float32, ()),
 }
+_CORR_MEMBERS = ("corr_count", "corr_step", "corr_value_q")
 
 
 @dataclass(frozen=True, eq=False)
@@ -101,8 +103,38 @@ def _npy_bytes(array: np.ndarray) -> bytes:
     return buffer.getvalue()
 
 
+def quantise_cue(values: np.ndarray) -> np.ndarray:
+    """Correspondence values rounded to the stored precision (multiples of 1 / CUE_LEVELS)."""
+    return np.rint(np.clip(values, 0.0, 1.0) * CUE_LEVELS) / CUE_LEVELS
+
+
+def _correspondence_members(evidence: Evidence) -> dict[str, np.ndarray]:
+    """``corr_a`` as run lengths, ``corr_b`` as steps, the cue quantised; pairs sorted by (a, b)."""
+    a = np.asarray(evidence.corr_a, dtype=np.int64)
+    b = np.asarray(evidence.corr_b, dtype=np.int64)
+    order = np.lexsort((b, a))
+    a, b = a[order], b[order]
+    value = np.asarray(evidence.corr_value, dtype=np.float64)[order]
+    C = int(np.asarray(evidence.cand_frame).shape[0])
+    if a.size and (a.min() < 0 or a.max() >= C):
+        raise ValueError(f"{evidence.sequence}: corr_a holds indices outside [0, {C - 1}]; expected candidate indices")
+    if value.size and not (np.all(value >= 0) and np.all(value <= 1)):
+        raise ValueError(f"{evidence.sequence}: corr_value outside [0, 1]; expected cues in [0, 1]")
+    counts = np.bincount(a, minlength=C)
+    step = b - a
+    small = step.size == 0 or (step.min() >= np.iinfo(np.int16).min and step.max() <= np.iinfo(np.int16).max)
+    return {
+        "corr_count": counts.astype(np.uint16 if counts.max(initial=0) <= np.iinfo(np.uint16).max else np.uint32),
+        "corr_step": step.astype(np.int16 if small else np.int32),
+        "corr_value_q": np.rint(value * CUE_LEVELS).astype(np.uint16),
+    }
+
+
 def write_evidence(evidence: Evidence, path: str | Path) -> None:
-    """Write ``evidence`` as a deterministic ``.npz`` (fixed member order and timestamps)."""
+    """Write ``evidence`` as a deterministic ``.npz`` (fixed member order and timestamps).
+
+    Correspondences are stored sorted by ``(corr_a, corr_b)``, which is how they read back.
+    """
     members: dict[str, np.ndarray] = {
         "format_version": np.array(FORMAT_VERSION, dtype=np.int64),
         "sequence": np.array(evidence.sequence),
@@ -110,6 +142,7 @@ def write_evidence(evidence: Evidence, path: str | Path) -> None:
     }
     for name, (_, disk_dtype, _) in _ARRAYS.items():
         members[name] = np.asarray(getattr(evidence, name)).astype(disk_dtype, copy=False)
+    members.update(_correspondence_members(evidence))
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(path.name + ".tmp")
@@ -121,10 +154,10 @@ def write_evidence(evidence: Evidence, path: str | Path) -> None:
     tmp.replace(path)
 
 
-def _check(arrays: dict[str, np.ndarray], file: str, report: Report) -> None:
-    """Shapes, ranges and cross-references; every problem goes into ``report``."""
+def _check(arrays: dict[str, np.ndarray], file: str, report: Report) -> bool:
+    """Shapes and ranges; every problem goes into ``report``. False when shapes are wrong."""
     F = arrays["image_ids"].shape[0]
-    lengths = {"cand": arrays["cand_frame"].shape[0], "box": arrays["box_frame"].shape[0], "corr": arrays["corr_a"].shape[0]}
+    lengths = {"cand": arrays["cand_frame"].shape[0], "box": arrays["box_frame"].shape[0]}
     for name, (_, _, tail) in _ARRAYS.items():
         a = arrays[name]
         prefix = name.split("_")[0]
@@ -132,7 +165,7 @@ def _check(arrays: dict[str, np.ndarray], file: str, report: Report) -> None:
         if a.shape != (n, *tail):
             report.error(file, name, f"shape {a.shape}", f"shape {(n, *tail)} (one row per {prefix} entry)")
     if not report.ok:
-        return
+        return False
     for name in ("cand_frame", "box_frame"):
         frames = arrays[name]
         if frames.size and (frames.min() < 0 or frames.max() >= F):
@@ -146,24 +179,48 @@ def _check(arrays: dict[str, np.ndarray], file: str, report: Report) -> None:
         s = arrays[name]
         if s.size and not (np.all(s > 0) and np.all(s <= 1)):
             report.error(file, name, f"values in [{np.nanmin(s)}, {np.nanmax(s)}]", "confidences in (0, 1]")
-    for name in ("cand_xy", "box_xyxy", "corr_value"):
+    for name in ("cand_xy", "box_xyxy"):
         if not np.all(np.isfinite(arrays[name])):
             report.error(file, name, "non-finite values", "finite numbers")
-    v = arrays["corr_value"]
-    if v.size and (v.min() < 0 or v.max() > 1):
-        report.error(file, "corr_value", f"values in [{v.min()}, {v.max()}]", "values in [0, 1]")
-    a, b, C = arrays["corr_a"], arrays["corr_b"], lengths["cand"]
-    indices_ok = True
-    for name, idx in (("corr_a", a), ("corr_b", b)):
-        if idx.size and (idx.min() < 0 or idx.max() >= C):
-            report.error(file, name, f"values in [{idx.min()}, {idx.max()}]", f"candidate indices in [0, {C - 1}]")
-            indices_ok = False
-    if indices_ok and a.size:
-        gap = arrays["cand_frame"][b] - arrays["cand_frame"][a]
+    return True
+
+
+def _check_correspondences(stored: dict[str, np.ndarray], arrays: dict[str, np.ndarray], file: str, report: Report):
+    """Decode corr_a, corr_b, corr_value from the stored members, or report why not."""
+    counts, step, quantised = (stored[n] for n in _CORR_MEMBERS)
+    C = arrays["cand_frame"].shape[0]
+    before = len(report.errors)
+    for name, array in zip(_CORR_MEMBERS, (counts, step, quantised)):
+        if array.ndim != 1 or array.dtype.kind not in "iu":
+            report.error(file, name, f"{array.dtype} array of shape {array.shape}", "a 1-d integer array")
+    failed = lambda: len(report.errors) > before  # noqa: E731 - problems found in this function
+    if failed():
+        return None
+    if counts.shape[0] != C:
+        report.error(file, "corr_count", f"length {counts.shape[0]}", f"one count per candidate ({C})")
+    if (counts < 0).any():
+        report.error(file, "corr_count", "negative counts", "counts >= 0")
+    E = int(counts.sum()) if not failed() else -1
+    for name, array in (("corr_step", step), ("corr_value_q", quantised)):
+        if not failed() and array.shape[0] != E:
+            report.error(file, name, f"length {array.shape[0]}", f"sum(corr_count) = {E} entries")
+    if not failed() and quantised.size and (quantised.min() < 0 or quantised.max() > CUE_LEVELS):
+        report.error(file, "corr_value_q", f"values in [{quantised.min()}, {quantised.max()}]", f"values in [0, {CUE_LEVELS}]")
+    if failed():
+        return None
+    a = np.repeat(np.arange(C, dtype=np.intp), counts.astype(np.intp))
+    b = a + step.astype(np.intp)
+    if b.size and (b.min() < 0 or b.max() >= C):
+        report.error(file, "corr_step", f"targets in [{b.min()}, {b.max()}]", f"candidate indices in [0, {C - 1}]")
+        return None
+    if a.size:
+        frames = arrays["cand_frame"]
+        gap = frames[b] - frames[a]
         if gap.min() < 1 or gap.max() > MAX_CORRESPONDENCE_GAP:
-            report.error(file, "corr_b", f"frame gaps in [{gap.min()}, {gap.max()}]", f"gaps of 1..{MAX_CORRESPONDENCE_GAP} frames")
-        if np.any(joints[a] != joints[b]):
-            report.error(file, "corr_b", "pairs of different joint types", "pairs of candidates of the same joint type")
+            report.error(file, "corr_step", f"frame gaps in [{gap.min()}, {gap.max()}]", f"gaps of 1..{MAX_CORRESPONDENCE_GAP} frames")
+        if np.any(arrays["cand_joint"][a] != arrays["cand_joint"][b]):
+            report.error(file, "corr_step", "pairs of different joint types", "pairs of candidates of the same joint type")
+    return a, b, quantised.astype(np.float64) / CUE_LEVELS
 
 
 def read_evidence(path: str | Path) -> Evidence:
@@ -176,7 +233,7 @@ def read_evidence(path: str | Path) -> Evidence:
     except (OSError, ValueError, zipfile.BadZipFile) as exc:
         report.error(file, "", f"an unreadable file ({exc})", "an evidence .npz written by write_evidence")
         raise InvalidInput(report) from exc
-    needed = ("format_version", "sequence", "image_size", *_ARRAYS)
+    needed = ("format_version", "sequence", "image_size", *_ARRAYS, *_CORR_MEMBERS)
     for name in needed:
         if name not in stored:
             report.error(file, name, "no such member", f"members {list(needed)}")
@@ -186,7 +243,11 @@ def read_evidence(path: str | Path) -> Evidence:
         report.error(file, "image_size", f"shape {stored['image_size'].shape}", "(width, height)")
     report.raise_if_errors()
     arrays = {name: stored[name].astype(mem_dtype, copy=False) for name, (mem_dtype, _, _) in _ARRAYS.items()}
-    _check(arrays, file, report)
+    corr = _check_correspondences(stored, arrays, file, report) if _check(arrays, file, report) else None
     report.raise_if_errors()
+    corr_a, corr_b, corr_value = corr
     width, height = (int(v) for v in stored["image_size"])
-    return Evidence(sequence=str(stored["sequence"]), image_size=(width, height), **arrays)
+    return Evidence(
+        sequence=str(stored["sequence"]), image_size=(width, height),
+        corr_a=corr_a, corr_b=corr_b, corr_value=corr_value, **arrays,
+    )

@@ -78,7 +78,7 @@ def test_corrupt_evidence_is_rejected_naming_file_and_field(tmp_path):
         read_evidence(path)
     messages = [str(p) for p in info.value.problems]
     assert any(str(path) in m and "cand_score" in m and "(0, 1]" in m for m in messages)
-    assert any("corr_b" in m and "same joint type" in m for m in messages)
+    assert any("corr_step" in m and "same joint type" in m for m in messages)
 
 
 def test_not_an_evidence_file_is_rejected(tmp_path):
@@ -162,3 +162,32 @@ def test_correspondence_cue_is_higher_within_a_track_but_overlaps_with_other_peo
     same, other = np.concatenate(same), np.concatenate(other)
     assert np.mean(same) > 0.3 and np.mean(other) < 0.2
     assert other.size > 0.02 * same.size and np.max(other) > 0.3  # association is not trivial
+
+
+def _hand_built(n_first_frame: int) -> Evidence:
+    """Candidates of joint 0: n in frame 0 and 2 in frame 1; correspondences from the first ones."""
+    C = n_first_frame + 2
+    frames = np.r_[np.zeros(n_first_frame, np.intp), [1, 1]]
+    return Evidence(
+        sequence="000001_synth_val", image_size=(640, 360), image_ids=np.array([10, 11], np.int64),
+        cand_frame=frames, cand_joint=np.zeros(C, np.int8), cand_xy=np.zeros((C, 2)), cand_score=np.full(C, 0.5),
+        box_frame=np.zeros(0, np.intp), box_xyxy=np.zeros((0, 4)), box_score=np.zeros(0),
+        corr_a=np.array([1, 0, 0], np.intp), corr_b=np.array([C - 1, C - 1, C - 2], np.intp),
+        corr_value=np.array([0.25, 1.0, 0.5]),
+    )
+
+
+def test_correspondences_read_back_sorted_by_pair(tmp_path):
+    write_evidence(_hand_built(2), tmp_path / "e.npz")
+    back = read_evidence(tmp_path / "e.npz")
+    assert back.corr_a.tolist() == [0, 0, 1]
+    assert back.corr_b.tolist() == [2, 3, 3]
+    assert back.corr_value.tolist() == [32768 / 65535, 1.0, 16384 / 65535]  # multiples of 1 / 65535
+
+
+def test_long_correspondence_steps_are_stored_exactly(tmp_path):
+    ev = _hand_built(40_000)  # steps beyond the int16 range
+    write_evidence(ev, tmp_path / "e.npz")
+    back = read_evidence(tmp_path / "e.npz")
+    assert back.corr_b.tolist() == [40_000, 40_001, 40_001]
+    assert np.load(tmp_path / "e.npz")["corr_step"].dtype == np.int32

@@ -37,7 +37,7 @@ import numpy as np
 
 from evaluator.joints import JOINT_INDEX, MIRROR, NUM_JOINTS
 
-from ..evidence import MAX_CORRESPONDENCE_GAP, Evidence
+from ..evidence import MAX_CORRESPONDENCE_GAP, Evidence, quantise_cue
 from .scene import Scene
 
 J = JOINT_INDEX
@@ -281,7 +281,7 @@ def _correspondences(scene: Scene, cand: dict, rng: np.random.Generator):
         all_v.append(np.clip(value[keep], 0, 1))
     a, b, v = np.concatenate(all_a), np.concatenate(all_b), np.concatenate(all_v)
     order = np.lexsort((b, a))
-    return a[order], b[order], v[order].astype(np.float32).astype(np.float64)
+    return a[order], b[order], quantise_cue(v[order])
 
 
 def simulate_evidence(scene: Scene, name: str, image_ids: np.ndarray, rng: np.random.Generator) -> Evidence:
