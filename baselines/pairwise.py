@@ -15,7 +15,8 @@ Three scikit-learn models, deterministic (fixed seeds, lbfgs), each queried in o
   models in tests). The trees are tabulated once on a 0.1-height offset grid per type pair
   (:class:`SpatialGrid`), so a query is a bilinear lookup. L-JPA asks about pairs inside one
   person box, where the prior of "same person" is higher than among all pairs of a frame; it adds
-  ``logit(prior_box) - logit(prior_frame)`` (both measured on the train split) to the log-odds;
+  ``logit(prior_box) - logit(prior_frame)`` (both measured on the train split) to the log-odds,
+  and likewise to the unary log-odds (a candidate inside a box is more often a true joint);
 * **temporal** p(two same-type candidates in frames f < f' <= f + 3 are the same joint): one model
   on ``phi = (m, m^2, r, r^2, min(s_a, s_b), s_a s_b, m r, [f' - f == 1], [== 2], [== 3])`` with m the
   dense-correspondence cue and r the displacement over the scale.
@@ -237,6 +238,8 @@ class PairwiseModels:
     # logit(in-box prior) - logit(in-frame prior) of "same person" among true-joint pairs: L-JPA
     # asks about pairs inside one person box, where most pairs do belong together.
     box_prior_shift: float = 0.0
+    # The same correction for the unary model: a candidate inside a person box is more often true.
+    box_unary_shift: float = 0.0
 
     def unary_probability(self, joint: np.ndarray, score: np.ndarray) -> np.ndarray:
         joint = np.asarray(joint, dtype=np.intp)
@@ -245,6 +248,10 @@ class PairwiseModels:
 
     def spatial_probability(self, joint_a, xy_a, joint_b, xy_b, scale) -> np.ndarray:
         return self.spatial.probability(*spatial_offsets(joint_a, xy_a, joint_b, xy_b, scale))
+
+    def box_unary_probability(self, joint: np.ndarray, score: np.ndarray) -> np.ndarray:
+        """Unary probability of a candidate inside a person box (in-box prior)."""
+        return _sigmoid(_logit(self.unary_probability(joint, score)) + self.box_unary_shift)
 
     def box_spatial_probability(self, joint_a, xy_a, joint_b, xy_b, scale) -> np.ndarray:
         """Spatial probability for two candidates inside one person box (Bayes prior correction:
@@ -349,6 +356,20 @@ def _frame_pairs(cand_frame: np.ndarray, keep: np.ndarray) -> tuple[np.ndarray, 
     return np.concatenate(ia), np.concatenate(ib)
 
 
+def _in_box_candidates(evidence, usable: np.ndarray) -> list[np.ndarray]:
+    """For each person box (score >= 0.5), the usable candidates of its frame inside it."""
+    out = []
+    starts = evidence.candidate_slices()
+    for b in np.flatnonzero(evidence.box_score >= 0.5):
+        f = int(evidence.box_frame[b])
+        idx = np.arange(starts[f], starts[f + 1])
+        idx = idx[usable[idx]]
+        x1, y1, x2, y2 = evidence.box_xyxy[b]
+        xy = evidence.cand_xy[idx]
+        out.append(idx[(xy[:, 0] >= x1) & (xy[:, 0] <= x2) & (xy[:, 1] >= y1) & (xy[:, 1] <= y2)])
+    return out
+
+
 def _box_pair_labels(evidence, labels: np.ndarray, usable: np.ndarray) -> np.ndarray:
     """Same-person labels of the pairs of usable candidates inside each person box (score >= 0.5)."""
     out = []
@@ -370,7 +391,7 @@ def train_models(pairs_of_evidence_and_gt, *, seed: int = 0, info: dict | None =
     ux, uy, uj = [], [], []
     sx, sy, slo, shi = [], [], [], []
     tx, ty = [], []
-    box_same = []
+    box_same, box_true = [], []
     for evidence, gt in pairs_of_evidence_and_gt:
         labels = match_candidates(evidence, gt)
         labeled_frame = np.zeros(evidence.image_ids.shape[0], dtype=bool)
@@ -391,6 +412,8 @@ def train_models(pairs_of_evidence_and_gt, *, seed: int = 0, info: dict | None =
         feats = tree_features(lo, hi, d)
         sx.append(feats)
         box_same.append(_box_pair_labels(evidence, labels, usable & (labels >= 0)))
+        in_box = _in_box_candidates(evidence, usable)
+        box_true.append(labels[np.concatenate(in_box)] >= 0 if in_box else np.zeros(0, dtype=bool))
         sy.append((labels[a] >= 0) & (labels[a] == labels[b]))
         slo.append(lo)
         shi.append(hi)
@@ -419,15 +442,20 @@ def train_models(pairs_of_evidence_and_gt, *, seed: int = 0, info: dict | None =
     frame_rate = (sy.sum() + 1.0) / (sy.size + 2.0)
     box_rate = (box_same.sum() + 1.0) / (box_same.size + 2.0)
     box_prior_shift = float(_logit(np.array(box_rate)) - _logit(np.array(frame_rate)))
+    box_true = np.concatenate(box_true)
+    unary_box_rate = (box_true.sum() + 1.0) / (box_true.size + 2.0)
+    unary_rate = (uy.sum() + 1.0) / (uy.size + 2.0)
+    box_unary_shift = float(_logit(np.array(unary_box_rate)) - _logit(np.array(unary_rate)))
     details = dict(info or {})
     details.update(
         unary_samples=int(uy.size), unary_positive_rate=float(uy.mean()) if uy.size else 0.0,
         spatial_samples=int(sy.size), spatial_positive_rate=float(sy.mean()) if sy.size else 0.0,
         temporal_samples=int(ty.size), temporal_positive_rate=float(ty.mean()) if ty.size else 0.0,
         box_pairs=int(box_same.size), box_positive_rate=float(box_rate), box_prior_shift=box_prior_shift,
+        box_candidates=int(box_true.size), box_true_rate=float(unary_box_rate), box_unary_shift=box_unary_shift,
     )
     return PairwiseModels(unary_coef, unary_intercept, spatial, temporal_coef, temporal_intercept, details,
-                          box_prior_shift)
+                          box_prior_shift, box_unary_shift)
 
 
 def train_from_benchmark(benchmark_dir: Path, *, progress: bool = False) -> PairwiseModels:

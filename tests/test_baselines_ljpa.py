@@ -110,6 +110,7 @@ def test_no_person_with_two_heads():
     kept_heads = result.kept[joint[result.kept] == JOINT_INDEX["head_top"]]
     assert kept_heads.tolist() == [JOINT_INDEX["head_top"]]
     assert result.pose.keypoints[JOINT_INDEX["head_top"]] == pytest.approx([500.0, 400.0])
+    assert result.pose.num_joints == NUM_JOINTS
 
 
 def test_ljpa_recovers_planted_person_among_distractors():
@@ -161,3 +162,12 @@ def test_same_type_detections_merge_by_confidence_weighted_mean():
     assert pose.keypoints[3].tolist() == [2.5, 5.0]
     assert pose.scores[3] == 0.75
     assert np.isnan(pose.keypoints[4]).all()
+
+
+def test_ljpa_decodes_the_most_confident_kept_detection_of_each_type():
+    from baselines.ljpa import best_by_joint
+
+    pose = best_by_joint(np.array([3, 3, 4]), np.array([[0.0, 0.0], [10.0, 20.0], [5.0, 5.0]]), np.array([0.25, 0.75, 0.5]))
+    assert pose.keypoints[3].tolist() == [10.0, 20.0]
+    assert pose.scores[3] == 0.75
+    assert pose.num_joints == 2
