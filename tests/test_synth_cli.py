@@ -31,3 +31,14 @@ def test_synth_rejects_unknown_size(tmp_path):
     run = CliRunner().invoke(cli, ["synth", "--size", "huge", "--out", str(tmp_path)])
     assert run.exit_code == 2
     assert "'huge' is not one of 'tiny', 'small', 'val'" in run.output
+
+
+def test_regenerating_a_smaller_size_leaves_no_stale_sequences(tmp_path):
+    out = tmp_path / "bench"
+    runner = CliRunner()
+    assert runner.invoke(cli, ["synth", "--size", "small", "--out", str(out)]).exit_code == 0
+    assert runner.invoke(cli, ["synth", "--size", "tiny", "--out", str(out)]).exit_code == 0
+    meta = orjson.loads((out / "benchmark.json").read_bytes())
+    for split in ("train", "val", "test"):
+        assert sorted(p.stem for p in (out / split / "gt").glob("*.json")) == meta["splits"][split]
+        assert sorted(p.stem for p in (out / split / "evidence").glob("*.npz")) == meta["splits"][split]

@@ -21,7 +21,7 @@ import orjson
 from evaluator.formats import write_sequence
 from evaluator.model import Sequence
 
-from ..evidence import Evidence, evidence_path, write_evidence
+from ..evidence import EXTENSION, Evidence, evidence_path, write_evidence
 from .detector import simulate_evidence
 from .groundtruth import ground_truth, image_ids, sequence_name
 from .labeling import labeled_frames
@@ -82,15 +82,24 @@ def split_plan(size: str) -> list[tuple[str, int, int]]:
 
 
 def generate_benchmark(size: str, seed: int, out_dir: Path, *, progress=None) -> Path:
-    """Write the whole benchmark under ``out_dir`` and return it."""
+    """Write the whole benchmark under ``out_dir`` and return it.
+
+    GT and evidence files of other sequences already in ``out_dir`` (an earlier run of another
+    size) are removed, so the folders hold exactly the sequences of ``benchmark.json``.
+    """
     if size not in SIZES:
         raise ValueError(f"unknown size {size!r}; expected one of {sorted(SIZES)}")
     out_dir = Path(out_dir)
     plan = split_plan(size)
     names: dict[str, list[str]] = {split: [] for split in SPLITS}
+    planned = {(split, sequence_name(vid, split)) for split, _, vid in plan}
     for split in SPLITS:
-        (out_dir / split / "gt").mkdir(parents=True, exist_ok=True)
-        (out_dir / split / "evidence").mkdir(parents=True, exist_ok=True)
+        for folder, suffix in (("gt", ".json"), ("evidence", EXTENSION)):
+            (out_dir / split / folder).mkdir(parents=True, exist_ok=True)
+            # A previous run of another size or seed must not leave sequences behind.
+            for stale in (out_dir / split / folder).glob(f"*{suffix}"):
+                if (split, stale.name.removesuffix(suffix)) not in planned:
+                    stale.unlink()
     items = progress(plan) if progress is not None else plan
     for split, index, vid in items:
         synthetic = generate_sequence(size, seed, split, index, vid)
