@@ -151,7 +151,7 @@ def main() -> None:
 
         for _ in range(100):  # the last rebuild, to report how long a board stays stale after a change
             client.get(page)
-            section = BOARDS._sections.get(("bench", "pose-tracking", "test", "mota", True, 100))
+            section = BOARDS._sections.get((db.url, "bench", "pose-tracking", "test", "mota", True, 100))
             if section is not None and 'data-fresh="true"' in client.get(page).text:
                 break
             time.sleep(0.1)

@@ -245,7 +245,8 @@ class BoardCache:
         versions = split_versions(runtime.db, challenge, split)
         if task not in versions:
             raise NotFound(f"no split {challenge}/{task}/{split}")
-        key = (challenge, task, split, sort_key, descending, limit)
+        # Keyed by database too: tests and benches run several apps in one process.
+        key = (runtime.db.url, challenge, task, split, sort_key, descending, limit)
         with self._lock:
             current = self._sections.get(key)
             if current is not None and current.versions == versions:
@@ -264,7 +265,7 @@ class BoardCache:
     def _rebuild(self, key, runtime, columns, sort_key, descending, limit, versions, render) -> Section:
         started = time.perf_counter()
         try:
-            challenge, task, split = key[:3]
+            challenge, task, split = key[1:4]
             board = self._build(runtime, challenge, task, split, columns, sort_key, descending, limit, versions)
             section = Section(board, render(board), versions, (time.perf_counter() - started) * 1000)
             with self._lock:

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 from html import escape
 
 WIDTH, HEIGHT = 560, 320
-MARGIN_LEFT, MARGIN_RIGHT, MARGIN_TOP, MARGIN_BOTTOM = 56, 16, 16, 44
+MARGIN_LEFT, MARGIN_RIGHT, MARGIN_TOP, MARGIN_BOTTOM = 56, 16, 30, 44
 
 
 @dataclass(frozen=True)
@@ -108,7 +108,8 @@ def _padded(values: list[float]) -> tuple[float, float]:
 def _svg(kind: str, title: str, desc: str, body: list[str], height: int = HEIGHT) -> str:
     return (f'<svg class="plot plot-{kind}" role="img" viewBox="0 0 {WIDTH} {height}" width="{WIDTH}" '
             f'height="{height}" xmlns="http://www.w3.org/2000/svg" data-plot="{kind}">'
-            f"<title>{escape(title)}</title><desc>{escape(desc)}</desc>{''.join(body)}</svg>")
+            f"<title>{escape(title)}</title><desc>{escape(desc)}</desc>"
+            f'<text class="heading" x="8" y="16">{escape(title)}</text>{"".join(body)}</svg>')
 
 
 def empty_plot(kind: str, title: str, reason: str) -> str:
@@ -142,7 +143,7 @@ def curves(series: list[Series], *, title: str, x_label: str, y_label: str) -> s
         return empty_plot("curves", title, "no curve data in the stored results")
     xs = [x for s in drawn for x, y in zip(s.xs, s.ys) if finite(y)]
     ys = [y for s in drawn for y in s.ys if finite(y)]
-    frame = _Frame(xs, ys)
+    frame = _Frame(xs, ys, x_range=(min(xs), max(xs)))  # thresholds: the sweep's own range, unpadded
     legend_height = 16 * len(drawn)
     body = frame.axes(x_label, y_label)
     for index, s in enumerate(drawn):

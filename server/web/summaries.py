@@ -72,10 +72,11 @@ def summarize(results: dict) -> ResultSummary:
 
 
 class SummaryCache:
-    """Per-process summaries of the current evaluation of submissions, keyed by submission id."""
+    """Per-process summaries of the current evaluation of submissions, keyed by (database URL,
+    submission id)."""
 
     def __init__(self):
-        self._items: dict[int, tuple[tuple[int, object], ResultSummary]] = {}
+        self._items: dict[tuple[str, int], tuple[tuple[int, object], ResultSummary]] = {}
         self._lock = threading.Lock()
 
     def for_split(self, db: Database, split_id: int) -> dict[int, ResultSummary]:
@@ -86,18 +87,18 @@ class SummaryCache:
                 .join(Evaluation, Evaluation.id == Submission.current_evaluation_id)
                 .where(Submission.split_id == split_id)).all()
             stale = [(sid, (eid, finished)) for sid, eid, finished in stamps
-                     if self._items.get(sid, (None,))[0] != (eid, finished)]
-            fresh: dict[int, tuple[tuple[int, object], ResultSummary]] = {}
+                     if self._items.get((db.url, sid), (None,))[0] != (eid, finished)]
+            fresh: dict[tuple[str, int], tuple[tuple[int, object], ResultSummary]] = {}
             for start in range(0, len(stale), 500):  # bounded IN lists
                 chunk = dict(stale[start:start + 500])
                 evaluation_ids = {eid: sid for sid, (eid, _) in chunk.items()}
                 for eid, text in session.execute(select(Evaluation.id, Evaluation.results_json)
                                                  .where(Evaluation.id.in_(list(evaluation_ids)))).all():
                     sid = evaluation_ids[eid]
-                    fresh[sid] = (chunk[sid], summarize(orjson.loads(text)) if text else ResultSummary())
+                    fresh[(db.url, sid)] = (chunk[sid], summarize(orjson.loads(text)) if text else ResultSummary())
         with self._lock:
             self._items.update(fresh)
-            return {sid: self._items[sid][1] for sid, _, _ in stamps if sid in self._items}
+            return {sid: self._items[(db.url, sid)][1] for sid, _, _ in stamps if (db.url, sid) in self._items}
 
 
 SUMMARIES = SummaryCache()
