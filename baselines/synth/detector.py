@@ -33,6 +33,9 @@ across a shot cut. Overlapping people therefore give ambiguous cues, as real flo
 
 from __future__ import annotations
 
+import dataclasses
+from dataclasses import dataclass
+
 import numpy as np
 
 from evaluator.joints import JOINT_INDEX, MIRROR, NUM_JOINTS
@@ -59,7 +62,29 @@ def _small_factor(s):
     return np.clip((s - 4.0) / 12.0, 0.3, 1.0)
 
 
-def _candidates(scene: Scene, rng: np.random.Generator):
+VISIBLE_JOINT, OCCLUDED_JOINT, CLUTTER = 0, 1, 2  # Candidates.kind
+
+
+@dataclass(frozen=True, eq=False)
+class Candidates:
+    """Simulated joint candidates with their hidden source (known to the simulation only)."""
+
+    frame: np.ndarray  # (C,) intp
+    label: np.ndarray  # (C,) joint type the detector reports
+    xy: np.ndarray  # (C, 2) px
+    score: np.ndarray  # (C,)
+    person: np.ndarray  # (C,) scene person it lies on, -1 for background clutter
+    joint: np.ndarray  # (C,) true joint it lies on (moves with), -1 for background clutter
+    kind: np.ndarray  # (C,) int8 VISIBLE_JOINT, OCCLUDED_JOINT or CLUTTER
+    side: np.ndarray  # (C,) px, side of the square the correspondence cue compares
+
+    FIELDS = ("frame", "label", "xy", "score", "person", "joint", "kind", "side")
+
+    def take(self, index: np.ndarray) -> "Candidates":
+        return Candidates(*(getattr(self, name)[index] for name in self.FIELDS))
+
+
+def _candidates(scene: Scene, rng: np.random.Generator) -> Candidates:
     """All joint candidates with their hidden source: person, true joint, occlusion, box side."""
     inside = scene.in_image()
     f, p, j = np.nonzero(inside)
@@ -80,24 +105,22 @@ def _candidates(scene: Scene, rng: np.random.Generator):
     logit = 2.2 - 3.0 * err / CORRECT_RADIUS - occ - 0.8 * (1 - small) - 0.5 * swapped + rng.normal(0, 0.7, f.size)
     score = _sigmoid(logit)
     keep = detected
-    parts = [dict(frame=f[keep], label=label[keep], xy=xy[keep], score=score[keep], person=p[keep],
-                  joint=j[keep], occ=occ[keep], side=SIDE_PER_HEAD * s[keep])]
+    kind = np.where(occ > 0, OCCLUDED_JOINT, VISIBLE_JOINT).astype(np.int8)
+    parts = [Candidates(f[keep], label[keep], xy[keep], score[keep], p[keep], j[keep], kind[keep], SIDE_PER_HEAD * s[keep])]
 
     # Duplicates near the true joint (NMS leftovers), weaker.
     dup = keep & (rng.random(f.size) < 0.20)
     n = int(dup.sum())
-    parts.append(dict(
-        frame=f[dup], label=label[dup], xy=true_xy[dup] + rng.normal(0, 0.35, (n, 2)) * s[dup, None],
-        score=score[dup] * rng.uniform(0.3, 0.8, n), person=p[dup], joint=j[dup], occ=occ[dup],
-        side=SIDE_PER_HEAD * s[dup],
+    parts.append(Candidates(
+        f[dup], label[dup], true_xy[dup] + rng.normal(0, 0.35, (n, 2)) * s[dup, None],
+        score[dup] * rng.uniform(0.3, 0.8, n), p[dup], j[dup], kind[dup], SIDE_PER_HEAD * s[dup],
     ))
     # The other side's heatmap firing on this limb joint.
     mir = IS_LIMB[j] & (rng.random(f.size) < 0.08)
     n = int(mir.sum())
-    parts.append(dict(
-        frame=f[mir], label=MIRROR[j[mir]], xy=true_xy[mir] + rng.normal(0, 0.15, (n, 2)) * s[mir, None],
-        score=_sigmoid(rng.normal(-0.8, 1.0, n)), person=p[mir], joint=j[mir], occ=occ[mir],
-        side=SIDE_PER_HEAD * s[mir],
+    parts.append(Candidates(
+        f[mir], MIRROR[j[mir]], true_xy[mir] + rng.normal(0, 0.15, (n, 2)) * s[mir, None],
+        _sigmoid(rng.normal(-0.8, 1.0, n)), p[mir], j[mir], kind[mir], SIDE_PER_HEAD * s[mir],
     ))
 
     # Clutter: half on people (moves with the nearest joint), half on the background.
@@ -122,25 +145,24 @@ def _candidates(scene: Scene, rng: np.random.Generator):
         sp = scene.head_size[cf[has], person]
         base = scene.joints[cf[has], person, joint]
         ok = np.isfinite(base).all(1)
-        cxy_has = np.where(ok[:, None], base + rng.normal(0, 1.0, (person.size, 2)) * sp[:, None], cxy[has])
-        cxy[has] = cxy_has
+        cxy[has] = np.where(ok[:, None], base + rng.normal(0, 1.0, (person.size, 2)) * sp[:, None], cxy[has])
         cperson[has] = np.where(ok, person, -1)
         cjoint[has] = np.where(ok, joint, -1)
         cside[has] = np.where(ok, SIDE_PER_HEAD * sp, cside[has])
-    cxy = np.clip(cxy, 0, [width - 1e-3, height - 1e-3])
-    parts.append(dict(
-        frame=cf, label=rng.integers(NUM_JOINTS, size=m), xy=cxy, score=rng.beta(1.2, 6.0, m),
-        person=cperson, joint=cjoint, occ=np.full(m, 0.5), side=cside,
+    parts.append(Candidates(
+        cf, rng.integers(NUM_JOINTS, size=m), cxy, rng.beta(1.2, 6.0, m), cperson, cjoint,
+        np.full(m, CLUTTER, dtype=np.int8), cside,
     ))
-    cand = {k: np.concatenate([part[k] for part in parts]) for k in parts[0]}
-    cand["xy"] = np.clip(cand["xy"], 0, [width - 1e-3, height - 1e-3])
-    order = np.lexsort((cand["xy"][:, 0], cand["label"], cand["frame"]))
-    cand = {k: v[order] for k, v in cand.items()}
+    cand = Candidates(*(np.concatenate([getattr(c, name) for c in parts]) for name in Candidates.FIELDS))
+    xy = np.clip(cand.xy, 0, [width - 1e-3, height - 1e-3])
+    order = np.lexsort((xy[:, 0], cand.label, cand.frame))
+    cand = cand.take(order)
     # Round to the on-disk precision now, so files read back bit-identical.
-    cand["xy"] = cand["xy"].astype(np.float32).astype(np.float64)
-    cand["score"] = np.clip(cand["score"], 1e-4, 1.0).astype(np.float32).astype(np.float64)
-    cand["score"] = np.maximum(cand["score"], np.float32(1e-4))
-    return cand
+    return dataclasses.replace(
+        cand,
+        xy=xy[order].astype(np.float32).astype(np.float64),
+        score=np.maximum(np.clip(cand.score, 1e-4, 1.0).astype(np.float32), np.float32(1e-4)).astype(np.float64),
+    )
 
 
 def pairs_within_frames(frame: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -230,9 +252,9 @@ def _window_pairs(sorted_keys: np.ndarray, order: np.ndarray, query: np.ndarray,
     return i, j
 
 
-def _correspondences(scene: Scene, cand: dict, rng: np.random.Generator):
-    frame, label, xy, side = cand["frame"], cand["label"], cand["xy"], cand["side"]
-    person, joint, occ = cand["person"], cand["joint"], cand["occ"]
+def _correspondences(scene: Scene, cand: Candidates, rng: np.random.Generator):
+    frame, label, xy, side = cand.frame, cand.label, cand.xy, cand.side
+    person, joint, kind = cand.person, cand.joint, cand.kind
     F = scene.num_frames
     radius = float(side.max(initial=1.0))
     # Pairs need the same (frame, joint type) key and |dx| < radius: one sorted 1-D search over
@@ -271,8 +293,8 @@ def _correspondences(scene: Scene, cand: dict, rng: np.random.Generator):
             0, None,
         ).prod(1)
         iou = overlap / (side[a] ** 2 + side[b] ** 2 - overlap)
-        q = 0.9 * 0.93 ** (gap - 1) * np.where((occ[a] == 1) | (occ[b] == 1), 0.6, 1.0)
-        q = q * np.where((occ[a] == 0.5) | (occ[b] == 0.5), 0.5, 1.0)
+        q = 0.9 * 0.93 ** (gap - 1) * np.where((kind[a] == OCCLUDED_JOINT) | (kind[b] == OCCLUDED_JOINT), 0.6, 1.0)
+        q = q * np.where((kind[a] == CLUTTER) | (kind[b] == CLUTTER), 0.5, 1.0)
         q = np.where(same_shot[ia], q, 0.08)
         value = iou * q * rng.uniform(0.75, 1.0, a.size) + rng.normal(0, 0.03, a.size)
         keep = value >= MIN_CORRESPONDENCE
@@ -292,10 +314,10 @@ def simulate_evidence(scene: Scene, name: str, image_ids: np.ndarray, rng: np.ra
         sequence=name,
         image_size=tuple(int(v) for v in scene.image_size),
         image_ids=np.asarray(image_ids, dtype=np.int64),
-        cand_frame=cand["frame"].astype(np.intp),
-        cand_joint=cand["label"].astype(np.int8),
-        cand_xy=cand["xy"],
-        cand_score=cand["score"],
+        cand_frame=cand.frame.astype(np.intp),
+        cand_joint=cand.label.astype(np.int8),
+        cand_xy=cand.xy,
+        cand_score=cand.score,
         box_frame=box_frame,
         box_xyxy=box_xyxy,
         box_score=box_score,

@@ -91,14 +91,15 @@ class Scene:
         return centre + scale * (uv - centre - self.shake[frame_a]) + shift + self.shake[frame_b]
 
 
-@dataclass
-class _ShotPeople:
-    world: list  # per person (T, 15, 3)
-    present: list  # per person (T,) bool
-    heads3d: list  # per person head length (m)
-    yaw: list  # per person (T,) world facing angle
-    crowd: list
-    activity: list
+@dataclass(frozen=True, eq=False)
+class _Person:
+    """One simulated person of a shot, in world coordinates."""
+
+    world: np.ndarray  # (T, 15, 3) m
+    yaw: np.ndarray  # (T,) rad, world facing angle
+    head: float  # m, head_bottom -> head_top
+    crowd: bool
+    activity: str
 
 
 def _person_world(motion, shape, yaw0, root_mid, t_mid, dt):
@@ -124,7 +125,7 @@ def _sample_shot(rng, T, image_size, spec: SceneSpec):
     cam = CameraPath.sample(T, image_size, rng)
     t = np.arange(T) / FPS
     dt = 1.0 / FPS
-    people = _ShotPeople([], [], [], [], [], [])
+    people: list[_Person] = []
 
     # Skewed towards few people (mode at a quarter of the range), as in PoseTrack.
     lo, hi = spec.people
@@ -149,11 +150,7 @@ def _sample_shot(rng, T, image_size, spec: SceneSpec):
         motion = activity_motion(activity, t, rng)
         shape = BodyShape.sample(rng)
         world, yaw = _person_world(motion, shape, float(yaw0), root_mid, t_mid, dt)
-        people.world.append(world)
-        people.yaw.append(yaw)
-        people.heads3d.append(shape.head)
-        people.crowd.append(False)
-        people.activity.append(activity)
+        people.append(_Person(world, yaw, shape.head, False, activity))
 
     crowd_size = 0
     if rng.random() < spec.crowd_probability:
@@ -169,11 +166,7 @@ def _sample_shot(rng, T, image_size, spec: SceneSpec):
             shape = BodyShape.sample(rng)
             root = (cx + rng.normal(0, 3.0), cz + rng.normal(0, 2.0))
             world, yaw = _person_world(motion, shape, float(rng.uniform(0, 2 * np.pi)), root, 0, dt)
-            people.world.append(world)
-            people.yaw.append(yaw)
-            people.heads3d.append(shape.head)
-            people.crowd.append(True)
-            people.activity.append(activity)
+            people.append(_Person(world, yaw, shape.head, True, activity))
     return cam, people
 
 
@@ -189,7 +182,7 @@ def sample_scene(rng: np.random.Generator, spec: SceneSpec) -> Scene:
     ends = np.concatenate([bounds, [num_frames]]).astype(int)
 
     shots = [_sample_shot(rng, int(e - s), image_size, spec) for s, e in zip(starts, ends)]
-    P = sum(len(p.world) for _, p in shots)
+    P = sum(len(people) for _, people in shots)
     joints = np.full((num_frames, P, 15, 2), np.nan)
     depth = np.full((num_frames, P, 15), np.nan)
     head_size = np.full((num_frames, P), np.nan)
@@ -208,32 +201,32 @@ def sample_scene(rng: np.random.Generator, spec: SceneSpec) -> Scene:
     for shot, ((cam, people), s, e) in enumerate(zip(shots, starts, ends)):
         shot_of_frame[s:e] = shot
         focal[s:e], pan[s:e], shake[s:e] = cam.focal, cam.pan, cam.shake
-        n = len(people.world)
+        n = len(people)
         if n == 0:
             continue
-        world = np.stack(people.world, 1)  # (T, n, 15, 3)
+        world = np.stack([p.world for p in people], 1)  # (T, n, 15, 3)
         uv, zc = cam.project(world)
         cols = slice(col, col + n)
         joints[s:e, cols] = uv
         depth[s:e, cols] = zc
         head_depth = 0.5 * (zc[:, :, J["head_bottom"]] + zc[:, :, J["head_top"]])
         with np.errstate(divide="ignore", invalid="ignore"):
-            head_size[s:e, cols] = np.array(people.heads3d)[None, :] * cam.focal[:, None] / head_depth
+            head_size[s:e, cols] = np.array([p.head for p in people])[None, :] * cam.focal[:, None] / head_depth
         # Present while the whole body is well in front of the camera.
         present[s:e, cols] = np.isfinite(uv).all((-1, -2)) & (np.nanmin(zc, -1) > 1.0)
         # Facing angle relative to the viewing ray (0: facing the camera).
-        yaw = np.stack(people.yaw, 1)
+        yaw = np.stack([p.yaw for p in people], 1)
         root_x = world[:, :, [J["right_hip"], J["left_hip"]], 0].mean(-1)
         root_z = world[:, :, [J["right_hip"], J["left_hip"]], 2].mean(-1)
         ray = np.arctan2(root_x, root_z) + cam.pan[:, None]
         yaw_to_camera[s:e, cols] = np.abs(np.angle(np.exp(1j * (yaw - ray - np.pi))))
         shot_of_person[cols] = shot
-        crowd = np.array(people.crowd)
+        crowd = np.array([p.crowd for p in people])
         crowd_group[cols] = np.where(crowd, shot, -1)
         n_fg = int((~crowd).sum())
         track_id[col : col + n_fg] = np.arange(next_track, next_track + n_fg)  # foreground come first
         next_track += n_fg
-        activity.extend(people.activity)
+        activity.extend(p.activity for p in people)
         col += n
     joints[~present] = np.nan
     depth[~present] = np.nan
