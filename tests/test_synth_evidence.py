@@ -191,3 +191,16 @@ def test_long_correspondence_steps_are_stored_exactly(tmp_path):
     back = read_evidence(tmp_path / "e.npz")
     assert back.corr_b.tolist() == [40_000, 40_001, 40_001]
     assert np.load(tmp_path / "e.npz")["corr_step"].dtype == np.int32
+
+
+def test_correspondence_cue_fails_across_shot_cuts():
+    cut_values, within_values = [], []
+    for i in range(12):
+        s = generate_sequence("small", 5, "val", i, vid=50 + i)
+        shot = s.scene.shot_of_frame[s.evidence.cand_frame]
+        across = shot[s.evidence.corr_a] != shot[s.evidence.corr_b]
+        cut_values.append(s.evidence.corr_value[across])
+        within_values.append(s.evidence.corr_value[~across])
+    cut_values, within_values = np.concatenate(cut_values), np.concatenate(within_values)
+    assert cut_values.size > 0
+    assert cut_values.mean() < 0.1 < within_values.mean()
