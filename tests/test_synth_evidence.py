@@ -6,8 +6,10 @@ import dataclasses
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
-from baselines.evidence import Evidence, evidence_path, read_evidence, write_evidence
+from baselines.evidence import Evidence, evidence_path, quantise_cue, read_evidence, write_evidence
 from baselines.synth import generate_benchmark, generate_sequence
 from evaluator.errors import InvalidInput
 from evaluator.joints import MIRROR
@@ -204,3 +206,34 @@ def test_correspondence_cue_fails_across_shot_cuts():
     cut_values, within_values = np.concatenate(cut_values), np.concatenate(within_values)
     assert cut_values.size > 0
     assert cut_values.mean() < 0.1 < within_values.mean()
+
+
+@settings(max_examples=25, deadline=None)
+@given(st.integers(0, 2**32 - 1), st.integers(1, 6), st.integers(0, 40))
+def test_any_valid_evidence_round_trips_exactly(tmp_path_factory, seed, frames, per_frame):
+    rng = np.random.default_rng(seed)
+    C = frames * per_frame
+    cand_frame = np.repeat(np.arange(frames), per_frame).astype(np.intp)
+    cand_joint = rng.integers(0, 3, C).astype(np.int8)
+    a, b = np.nonzero((cand_frame[None, :] - cand_frame[:, None] >= 1) & (cand_frame[None, :] - cand_frame[:, None] <= 3)
+                      & (cand_joint[:, None] == cand_joint[None, :]))
+    keep = rng.random(a.size) < 0.5
+    a, b = a[keep], b[keep]
+    B = int(rng.integers(0, 5))
+    ev = Evidence(
+        sequence="000009_synth_test", image_size=(1280, 720), image_ids=np.arange(frames, dtype=np.int64) + 7,
+        cand_frame=cand_frame, cand_joint=cand_joint,
+        cand_xy=rng.uniform(0, 700, (C, 2)).astype(np.float32).astype(np.float64),
+        cand_score=rng.uniform(0.01, 1, C).astype(np.float32).astype(np.float64),
+        box_frame=np.sort(rng.integers(0, frames, B)).astype(np.intp),
+        box_xyxy=rng.uniform(0, 500, (B, 4)).astype(np.float32).astype(np.float64),
+        box_score=rng.uniform(0.01, 1, B).astype(np.float32).astype(np.float64),
+        corr_a=a.astype(np.intp), corr_b=b.astype(np.intp), corr_value=quantise_cue(rng.random(a.size)),
+    )
+    path = tmp_path_factory.mktemp("rt") / "e.npz"
+    write_evidence(ev, path)
+    back = read_evidence(path)
+    for field in dataclasses.fields(Evidence):
+        value = getattr(ev, field.name)
+        if isinstance(value, np.ndarray):
+            np.testing.assert_array_equal(getattr(back, field.name), value)
