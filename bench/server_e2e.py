@@ -86,11 +86,14 @@ def setup_server_data(env: dict, gt: Path) -> str:
     return created.stdout.strip().splitlines()[-1]
 
 
-def upload_latencies(base: str, token: str, payload: bytes, repeats: int) -> list[float]:
+def upload_latencies(base: str, token: str, payload: bytes, repeats: int, gt: Path, pred: Path) -> list[tuple[float, float]]:
+    """(server upload->finished, offline in-process) pairs, measured alternately so that load
+    from other processes on the machine affects both alike."""
     url = f"{base}/api/v1/challenges/{CHALLENGE}/tasks/{TASK}/splits/{SPLIT}/submissions"
-    latencies = []
+    pairs = []
     with httpx.Client(timeout=300) as client:
         for _ in range(repeats):
+            reference = offline_in_process(gt, pred)
             started = time.perf_counter()
             response = client.post(url, headers={"Authorization": f"Bearer {token}"}, data={"method_name": "bench"},
                                    files={"file": ("sub.zip", payload)})
@@ -104,8 +107,8 @@ def upload_latencies(base: str, token: str, payload: bytes, repeats: int) -> lis
                 time.sleep(0.02)  # a tighter poll would steal the server's CPU from the evaluation
             if body["status"] != "finished":
                 raise RuntimeError(f"submission failed: {body['error']}")
-            latencies.append(time.perf_counter() - started)
-    return latencies
+            pairs.append((time.perf_counter() - started, reference))
+    return pairs
 
 
 async def _get(reader, writer, request: bytes) -> None:
@@ -153,13 +156,18 @@ def percentile(values: list[float], q: float) -> float:
     return ordered[min(len(ordered) - 1, int(round(q / 100 * (len(ordered) - 1))))]
 
 
-def report_mode(name: str, latencies: list[float], reference: float, board: list[float]) -> None:
-    median = statistics.median(latencies)
-    print(f"{name:9s} upload->finished median {median * 1000:8.1f} ms  (min {min(latencies) * 1000:.1f}, "
-          f"max {max(latencies) * 1000:.1f}); ratio to offline in-process {median / reference:5.2f}x "
+def report_mode(name: str, pairs: list[tuple[float, float]], board: list[float]) -> None:
+    latencies = [server for server, _ in pairs]
+    ratios = [server / reference for server, reference in pairs]
+    print(f"{name:9s} upload->finished median {statistics.median(latencies) * 1000:8.1f} ms "
+          f"(offline in-process alongside: median {statistics.median(r for _, r in pairs) * 1000:.1f} ms); "
+          f"ratio median {statistics.median(ratios):4.2f}x, per run {', '.join(f'{r:.2f}' for r in ratios)} "
           f"(target <= 1.5x)")
-    print(f"{name:9s} leaderboard x50 clients: p50 {percentile(board, 50) * 1000:6.2f} ms  "
+    print(f"{name:9s} leaderboard x{CLIENTS[0]} clients: p50 {percentile(board, 50) * 1000:6.2f} ms  "
           f"p99 {percentile(board, 99) * 1000:6.2f} ms  ({len(board)} requests; target p99 < 50 ms)")
+
+
+CLIENTS = [50]
 
 
 def main() -> None:
@@ -176,21 +184,21 @@ def main() -> None:
     payload = zip_folder(pred)
     print(f"submission: {len(list(pred.glob('*.json')))} sequences, {len(payload) / 1e6:.1f} MB zipped")
 
+    CLIENTS[0] = args.clients
     offline_in_process(gt, pred)  # warm the file cache and imports
-    in_process = statistics.median(offline_in_process(gt, pred) for _ in range(args.repeats))
-    cli = statistics.median(offline_cli(gt, pred, args.work_dir / "offline.json") for _ in range(args.repeats))
-    print(f"reference posetrack-eval: in-process {in_process * 1000:.1f} ms, command line {cli * 1000:.1f} ms "
-          f"(incl. interpreter start)")
+    cli = offline_cli(gt, pred, args.work_dir / "offline.json")
+    print(f"reference: posetrack-eval command line {cli * 1000:.1f} ms (incl. interpreter start); the in-process "
+          f"evaluator (load + validate + evaluate) is timed alongside every upload")
 
     run_dir = args.work_dir / f"run-{time.time_ns()}"
     embedded_env = server_env(run_dir / "embedded", daily_quota=10000, total_quota=10000, write_rate_per_minute=0)
     embedded_env["POSETRACK_EMBEDDED"] = "true"
     token = setup_server_data(embedded_env, gt)
     with api_server(embedded_env, args.work_dir / "embedded-api.log", embedded=True) as base:
-        upload_latencies(base, token, payload, 1)  # warm the server's GT cache
-        latencies = upload_latencies(base, token, payload, args.repeats)
+        upload_latencies(base, token, payload, 1, gt, pred)  # warm the server's GT cache
+        pairs = upload_latencies(base, token, payload, args.repeats, gt, pred)
         board = leaderboard_latencies(base, args.clients, args.requests)
-    report_mode("embedded", latencies, in_process, board)
+    report_mode("embedded", pairs, board)
 
     reason = postgres_reachable() or redis_reachable()
     if args.skip_celery or reason:
@@ -202,10 +210,11 @@ def main() -> None:
         token = setup_server_data(env, gt)
         with celery_worker(env, args.work_dir / "celery-worker.log", concurrency=2), \
                 api_server(env, args.work_dir / "celery-api.log", embedded=False) as base:
-            upload_latencies(base, token, payload, 1)
-            latencies = upload_latencies(base, token, payload, args.repeats)
+            upload_latencies(base, token, payload, 1, gt, pred)  # warm both workers' GT caches
+            upload_latencies(base, token, payload, 1, gt, pred)
+            pairs = upload_latencies(base, token, payload, args.repeats, gt, pred)
             board = leaderboard_latencies(base, args.clients, args.requests)
-        report_mode("celery", latencies, in_process, board)
+        report_mode("celery", pairs, board)
 
 
 if __name__ == "__main__":

@@ -113,6 +113,10 @@ def run_demo(settings: Settings, *, host: str = "127.0.0.1", port: int = 8000, s
     click.echo(f"\nbaseline submissions evaluated: {len(statuses) - len(failed)} finished"
                + (f", not finished: {failed}" if failed else ""))
     click.echo(f"data directory:   {settings.data_dir.resolve()}")
+    from .api.app import _web_router
+
+    if _web_router() is not None:
+        click.echo(f"leaderboard page: {base}/")
     click.echo(f"API docs:         {base}/docs")
     click.echo(f"challenges:       {base}/api/v1/challenges")
     for task in TASKS:

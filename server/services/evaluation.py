@@ -264,11 +264,29 @@ def chunks_of(plan: Plan, settings: Settings) -> list[list[str]] | None:
     return [names[i:i + size] for i in range(0, len(names), size)]
 
 
+def _chunk_predictions(plan: Plan, names: list[str]) -> dict:
+    """Only the chunk's prediction files are parsed (each chord worker reads its share); uploads
+    whose files are not named after their sequences fall back to the whole (cached) collection."""
+    from evaluator.formats import load_collection
+
+    files = [plan.pred_dir / f"{name}.json" for name in names]
+    if not all(path.is_file() for path in files):
+        return COLLECTIONS.get(plan.pred_dir, "pred")
+    pred = {}
+    for name, path in zip(names, files):
+        part, _report = load_collection(path, role="pred")  # validated at upload
+        if name not in part:
+            return COLLECTIONS.get(plan.pred_dir, "pred")
+        pred[name] = part[name]
+    return pred
+
+
 def evaluate_chunk(plan: Plan, names: list[str]) -> bytes:
     """Map step: merged statistics of the given sequences, serialised."""
     from evaluator.evaluate import merge_stats, sequence_stats
 
-    gt, pred = _collections(plan)
+    gt = COLLECTIONS.get(plan.gt_dir, "gt")
+    pred = _chunk_predictions(plan, names)
     stats = [sequence_stats(gt[name], pred.get(name), protocol=plan.protocol, tasks=(plan.task,)) for name in names]
     return merge_stats(stats).to_bytes()
 
