@@ -186,6 +186,7 @@ def test_submission_page_refreshes_from_running_to_finished(site, page):
     from server.models import Evaluation
     from server.services import evaluation
 
+    site.wait_finished(site.baseline_ids)  # never stop the worker in the middle of an evaluation
     site.worker.stop()  # this test plays the worker, so it decides when the evaluation runs
     try:
         payload = zip_folder(site.baselines["argmax"])

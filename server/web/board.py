@@ -221,12 +221,13 @@ class BoardCache:
 
     A section is reused while the ``leaderboard_version`` of every split it shows is unchanged
     (one indexed query per request). After a change the section is rebuilt on a background
-    thread; the request waits up to ``WAIT_SECONDS`` for it and otherwise serves the previous
-    section marked as updating (the page's script reloads it), so a page never waits for a
-    large board's rebuild -- only the very first render of a board in a process does.
+    thread; the request waits up to ``WAIT_SECONDS`` for it when the previous build took less than
+    that, and otherwise serves the previous section marked as updating (the page's script reloads
+    it), so a page never waits for a large board's rebuild -- only the very first render of a
+    board in a process does.
     """
 
-    WAIT_SECONDS = 0.1
+    WAIT_SECONDS = 0.05
 
     def __init__(self):
         self._sections: dict[tuple, Section] = {}
@@ -256,8 +257,11 @@ class BoardCache:
                 future = self._pool.submit(self._rebuild, key, runtime, columns, sort_key, descending, limit,
                                            versions, render)
                 self._building[key] = future
+        # Wait for a rebuild expected to fit the budget (small boards: always fresh); a slow one
+        # is not waited for at all, because a waiting request competes for the GIL with it.
+        wait = None if current is None else self.WAIT_SECONDS if current.build_ms < self.WAIT_SECONDS * 1000 else 0.0
         try:
-            section = future.result(timeout=None if current is None else self.WAIT_SECONDS)
+            section = future.result(timeout=wait)
         except FutureTimeout:
             return current, False
         return section, section.versions == versions
