@@ -1,12 +1,12 @@
 """Solver speed and optimality of the 2D baselines, measured in one run on one core.
 
-Prints, for the largest 31-frame windows of the benchmark's test split (the thesis's windows have
-~2,090 nodes): the time per window of the numpy GAEC (the reference every ratio is against), numpy
+Prints, for the 31-frame windows of the benchmark's test split closest to the thesis's size
+(~2,090 nodes): the time per window of the numpy GAEC (the reference every ratio is against), numpy
 GAEC + Kernighan-Lin and bioimage-cpp GAEC + KLj; the exact cutting-plane ILP's time, bound and
 status under a time limit; and each heuristic's gap to the best ILP bound,
 ``gap = (obj_heuristic - bound) / |bound|`` with obj the thesis ILP's edge term ``sum_e c_e s_e``.
-Because the full windows rarely finish, the same is done on 3-frame sub-windows, where the ILP
-proves optimality. Then L-JPA per person box (reduced ILP) against argmax-only, and the full
+Because the full windows rarely finish, the same is done on 3-frame sub-windows of at most 220
+nodes, where the ILP proves optimality within its limit. Then L-JPA per person box (reduced ILP) against argmax-only, and the full
 formulation on the boxes small enough for it.
 
     python bench/solver_speed.py [--benchmark DIR] [--windows 4] [--ilp-time 60]
@@ -38,6 +38,10 @@ from baselines.multicut import MulticutProblem, bioimage_available, gaec, join_c
 from baselines.pairwise import train_from_benchmark  # noqa: E402
 from baselines.runner import split_sequences  # noqa: E402
 from baselines.stgraph import build_graph, build_window  # noqa: E402
+
+
+THESIS_NODES = 2090
+SUB_WINDOW_NODES = 220
 
 
 def timed(func, *args, repeat: int = 3, **kwargs):
@@ -115,6 +119,7 @@ def main() -> None:
     parser.add_argument("--windows", type=int, default=4, help="largest full windows to report")
     parser.add_argument("--ilp-time", type=float, default=60.0, help="ILP time limit per full window (s)")
     parser.add_argument("--sub-windows", type=int, default=6, help="3-frame sub-windows solved exactly")
+    parser.add_argument("--sub-time", type=float, default=120.0, help="ILP time limit per sub-window (s)")
     args = parser.parse_args()
 
     with tempfile.TemporaryDirectory() as tmp:
@@ -126,19 +131,26 @@ def main() -> None:
             print(f"generated the 'small' benchmark (seed 0) in {benchmark}")
         models = train_from_benchmark(benchmark)
 
-        full = sorted(windows_of(benchmark, args.split, models, 31), key=lambda w: -w[2].problem.num_nodes)
-        print(f"== multicut on the {args.windows} largest 31-frame windows of {args.split} "
-              f"(of {len(full)}; bioimage-cpp {'available' if bioimage_available() else 'not installed'})")
+        # Windows closest in size to the thesis's (2,090 nodes); the synthetic crowds make larger ones too.
+        full = sorted(windows_of(benchmark, args.split, models, 31),
+                      key=lambda w: abs(w[2].problem.num_nodes - THESIS_NODES))
+        sizes = sorted(w[2].problem.num_nodes for w in full)
+        print(f"== multicut on the {args.windows} 31-frame windows of {args.split} closest to {THESIS_NODES} nodes "
+              f"(of {len(full)}, {sizes[0]}-{sizes[-1]} nodes, median {int(np.median(sizes))}; "
+              f"bioimage-cpp {'available' if bioimage_available() else 'not installed'})")
         summary = []
         for name, start, window in full[: args.windows]:
             summary.append(report_window(f"{name} frames {start}-{start + 30} "
                                          f"({window.num_spatial} spatial, {window.num_temporal} temporal edges)",
                                          window.problem, args.ilp_time))
         small = sorted(windows_of(benchmark, args.split, models, 3), key=lambda w: -w[2].problem.num_nodes)
-        print(f"\n== multicut on the {args.sub_windows} largest 3-frame sub-windows (exact ILP, 600 s limit)")
+        # Sub-windows of about 200 nodes: the size the exact ILP proves within its time limit.
+        small = [w for w in small if w[2].problem.num_nodes <= SUB_WINDOW_NODES]
+        print(f"\n== multicut on {args.sub_windows} 3-frame sub-windows of <= {SUB_WINDOW_NODES} nodes "
+              f"(exact ILP, {args.sub_time:g} s limit)")
         sub = []
         for name, start, window in small[: args.sub_windows]:
-            sub.append(report_window(f"{name} frames {start}-{start + 2}", window.problem, 600.0))
+            sub.append(report_window(f"{name} frames {start}-{start + 2}", window.problem, args.sub_time))
 
         print("\n== summary")
         for label, rows in (("31-frame windows", summary), ("3-frame sub-windows", sub)):
