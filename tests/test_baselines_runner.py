@@ -51,11 +51,11 @@ def test_predictions_are_valid_and_read_no_val_gt(name, tiny_benchmark, blind_be
     assert report.ok
     assert sorted(pred) == sorted(gt)
     assert validate_submission(gt, pred).ok
-    seq = next(iter(pred.values()))
-    assert seq.num_persons > 0
-    assert np.isfinite(seq.person_scores).all()
-    present = np.isfinite(seq.keypoints[:, :, 0])
-    assert np.isfinite(seq.joint_scores[present]).all()
+    assert sum(seq.num_persons for seq in pred.values()) > 0
+    for seq in pred.values():
+        assert np.isfinite(seq.person_scores).all()
+        present = np.isfinite(seq.keypoints[:, :, 0])
+        assert np.isfinite(seq.joint_scores[present]).all()
 
 
 def test_stgraph_predictions_are_byte_identical_across_runs(tiny_benchmark, models, tmp_path):
