@@ -297,6 +297,10 @@ def test_failed_submission_page_lists_its_errors(app):
         from server.worker.embedded import EmbeddedWorker
 
         rt = app.client.app.state.runtime
+        # stop() leaves one wake-up sentinel per thread (the sweeper's too) in the queue; take
+        # them out, or the new worker thread would read one and exit.
+        while not rt.dispatcher.queue.empty():
+            rt.dispatcher.take()
         rt.worker = EmbeddedWorker(rt.db, app.settings, rt.dispatcher).start()
     page = app.client.get(f"/submissions/{submission_id}", headers={"Authorization": f"Bearer {app.user_token}"}).text
     assert 'data-status="failed"' in page and "data-poll" not in page
@@ -312,3 +316,37 @@ def test_csv_and_json_download_links_serve_the_board(app):
     assert csv_text.splitlines()[0].startswith("rank,submission_id,method_name")
     rows = app.client.get(json_link).json()["rows"]
     assert [r["method_name"] for r in rows][:2] == ["perfect", "half"]
+
+
+def test_a_board_changed_during_a_slow_rebuild_is_served_stale_then_fresh(app):
+    import time
+    from dataclasses import replace
+
+    from server.web.board import BOARDS
+
+    url = f"/challenges/{CHALLENGE}?task=pose-estimation&split=test"
+    deadline = time.monotonic() + 30
+    while 'data-fresh="true"' not in app.client.get(url).text:  # earlier tests changed this board too
+        assert time.monotonic() < deadline
+        time.sleep(0.05)
+    key = (app.db.url, CHALLENGE, "pose-estimation", "test", "ap", True, 100)
+    BOARDS._sections[key] = replace(BOARDS._sections[key], build_ms=10_000.0)  # as if it took 10 s to build
+    response = submit(app.client, "", app.user_token, CHALLENGE, "pose-estimation", "test",
+                      zip_folder(app.root / "half"), method_name="late arrival")
+    late = response.json()["id"]
+    wait_status(app.client, "", late, timeout=120, token=app.user_token)
+    stale = app.client.get(url).text
+    assert 'data-fresh="false"' in stale and "being updated and will reload by itself" in stale
+    assert f'data-submission="{late}"' not in stale  # the previous board, served without waiting
+    deadline = time.monotonic() + 30
+    while 'data-fresh="true"' not in (page := app.client.get(url).text):
+        assert time.monotonic() < deadline, "the rebuilt board never arrived"
+        time.sleep(0.05)
+    assert f'data-submission="{late}"' in page
+
+
+def test_submission_status_endpoint_answers_json(app):
+    submission_id = app.ids[("pose-tracking", "perfect")]
+    assert app.client.get(f"/submissions/{submission_id}/status").json() == {"id": submission_id, "status": "finished"}
+    missing = app.client.get("/submissions/999999/status")
+    assert missing.status_code == 404 and missing.json() == {"detail": "no submission 999999"}

@@ -266,6 +266,21 @@ class BoardCache:
             return current, False
         return section, section.versions == versions
 
+    def prefetch(self, runtime, challenge: str, task: str, split: str, render) -> None:
+        """Start building the default board when it is missing or outdated; never waits."""
+        if task not in PARTNER:
+            return
+        columns = columns_for(task)
+        sort_key, descending = parse_sort(task, None, columns)
+        versions = split_versions(runtime.db, challenge, split)
+        key = (runtime.db.url, challenge, task, split, sort_key, descending, DEFAULT_ROWS)
+        with self._lock:
+            current = self._sections.get(key)
+            if (current is not None and current.versions == versions) or key in self._building or task not in versions:
+                return
+            self._building[key] = self._pool.submit(self._rebuild, key, runtime, columns, sort_key, descending,
+                                                    DEFAULT_ROWS, versions, render)
+
     def _rebuild(self, key, runtime, columns, sort_key, descending, limit, versions, render) -> Section:
         started = time.perf_counter()
         try:

@@ -12,6 +12,7 @@ import time
 from pathlib import Path
 from typing import Annotated
 
+import orjson
 from fastapi import APIRouter, File, Form, Request, UploadFile
 from fastapi.responses import HTMLResponse, RedirectResponse, Response
 from fastapi.templating import Jinja2Templates
@@ -76,9 +77,26 @@ def static(name: str):
 
 @router.get("/", response_class=HTMLResponse)
 def index(request: Request):
-    with _runtime(request).db.read_session() as session:
+    rt = _runtime(request)
+    with rt.db.read_session() as session:
         challenges = catalog.list_challenges(session)
+    # Whoever opens a board next finds it built: start (not wait for) the default boards.
+    for c in challenges:
+        for t in c["tasks"]:
+            for split in t["splits"]:
+                BOARDS.prefetch(rt, c["slug"], t["task"], split, _render_board)
     return _page(request, "index.html", {"challenges": challenges})
+
+
+def warm_boards(runtime) -> None:
+    """Build every challenge's default boards in the background (e.g. at start-up), so that even
+    the first visitor of a board gets it without waiting for the build."""
+    with runtime.db.read_session() as session:
+        challenges = catalog.list_challenges(session)
+    for c in challenges:
+        for t in c["tasks"]:
+            for split in t["splits"]:
+                BOARDS.prefetch(runtime, c["slug"], t["task"], split, _render_board)
 
 
 @router.get("/challenges/{challenge}", response_class=HTMLResponse)
@@ -128,9 +146,9 @@ def submission_status(request: Request, submission_id: int):
     try:
         view = _view(request, submission_id)
     except ServiceError as exc:
-        return Response(f'{{"detail": "{exc.detail}"}}', status_code=exc.status_code, media_type="application/json",
-                        headers=SECURITY_HEADERS)
-    return Response(f'{{"id": {view["id"]}, "status": "{view["status"]}"}}', media_type="application/json",
+        return Response(orjson.dumps({"detail": exc.detail}), status_code=exc.status_code,
+                        media_type="application/json", headers=SECURITY_HEADERS)
+    return Response(orjson.dumps({"id": view["id"], "status": view["status"]}), media_type="application/json",
                     headers={**SECURITY_HEADERS, "Cache-Control": "no-store"})
 
 
