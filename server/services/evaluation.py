@@ -305,13 +305,13 @@ def failure_message(exc: BaseException) -> str:
 
 
 def run_in_process(db: Database, settings: Settings, evaluation_id: int, delivery: str) -> str:
-    """Claim and evaluate in this process (embedded worker); chunked exactly like the chord."""
+    """Claim and evaluate in this process (embedded worker) in one pass: chunks would only add
+    work here, and the predictions parsed during validation are reused from the cache."""
     plan = claim(db, settings, evaluation_id, delivery)
     if plan is None:
         return "skipped"
     try:
-        chunks = chunks_of(plan, settings)
-        results = evaluate_whole(plan) if chunks is None else finish_chunks(plan, [evaluate_chunk(plan, c) for c in chunks])
+        results = evaluate_whole(plan)
     except Exception as exc:  # noqa: BLE001 - any evaluator failure becomes the submission's error
         log.exception("evaluation %s failed", evaluation_id)
         record_failure(db, plan, failure_message(exc))
