@@ -46,7 +46,7 @@ def two_sequences(tmp_path_factory, basic):
 def stack(tmp_path_factory, basic, two_sequences):
     data_dir = tmp_path_factory.mktemp("celery")
     with fresh_postgres_database() as database_url, fresh_redis_db() as broker:
-        env = server_env(data_dir, database_url, broker, chord_min_sequences=3, chord_chunk_sequences=2,
+        env = server_env(data_dir, database_url, broker, chord_min_sequences=3, chord_chunk_sequences=2, daily_quota=100,
                          write_rate_per_minute=0)
         assert run_cli(["migrate"], env).returncode == 0
         created = run_cli(["create-user", "carol", "--team", "team-c"], env)
