@@ -2,13 +2,11 @@
 
 from __future__ import annotations
 
-import dataclasses
 from pathlib import Path
 
 import numpy as np
 
-from evaluator.formats import sequence_document, write_sequence
-from evaluator.formats.jsonio import dumps, write_atomic
+from evaluator.formats import write_sequence
 from evaluator.joints import NUM_JOINTS
 from evaluator.model import ABSENT, VISIBLE, Sequence
 
@@ -58,15 +56,7 @@ def prediction_sequence(
 
 
 def write_prediction(seq: Sequence, out_dir: Path) -> Path:
-    """``out_dir/<name>.json``; a sequence without persons is written with an empty annotation list."""
+    """``out_dir/<name>.json`` (a sequence without persons gets an empty annotation list)."""
     path = Path(out_dir) / f"{seq.name}.json"
-    if seq.num_persons == 0:
-        # The evaluator's writer cannot reshape zero persons yet; write its document of one absent
-        # person with the annotations removed (same images, categories and byte layout).
-        one = Sequence.empty_persons(1)
-        doc = sequence_document(dataclasses.replace(seq, **one), format="posetrack18")
-        doc["annotations"] = []
-        write_atomic(path, dumps(doc))
-        return path
     write_sequence(seq, path, format="posetrack18")
     return path
