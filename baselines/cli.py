@@ -8,6 +8,7 @@ from evaluator.lazycli import LazyGroup
 
 COMMANDS = {
     "synth": "baselines.commands.synth:synth_command",
+    "synth3d": "baselines.commands.synth3d:synth3d_command",
     "run": "baselines.commands.run:run_command",
     "reference": "baselines.commands.reference:reference_command",
     "hand25d": "baselines.commands.hand25d:hand25d_command",
