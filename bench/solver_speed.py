@@ -34,7 +34,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 from baselines.bbox_tracking import frame_boxes  # noqa: E402
 from baselines.evidence import evidence_path, read_evidence  # noqa: E402
 from baselines.ljpa import argmax_pose, associate_box, box_problem, objective, select_in_box, solve_full, solve_reduced  # noqa: E402
-from baselines.multicut import MulticutProblem, bioimage_available, gaec, join_cost, kernighan_lin, solve, solve_ilp  # noqa: E402
+from baselines.multicut import MulticutProblem, bioimage_available, gaec, join_cost, kernighan_lin, solve  # noqa: E402
+from baselines.multicut_ilp import solve_ilp  # noqa: E402
 from baselines.pairwise import train_from_benchmark  # noqa: E402
 from baselines.runner import split_sequences  # noqa: E402
 from baselines.stgraph import build_graph, build_window  # noqa: E402

@@ -15,8 +15,8 @@ from baselines.multicut import (
     join_cost,
     kernighan_lin,
     solve,
-    solve_ilp,
 )
+from baselines.multicut_ilp import solve_ilp
 
 
 def _random_problem(seed: int, n: int = 14, density: float = 0.6) -> MulticutProblem:
