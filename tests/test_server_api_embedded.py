@@ -154,7 +154,7 @@ def test_declared_body_over_the_limit_is_413(env):
     assert response.status_code == 413
 
 
-def test_streamed_upload_over_the_limit_is_413(env, tmp_path):
+def test_upload_stream_over_the_limit_is_cut_off_as_too_large(env, tmp_path):
     from server import storage
     from server.services.errors import TooLarge
 
