@@ -121,7 +121,7 @@ def run_demo(settings: Settings, *, host: str = "127.0.0.1", port: int = 8000, s
     click.echo(f"challenges:       {base}/api/v1/challenges")
     for task in TASKS:
         click.echo(f"leaderboard:      {base}/api/v1/challenges/{CHALLENGE}/leaderboard?task={task}&split=test")
-    click.echo(f"                  (add &format=csv for CSV)")
+    click.echo("                  (add &format=csv for CSV)")
     click.echo(f"upload as 'demo': curl -H 'Authorization: Bearer {outcome['token']}' -F method_name=mine "
                f"-F file=@predictions.zip {base}/api/v1/challenges/{CHALLENGE}/tasks/pose-tracking/splits/val/submissions")
     if not serve:

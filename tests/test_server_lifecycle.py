@@ -13,7 +13,7 @@ from conftest import shared_path
 from server_helpers import degraded_copy, drain, embedded_env, submit, zip_folder
 from sqlalchemy import func, select, update
 
-from server.models import Evaluation, OutboxMessage, ResultRow, Submission, utcnow
+from server.models import Evaluation, OutboxMessage, ResultRow, utcnow
 from server.services import evaluation, outbox
 
 
