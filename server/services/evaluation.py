@@ -283,12 +283,13 @@ def _chunk_predictions(plan: Plan, names: list[str]) -> dict:
 
 def evaluate_chunk(plan: Plan, names: list[str]) -> bytes:
     """Map step: merged statistics of the given sequences, serialised."""
-    from evaluator.evaluate import merge_stats, sequence_stats
+    from evaluator.evaluate import batch_stats
 
     gt = COLLECTIONS.get(plan.gt_dir, "gt")
     pred = _chunk_predictions(plan, names)
-    stats = [sequence_stats(gt[name], pred.get(name), protocol=plan.protocol, tasks=(plan.task,)) for name in names]
-    return merge_stats(stats).to_bytes()
+    # One batch: the tracking state machine advances all sequences of the chunk together.
+    pairs = [(gt[name], pred.get(name)) for name in names]
+    return batch_stats(pairs, protocol=plan.protocol, tasks=(plan.task,)).to_bytes()
 
 
 def finish_chunks(plan: Plan, blobs: list[bytes]) -> dict:
