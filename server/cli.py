@@ -117,6 +117,22 @@ def create_user(settings: Settings, name: str, team: str, admin: bool) -> None:
     click.echo(token)
 
 
+@cli.command("revoke-tokens")
+@click.argument("name")
+@click.option("--prefix", default=None, help="Only the token starting with these characters (as shown at creation).")
+@common
+@_fail_on_service_error
+def revoke_tokens(settings: Settings, name: str, prefix: str | None) -> None:
+    """Revoke a user's API tokens (all of them, or the one with --prefix); effective immediately."""
+    from .services import accounts
+
+    _require_schema(settings)
+    db = _database(settings)
+    with db.session() as session:
+        count = accounts.revoke_tokens(session, name, prefix)
+    click.echo(f"revoked {count} token(s) of user {name!r}")
+
+
 @cli.command("load-gt")
 @click.option("--challenge", required=True)
 @click.option("--task", required=True, type=click.Choice(["pose-estimation", "pose-tracking", "body-3d", "hand-3d"]))

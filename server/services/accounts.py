@@ -10,9 +10,10 @@ from dataclasses import dataclass
 from sqlalchemy import select
 from sqlalchemy.orm import Session
 
-from ..models import ApiToken, Team, User
+from ..models import ApiToken, Team, User, utcnow
 from . import audit
 from .errors import Conflict, Unauthorized
+from .errors import NotFound as NotFoundError
 
 TOKEN_PREFIX = "pt_"
 
@@ -66,6 +67,26 @@ def get_or_create_user(session: Session, name: str, team_name: str, *, admin: bo
     if user is not None:
         return user, None
     return create_user(session, name, team_name, admin=admin)
+
+
+def revoke_tokens(session: Session, user_name: str, prefix: str | None = None) -> int:
+    """Revoke the user's active tokens (only those starting with ``prefix``, or that one token
+    when ``prefix`` is a whole token); audited.
+    Takes effect on the next request: every request re-checks its token against the database."""
+
+    user = session.scalar(select(User).where(User.name == user_name))
+    if user is None:
+        raise NotFoundError(f"no user {user_name!r}")
+    tokens = session.scalars(select(ApiToken).where(ApiToken.user_id == user.id, ApiToken.revoked_at.is_(None))).all()
+    if prefix is not None and len(prefix) > len(TOKEN_PREFIX) + 10:  # a whole token: match its hash
+        revoked = [t for t in tokens if t.token_hash == hash_token(prefix)]
+    else:
+        revoked = [t for t in tokens if prefix is None or t.prefix.startswith(prefix)]
+    now = utcnow()
+    for token in revoked:
+        token.revoked_at = now
+    audit.record(session, None, "token.revoke", f"user:{user_name}", prefixes=[t.prefix for t in revoked])
+    return len(revoked)
 
 
 def authenticate(session: Session, authorization: str | None) -> Principal:
