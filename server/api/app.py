@@ -41,6 +41,40 @@ class BodySizeLimit:
         await self.app(scope, receive, send)
 
 
+class SecurityHeaders:
+    """``nosniff``, no framing and a same-origin referrer on every response (API included), plus a
+    CSP on the interactive API docs, which FastAPI renders from a CDN with one inline script
+    (the app's own pages set their stricter CSP themselves)."""
+
+    COMMON = [(b"x-content-type-options", b"nosniff"), (b"x-frame-options", b"DENY"),
+              (b"referrer-policy", b"same-origin")]
+    DOCS_CSP = (b"default-src 'none'; script-src 'self' 'unsafe-inline' https://cdn.jsdelivr.net; "
+                b"style-src 'self' https://cdn.jsdelivr.net; img-src 'self' data: https://fastapi.tiangolo.com; "
+                b"connect-src 'self'; worker-src blob:; base-uri 'none'; frame-ancestors 'none'")
+    DOCS = ("/docs", "/docs/oauth2-redirect", "/redoc")
+
+    def __init__(self, app):
+        self.app = app
+
+    async def __call__(self, scope, receive, send):
+        if scope["type"] != "http":
+            await self.app(scope, receive, send)
+            return
+        docs = scope.get("path") in self.DOCS
+
+        async def send_with_headers(message):
+            if message["type"] == "http.response.start":
+                headers = list(message.get("headers", ()))
+                present = {name.lower() for name, _ in headers}
+                headers.extend(h for h in self.COMMON if h[0] not in present)
+                if docs and b"content-security-policy" not in present:
+                    headers.append((b"content-security-policy", self.DOCS_CSP))
+                message = {**message, "headers": headers}
+            await send(message)
+
+        await self.app(scope, receive, send_with_headers)
+
+
 class LeaderboardFastPath:
     """Serves cached leaderboards straight from the ASGI layer (no routing, no dependency
     injection, no database): under many concurrent readers this is most requests. Misses and
@@ -117,6 +151,7 @@ def create_app(settings: Settings | None = None, *, runtime: Runtime | None = No
         app.include_router(web)
     app.add_middleware(BodySizeLimit, max_bytes=settings.max_upload_bytes + 64 * 1024)  # multipart overhead
     app.add_middleware(LeaderboardFastPath, runtime=rt)
+    app.add_middleware(SecurityHeaders)
     return app
 
 
