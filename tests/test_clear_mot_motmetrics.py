@@ -17,9 +17,11 @@ from evaluator.joints import JOINT_INDEX, JOINT_NAMES, POSETRACK18_KEYPOINTS  # 
 from posetrack_builders import HEAD_SIZE, person, sequence, write  # noqa: E402
 
 
-def random_scene(rng: np.random.Generator, frames: int):
+def random_scene(rng: np.random.Generator, frames: int, crowded: bool = False):
     n_tracks = int(rng.integers(2, 6))
-    centres = rng.uniform(50, 600, size=(n_tracks, 2))
+    # Crowded: people closer than a head size and duplicate detections, so the assignment has
+    # stars (one object, several hypotheses and vice versa) and general conflicts.
+    centres = rng.uniform(50, 600 if not crowded else 90, size=(n_tracks, 2))
     velocity = rng.normal(0, 6, size=(n_tracks, 2))
     pred_id = np.arange(n_tracks) + 100
     gt_frames, pred_frames = [], []
@@ -40,6 +42,15 @@ def random_scene(rng: np.random.Generator, frames: int):
                 people.append(ann)
         if rng.random() < 0.5:
             people.append(person(900 + f, *rng.uniform(50, 600, 2)))
+        if crowded:
+            for k, ann in enumerate(list(people)):
+                if rng.random() < 0.5:
+                    dup = dict(ann, track_id=2000 + 10 * f + k)
+                    kp = np.array(ann["keypoints"], float).reshape(-1, 3)
+                    present = kp[:, 2] > 0
+                    kp[present, :2] += rng.normal(0, 6, size=(present.sum(), 2))
+                    dup["keypoints"] = kp.reshape(-1).tolist()
+                    people.append(dup)
         pred_frames.append(people)
     return gt_frames, pred_frames
 
@@ -67,10 +78,11 @@ def motmetrics_counts(gt_frames, pred_frames):
     return totals
 
 
+@pytest.mark.parametrize("crowded", [False, True])
 @pytest.mark.parametrize("seed", range(8))
-def test_counts_equal_motmetrics_on_random_scene(tmp_path, seed):
+def test_counts_equal_motmetrics_on_random_scene(tmp_path, seed, crowded):
     rng = np.random.default_rng(seed)
-    gt_frames, pred_frames = random_scene(rng, frames=12)
+    gt_frames, pred_frames = random_scene(rng, frames=12, crowded=crowded)
     write(tmp_path / "gt", {"000001_mpii_test": sequence(gt_frames)})
     write(tmp_path / "pred", {"000001_mpii_test": sequence(pred_frames)})
     gt, _ = load_collection(tmp_path / "gt", "gt")

@@ -179,10 +179,13 @@ def _state_machine(t, grp, g, h, o, y, d, simple, num_obj) -> tuple[np.ndarray, 
         picked = [rest[alone]]
         conflicted = rest[~alone]
         if conflicted.size:
-            groups = grp[idx[conflicted]]
-            for value in np.unique(groups):
-                sub = conflicted[groups == value]
-                picked.append(sub[_assign(g[idx[sub]], h[idx[sub]], d[idx[sub]])])
+            stars, general = _stars(conflicted, g_loc, h_loc, g_cnt, h_cnt, d[idx], ug.size, uh.size)
+            picked.append(stars)
+            if general.size:
+                groups = grp[idx[general]]
+                for value in np.unique(groups):
+                    sub = general[groups == value]
+                    picked.append(sub[_assign(g[idx[sub]], h[idx[sub]], d[idx[sub]])])
         new = idx[np.concatenate(picked)]
         prev = last_hyp[o[new]]
         is_switch[new] = (prev >= 0) & (prev != y[new])
@@ -195,6 +198,27 @@ def _sorted_pairs(b: _Batch) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Pairs (GT entry, prediction entry, distance) sorted by (frame, group, GT entry)."""
     order = np.lexsort((b.pair_gt, b.gt_group[b.pair_gt], b.gt_frame[b.pair_gt]))
     return b.pair_gt[order], b.pair_pr[order], b.pair_d[order]
+
+
+def _stars(pairs, g_loc, h_loc, g_cnt, h_cnt, dist, num_g, num_h) -> tuple[np.ndarray, np.ndarray]:
+    """Solve star-shaped conflicts directly: one object whose hypotheses have no other object
+    (or one hypothesis whose objects have no other hypothesis) takes its closest partner, which
+    is the maximum-cardinality, minimum-distance choice. Returns (chosen pairs, pairs left for
+    the solver)."""
+    gl, hl = g_loc[pairs], h_loc[pairs]
+    gc, hc = g_cnt[gl], h_cnt[hl]
+    g_star = ~(np.bincount(gl, weights=hc != 1, minlength=num_g) > 0)[gl]
+    h_star = ~(np.bincount(hl, weights=gc != 1, minlength=num_h) > 0)[hl]
+    chosen = []
+    for star, centre in ((g_star, gl), (h_star, hl)):
+        members = pairs[star]
+        if members.size:
+            order = np.lexsort((np.arange(members.size), dist[members], centre[star]))
+            first = np.ones(order.size, dtype=bool)
+            first[1:] = centre[star][order][1:] != centre[star][order][:-1]
+            chosen.append(members[order[first]])
+    chosen = np.concatenate(chosen) if chosen else np.zeros(0, np.intp)
+    return chosen, pairs[~g_star & ~h_star]
 
 
 def _simple_pairs(pair_gt: np.ndarray, pair_pr: np.ndarray, num_gt: int, num_pr: int) -> np.ndarray:
