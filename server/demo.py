@@ -47,7 +47,7 @@ def _zip(folder: Path) -> bytes:
 
 def prepare_demo(settings: Settings, runtime, *, echo=click.echo) -> dict:
     """Steps 1-3; returns {"token": demo user's token, "submissions": [ids]}."""
-    from baselines.runner import BASELINE_NAMES, run_baseline
+    from baselines.runner import BASELINE_NAMES, run_baseline, train_from_benchmark
     from baselines.synth import generate_benchmark
 
     bench = settings.data_dir / "demo-benchmark"
@@ -69,6 +69,7 @@ def prepare_demo(settings: Settings, runtime, *, echo=click.echo) -> dict:
         done = {(s.split_id, s.method_name) for s in session.scalars(select(Submission).where(
             Submission.team_id == baseline_user.team_id, Submission.status.in_(("queued", "running", "finished"))))}
     ids = []
+    models = None  # pairwise models, trained once on the train split when a baseline must run
     for name in BASELINE_NAMES:
         pending = [task for task in TASKS if (refs[task].split_id, name) not in done]
         if not pending:
@@ -77,7 +78,9 @@ def prepare_demo(settings: Settings, runtime, *, echo=click.echo) -> dict:
         if not any(out.glob("*.json")):
             echo(f"running baseline {name} on the test split ...")
             started = time.monotonic()
-            run_baseline(name, bench, "test", out)
+            if models is None:
+                models = train_from_benchmark(bench)
+            run_baseline(name, bench, "test", out, models=models)
             echo(f"  {name}: {time.monotonic() - started:.1f} s")
         payload = _zip(out)
         card = MethodCard(method_name=name, description=BASELINE_CARDS.get(name, "bundled baseline"),
@@ -116,7 +119,7 @@ def run_demo(settings: Settings, *, host: str = "127.0.0.1", port: int = 8000, s
     from .api.app import _web_router
 
     if _web_router() is not None:
-        click.echo(f"leaderboard page: {base}/")
+        click.echo(f"leaderboard page: {base}/challenges/{CHALLENGE}")
     click.echo(f"API docs:         {base}/docs")
     click.echo(f"challenges:       {base}/api/v1/challenges")
     for task in TASKS:

@@ -89,7 +89,10 @@ class EmbeddedWorker:
 
     def stop(self, timeout: float = 10.0) -> None:
         self._stop.set()
-        for _ in self._threads:
-            self.dispatcher.queue.put(None)
+        # One wake-up marker per queue reader; the sweeper waits on the event, not the queue
+        # (an extra marker would make a later worker on this queue exit at once).
+        for thread in self._threads:
+            if thread.name != "posetrack-sweeper":
+                self.dispatcher.queue.put(None)
         for thread in self._threads:
             thread.join(timeout)
