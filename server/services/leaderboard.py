@@ -16,7 +16,7 @@ import time
 from dataclasses import dataclass
 
 import orjson
-from sqlalchemy import select
+from sqlalchemy import and_, or_, select
 from sqlalchemy.orm import Session
 
 from evaluator.errors import Problem
@@ -76,9 +76,12 @@ def build_rows(session: Session, split_id: int, task: str) -> list[dict]:
     per_joint: dict[int, dict] = {e: {} for e in by_evaluation}
     wanted = {headlines[m] for m in PER_JOINT.get(task, ()) if m in headlines}
     if by_evaluation:
+        # Only what a row shows: every headline's total, and per joint only the per-joint metrics.
         results = session.execute(
             select(ResultRow.evaluation_id, ResultRow.metric, ResultRow.joint, ResultRow.value)
-            .where(ResultRow.evaluation_id.in_(list(by_evaluation)), ResultRow.metric.in_(list(headlines.values())))
+            .where(ResultRow.evaluation_id.in_(list(by_evaluation)),
+                   or_(and_(ResultRow.metric.in_(list(headlines.values())), ResultRow.joint == "total"),
+                       ResultRow.metric.in_(list(wanted))))
         ).all()
         for evaluation_id, metric, joint, value in results:
             short = stored_to_short[metric]
