@@ -364,10 +364,21 @@ def flatten_results(results: dict) -> list[tuple[str, str, float | None]]:
 
 # --- admin operations -------------------------------------------------------------------------------
 
+MAX_ROW_ID = 2**31 - 1  # INTEGER primary keys (PostgreSQL int4; SQLite takes up to 2**63 - 1)
+
+
+def get_submission(session: Session, submission_id: int) -> Submission | None:
+    """The submission, or None -- also for ids no row can have (a bare lookup of such an id
+    raises in the database driver, which would surface as a 500)."""
+    if not 0 < submission_id <= MAX_ROW_ID:
+        return None
+    return session.get(Submission, submission_id)
+
+
 def reevaluate(session: Session, submission_id: int, *, force: bool = False) -> OutboxMessage | None:
     from .catalog import current_gt
 
-    submission = session.get(Submission, submission_id)
+    submission = get_submission(session, submission_id)
     if submission is None:
         raise NotFound(f"no submission {submission_id}")
     if submission.status == "cancelled" and not force:

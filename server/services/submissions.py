@@ -9,6 +9,7 @@ commit -> publish the outbox message.
 
 from __future__ import annotations
 
+import logging
 import threading
 from dataclasses import dataclass
 from pathlib import Path
@@ -18,7 +19,7 @@ from urllib.parse import urlparse
 import orjson
 from sqlalchemy import select, update
 
-from evaluator.errors import Problem
+from evaluator.errors import InvalidInput, Problem
 
 from .. import storage
 from ..db import Database, is_sqlite
@@ -28,6 +29,8 @@ from . import audit, evaluation, outbox, quotas
 from .accounts import Principal
 from .catalog import SplitRef, current_gt, split_ref
 from .errors import Conflict, Forbidden, InvalidUpload, NotFound
+
+log = logging.getLogger(__name__)
 
 # SQLite has no row locks; one process-wide lock serialises quota re-check + insert instead.
 _SQLITE_QUOTA_LOCK = threading.Lock()
@@ -82,14 +85,34 @@ def validate_upload(gt_dir: Path, files_dir: Path, protocol: str, task: str):
     from evaluator.formats import load_collection
     from evaluator.validation import validate_submission
 
-    pred, report = load_collection(files_dir, role="pred")
-    gt = evaluation.COLLECTIONS.get(gt_dir, "gt")
-    checked = validate_submission(gt, pred, protocol=protocol, tasks=(task,), pred_root=".", read_report=report)
+    try:
+        pred, report = load_collection(files_dir, role="pred")
+        gt = evaluation.COLLECTIONS.get(gt_dir, "gt")
+        checked = validate_submission(gt, pred, protocol=protocol, tasks=(task,), pred_root=".", read_report=report)
+    except InvalidInput:
+        raise
+    except Exception as exc:  # noqa: BLE001 - a reader defect must not become a 500 for the uploader
+        log.exception("reading upload %s failed", files_dir)
+        raise InvalidUpload("the submission could not be read", [Problem(
+            _unreadable_file(files_dir), "", f"content the reader cannot handle ({type(exc).__name__}: {exc})",
+            "a PoseTrack JSON file per sequence with the documented field types")]) from exc
     problems = report.errors + checked.errors
     if problems:
         problems = _relative_problems(problems, files_dir)
         raise InvalidUpload(f"{len(problems)} validation error(s) in the submission", problems)
     return pred
+
+
+def _unreadable_file(files_dir: Path) -> str:
+    """The first member whose reading raises (one by one), for the error message."""
+    from evaluator.formats import load_collection
+
+    for path in sorted(files_dir.glob("*.json")):
+        try:
+            load_collection(path, role="pred")
+        except Exception:  # noqa: BLE001
+            return path.name
+    return "upload"
 
 
 def create_submission(db: Database, settings: Settings, dispatcher, principal: Principal, ref: SplitRef,
@@ -147,7 +170,7 @@ def _visible(submission: Submission, principal: Principal | None) -> bool:
 def submission_view(db: Database, submission_id: int, principal: Principal | None) -> dict:
     """``{"id", "status", "error", "results", ...}``; results once finished (the evaluator's JSON)."""
     with db.read_session() as session:
-        submission = session.get(Submission, submission_id)
+        submission = evaluation.get_submission(session, submission_id)
         if submission is None or not _visible(submission, principal):
             raise NotFound(f"no submission {submission_id}")
         results = None
@@ -169,7 +192,7 @@ def submission_view(db: Database, submission_id: int, principal: Principal | Non
 
 def cancel(db: Database, submission_id: int, principal: Principal) -> dict:
     with db.session() as session:
-        submission = session.get(Submission, submission_id)
+        submission = evaluation.get_submission(session, submission_id)
         if submission is None or not _visible(submission, principal):
             raise NotFound(f"no submission {submission_id}")
         if not (principal.is_admin or principal.team_id == submission.team_id):
@@ -188,7 +211,7 @@ def cancel(db: Database, submission_id: int, principal: Principal) -> dict:
 
 def set_hidden(db: Database, submission_id: int, hidden: bool, principal: Principal) -> dict:
     with db.session() as session:
-        submission = session.get(Submission, submission_id)
+        submission = evaluation.get_submission(session, submission_id)
         if submission is None:
             raise NotFound(f"no submission {submission_id}")
         submission.hidden = hidden
