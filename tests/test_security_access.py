@@ -157,7 +157,7 @@ def test_private_result_of_another_team_is_a_404_like_a_missing_id(env, submissi
 
 def test_guessing_ids_reveals_no_private_result_of_another_team(env, submissions):
     visible = {}
-    for submission_id in [-1, 0, *range(1, max(submissions.values()) + 20), 2**31 - 1, 2**63 - 1]:
+    for submission_id in [-1, 0, *range(1, max(submissions.values()) + 20), 2**31 - 1, 2**31, 2**63 - 1, 2**63, 2**64]:
         for headers in ({}, auth(env.other_token)):
             response = env.client.get(f"/api/v1/submissions/{submission_id}", headers=headers)
             assert response.status_code in (200, 404, 422), (submission_id, response.text)

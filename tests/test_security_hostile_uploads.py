@@ -47,21 +47,27 @@ def test_corpus_has_at_least_fifty_cases():
     assert len(corpus()) >= 50
 
 
-def test_hostile_upload_is_rejected_with_a_message_naming_the_problem(env, hostile, request):
-    if hostile.gap:
-        request.applymarker(pytest.mark.xfail(strict=True, reason=hostile.gap))
+def test_hostile_upload_is_rejected_with_a_message_naming_the_problem(env, hostile):
     before = _stored(env)
     response = env.client.post("/api/v1/challenges/h/tasks/pose-tracking/splits/test/submissions",
                                headers={"Authorization": f"Bearer {env.user_token}"},
                                data={"method_name": "hostile", **hostile.form},
                                files={"file": (hostile.filename, hostile.payload, "application/octet-stream")})
-    assert response.status_code == hostile.status, response.text[:2000]
-    body = response.json()
-    assert body["detail"]
+    assert response.status_code < 500, response.text[:2000]  # never, not even for a known gap
     text = response.text.lower()
-    for word in hostile.mentions:
-        assert word.lower() in text, f"{word!r} not in {response.text[:2000]}"
-    assert _stored(env) == before
+    failures = []
+    if response.status_code != hostile.status:
+        failures.append(f"status {response.status_code}, expected {hostile.status}: {response.text[:2000]}")
+    elif not response.json()["detail"]:
+        failures.append("empty detail")
+    failures += [f"{word!r} not in {response.text[:2000]}" for word in hostile.mentions if word.lower() not in text]
+    if hostile.status >= 400 and _stored(env) != before:
+        failures.append("the rejected upload left a submission, outbox message or file behind")
+    if hostile.gap:
+        if not failures:
+            pytest.fail(f"known gap fixed ({hostile.gap}): clear the case's gap field")
+        pytest.xfail(hostile.gap)
+    assert failures == []
 
 
 def _stored(env) -> tuple[int, int, list]:

@@ -198,6 +198,11 @@ def build_corpus(pred_dir: Path) -> list[HostileCase]:
     case("track_id as a string", base.mutate(_set(["annotations", 0, "track_id"], "seven")), 422, first, "track_id")
     case("track_id fractional", base.mutate(_set(["annotations", 0, "track_id"], 1.5)), 422, first, "track_id")
     case("image_id of no image", base.mutate(_set(["annotations", 0, "image_id"], 123456789)), 422, first, "image_id")
+    unhashable = "evaluator.formats.posetrack18 raises TypeError on an unhashable image_id (the server answers 422 naming the file)"
+    case("image_id as a list", base.mutate(_set(["annotations", 0, "image_id"], [image0])), 422, first, "image_id",
+         gap=unhashable)
+    case("image_id as an object", base.mutate(_set(["annotations", 0, "image_id"], {"id": image0})), 422, first,
+         "image_id", gap=unhashable)
     case("2017 annolist not a list", base.zip_with({first: b'{"annolist": 7}'}), 422, first, "annolist")
 
     # --- duplicate ids -----------------------------------------------------------------------------
@@ -232,5 +237,4 @@ def build_corpus(pred_dir: Path) -> list[HostileCase]:
     case("method name of 10k characters", base.zip_with(), 422, "method_name", form={"method_name": "m" * 10_000})
     case("baseline flag from a participant", base.zip_with(), 403, "admin", form={"is_baseline": "true"})
     case("public flag not a boolean", base.zip_with(), 422, "public", form={"public": "maybe"})
-    del image0
     return cases
