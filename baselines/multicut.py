@@ -156,25 +156,54 @@ def contract_fixed(problem: MulticutProblem, fixed_labels: np.ndarray | None) ->
 # --------------------------------------------------------------------------- GAEC
 
 
+# Dense bookkeeping holds an (m, m) float64 matrix over the m nodes with a positive edge; above
+# this many such nodes (72 MB) the dict-of-dicts contraction is used instead (same result).
+GAEC_DENSE_MAX_NODES = 3000
+
+
 def gaec(problem: MulticutProblem) -> np.ndarray:
     """Greedy additive edge contraction: contract the heaviest positive edge until none is left.
 
     After contracting (a, b), parallel edges are summed: ``w(ab, x) = w(a, x) + w(b, x)``.
-    Ties are broken by the smaller (u, v) pair (heap order), so runs are reproducible.
-    Returns labels 0.. in order of each cluster's first node.
+    Ties are broken by the smaller (u, v) pair (heap order), so runs are reproducible; the cluster
+    with more neighbours keeps its id (ties: u). Returns labels 0.. in order of each cluster's
+    first node. Two exact implementations of the same contraction sequence: numpy rows
+    (:func:`_gaec_dense`) up to ``GAEC_DENSE_MAX_NODES`` contractible nodes, dicts above.
     """
     n = problem.num_nodes
-    adjacency: list[dict[int, float]] = [dict() for _ in range(n)]
-    us = problem.edges[:, 0].tolist()
-    vs = problem.edges[:, 1].tolist()
-    ws = problem.weights.tolist()
-    heap = []
-    for u, v, w in zip(us, vs, ws):
-        adjacency[u][v] = w
-        adjacency[v][u] = w
-        if w > 0:
-            heap.append((-w, u, v))
-    heapq.heapify(heap)
+    positive = problem.weights > 0
+    contractible = np.unique(problem.edges[positive])
+    if contractible.size <= GAEC_DENSE_MAX_NODES:
+        parent = _gaec_dense(problem, contractible)
+    else:
+        parent = _gaec_dict(problem)
+    roots = np.asarray(parent, dtype=np.intp) if n else np.zeros(0, dtype=np.intp)
+    # Path compression, vectorised: repeat until every node points at a root.
+    while True:
+        nxt = roots[roots]
+        if np.array_equal(nxt, roots):
+            break
+        roots = nxt
+    return _first_occurrence_ids(roots)
+
+
+def _positive_heap(problem: MulticutProblem) -> list[tuple[float, int, int]]:
+    """Heap entries ``(-w, u, v)`` of the positive edges, sorted (a sorted list is a heap)."""
+    positive = problem.weights > 0
+    u, v, w = problem.edges[positive, 0], problem.edges[positive, 1], problem.weights[positive]
+    order = np.lexsort((v, u, -w))
+    return list(zip((-w[order]).tolist(), u[order].tolist(), v[order].tolist()))
+
+
+def _gaec_dict(problem: MulticutProblem) -> list[int]:
+    """GAEC with one dict of neighbour weights per node; returns the parent of every node."""
+    n = problem.num_nodes
+    adj = _adjacency_csr(problem)
+    indptr, indices, data = adj.indptr.tolist(), adj.indices.tolist(), adj.data.tolist()
+    adjacency: list[dict[int, float]] = [
+        dict(zip(indices[indptr[i] : indptr[i + 1]], data[indptr[i] : indptr[i + 1]])) for i in range(n)
+    ]
+    heap = _positive_heap(problem)
     parent = list(range(n))
     while heap:
         neg_w, u, v = heapq.heappop(heap)
@@ -197,14 +226,67 @@ def gaec(problem: MulticutProblem) -> np.ndarray:
             if merged > 0:
                 heapq.heappush(heap, (-merged, min(keep, x), max(keep, x)))
         adjacency[gone] = {}
-    roots = np.array(parent, dtype=np.intp)
-    # Path compression, vectorised: repeat until every node points at a root.
-    while True:
-        nxt = roots[roots]
-        if np.array_equal(nxt, roots):
-            break
-        roots = nxt
-    return _first_occurrence_ids(roots)
+    return parent
+
+
+def _gaec_dense(problem: MulticutProblem, contractible: np.ndarray) -> list[int]:
+    """GAEC with numpy rows: the same contraction sequence and sums as :func:`_gaec_dict`.
+
+    Only the m nodes with a positive edge can ever be contracted (a summed weight is positive
+    only if one of its terms is), so weights live in an (m, m) matrix; absent edges hold 0.0,
+    which leaves every sum ``w(a, x) + w(b, x)`` bit-identical to the dict version. Neighbour
+    sets are an (m, n) boolean matrix, because the keep rule counts all neighbours.
+    """
+    n, m = problem.num_nodes, contractible.size
+    e, w = problem.edges, problem.weights
+    local = np.full(n, -1, dtype=np.intp)
+    local[contractible] = np.arange(m)
+    lu, lv = local[e[:, 0]], local[e[:, 1]]
+    both = (lu >= 0) & (lv >= 0)
+    weight = np.zeros((m, m))
+    weight[lu[both], lv[both]] = w[both]
+    weight[lv[both], lu[both]] = w[both]
+    linked = np.zeros((m, n), dtype=bool)
+    linked[lu[lu >= 0], e[lu >= 0, 1]] = True
+    linked[lv[lv >= 0], e[lv >= 0, 0]] = True
+    degree = np.bincount(e.ravel(), minlength=n)
+    heap = _positive_heap(problem)
+    parent = list(range(n))
+    while heap:
+        neg_w, u, v = heapq.heappop(heap)
+        if parent[u] != u or parent[v] != v:
+            continue
+        iu, iv = local[u], local[v]
+        if not linked[iu, v] or weight[iu, iv] != -neg_w:
+            continue  # stale: the weight changed since the push
+        keep, gone, ik, ig = (u, v, iu, iv) if degree[u] >= degree[v] else (v, u, iv, iu)
+        parent[gone] = keep
+        keep_links, gone_links = linked[ik], linked[ig]
+        keep_links[gone] = False
+        gone_links[keep] = False
+        # A common neighbour loses its edge to gone; the others now see keep instead of gone.
+        degree[keep_links & gone_links] -= 1
+        keep_links |= gone_links
+        degree[keep] = np.count_nonzero(keep_links)
+        rows = local[np.flatnonzero(gone_links)]
+        rows = rows[rows >= 0]
+        linked[rows, gone] = False
+        linked[rows, keep] = True
+        gone_links[:] = False
+        keep_weights = weight[ik]
+        keep_weights += weight[ig]
+        keep_weights[ik] = 0.0
+        keep_weights[ig] = 0.0
+        weight[rows, ik] = keep_weights[rows]
+        weight[ig, :] = 0.0
+        weight[rows, ig] = 0.0
+        rows = rows[keep_weights[rows] > 0]
+        if rows.size:
+            xs = contractible[rows]
+            for item in zip((-keep_weights[rows]).tolist(), np.minimum(xs, keep).tolist(),
+                            np.maximum(xs, keep).tolist()):
+                heapq.heappush(heap, item)
+    return parent
 
 
 # --------------------------------------------------------------------------- Kernighan-Lin
