@@ -33,6 +33,7 @@ import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 
 SOLVERS = ("numpy", "bioimage")
+_DENSE_PAIR_NODES = 1024  # from_pairs bins keys in an n^2 table up to here (8 MB)
 
 
 @dataclass(frozen=True, eq=False)
@@ -66,8 +67,15 @@ class MulticutProblem:
         keep = u != v
         lo, hi, w = np.minimum(u, v)[keep], np.maximum(u, v)[keep], w[keep]
         key = lo.astype(np.int64) * num_nodes + hi
-        uniq, inverse = np.unique(key, return_inverse=True)
-        summed = np.bincount(inverse, weights=w, minlength=uniq.size)
+        if num_nodes <= _DENSE_PAIR_NODES:
+            # Bin per (lo, hi) key without sorting; bincount adds in input order either way, so the
+            # sums are bit-identical to the np.unique path.
+            counts = np.bincount(key, minlength=num_nodes * num_nodes)
+            uniq = np.flatnonzero(counts)
+            summed = np.bincount(key, weights=w, minlength=num_nodes * num_nodes)[uniq]
+        else:
+            uniq, inverse = np.unique(key, return_inverse=True)
+            summed = np.bincount(inverse, weights=w, minlength=uniq.size)
         edges = np.stack([uniq // num_nodes, uniq % num_nodes], axis=1).astype(np.intp)
         return MulticutProblem(num_nodes, edges, summed)
 
@@ -313,31 +321,40 @@ def _move_pass(adj: sp.csr_matrix, labels: np.ndarray, patience: int) -> tuple[n
     k = int(labels.max()) + 1 if n else 0
     spare = min(n, 64)  # empty clusters available for moves to a new cluster
     width = k + spare
-    onehot = sp.csr_matrix((np.ones(n), (np.arange(n), labels)), shape=(n, width))
-    gains = (adj @ onehot).toarray()
+    # G = adj @ onehot(labels), binned directly: each (i, c) sums w_ij in CSR order, as the sparse
+    # product does, so the gains are bit-identical to it.
+    rows_of = np.repeat(np.arange(n), np.diff(adj.indptr))
+    gains = np.bincount(rows_of * width + labels[adj.indices], weights=adj.data,
+                        minlength=n * width).reshape(n, width)
     labels = labels.copy()
     sizes = np.bincount(labels, minlength=width)
     empty = list(range(width - 1, k - 1, -1))
     indptr, indices, data = adj.indptr, adj.indices, adj.data
 
+    # Column penalty: -inf for empty clusters except the one offered as "new cluster" (they are
+    # all equal), 0 elsewhere; adding 0.0 leaves every gain bit-identical.
+    penalty = np.zeros(width)
+
+    def update_penalty() -> None:
+        penalty[:] = np.where(sizes == 0, -np.inf, 0.0)
+        if empty:
+            penalty[empty[-1]] = 0.0
+
     def row_best(rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         block = gains[rows]
-        own = block[np.arange(rows.size), labels[rows]]
-        block[np.arange(rows.size), labels[rows]] = -np.inf
-        # Empty columns stand for "new cluster"; only the next one is offered (they are equal).
-        if empty:
-            mask = sizes == 0
-            mask[empty[-1]] = False
-            block[:, mask] = -np.inf
-        else:
-            block[:, sizes == 0] = -np.inf
+        block += penalty
+        r = np.arange(rows.size)
+        own_cluster = labels[rows]
+        own = block[r, own_cluster]  # own cluster is never empty: penalty 0
+        block[r, own_cluster] = -np.inf
         target = np.argmax(block, axis=1)
-        best = block[np.arange(rows.size), target] - own
+        best = block[r, target] - own
         # A node alone in its cluster gains nothing by moving to a new one.
-        alone_new = (sizes[labels[rows]] == 1) & (sizes[target] == 0)
+        alone_new = (sizes[own_cluster] == 1) & (sizes[target] == 0)
         best[alone_new] = -np.inf
         return best, target
 
+    update_penalty()
     best_gain, best_target = row_best(np.arange(n))
     moved = np.zeros(n, dtype=bool)
     history: list[tuple[int, int, int]] = []
@@ -360,6 +377,7 @@ def _move_pass(adj: sp.csr_matrix, labels: np.ndarray, patience: int) -> tuple[n
             empty.pop()
         if sizes[a] == 0:
             empty.append(a)
+        update_penalty()
         nbrs = indices[indptr[i] : indptr[i + 1]]
         w = data[indptr[i] : indptr[i + 1]]
         gains[nbrs, a] -= w
