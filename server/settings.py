@@ -46,6 +46,10 @@ class Settings(BaseSettings):
     outbox_retry_seconds: float = 10.0
     sweep_interval_seconds: float = 15.0
     running_lease_seconds: int = 2000
+    # Queued work whose message was published this long ago without being claimed is published
+    # again (new delivery id): the broker lost it (e.g. Redis restarted without persistence).
+    # Duplicates are harmless (claims are idempotent); keep it above the usual queue wait.
+    queued_republish_seconds: float = 3600.0
 
     # Leaderboards changed by other processes show up within this many seconds.
     leaderboard_cache_seconds: float = 0.5

@@ -6,6 +6,7 @@ from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 import orjson
 from fastapi.responses import Response
+from sqlalchemy.exc import InterfaceError, OperationalError
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from ..services.errors import ServiceError
@@ -28,6 +29,16 @@ def install(app: FastAPI) -> None:
     async def _http_error(_request: Request, exc: StarletteHTTPException):
         return json_response({"detail": exc.detail, "errors": []}, status_code=exc.status_code,
                               headers=getattr(exc, "headers", None))
+
+    @app.exception_handler(OperationalError)
+    @app.exception_handler(InterfaceError)
+    async def _database_down(_request: Request, exc: Exception):
+        # The database is unreachable (stopped, restarting, connections exhausted): a temporary
+        # condition the client should retry, not a server bug. Nothing was committed.
+        return json_response({"detail": "database unavailable; nothing was stored, retry in a few seconds",
+                              "errors": [{"file": "server", "path": "database", "found": type(exc).__name__,
+                                          "expected": "a reachable database"}]},
+                             status_code=503, headers={"Retry-After": "5"})
 
     @app.exception_handler(RequestValidationError)
     async def _request_error(_request: Request, exc: RequestValidationError):

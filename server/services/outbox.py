@@ -5,7 +5,10 @@ sweep():
 1. outbox rows unpublished for ``outbox_retry_seconds`` are published (broker was down);
 2. running evaluations whose lease expired are set back to queued with a new outbox row
    (worker lost without the broker redelivering), or failed after ``MAX_ATTEMPTS`` claims;
-3. with ``redeliver_queued`` (embedded workers: their in-memory queue dies with the process, and
+3. queued evaluations whose newest message went out ``queued_republish_seconds`` ago and was
+   never claimed get a new outbox row (the broker lost the message, e.g. Redis restarted
+   without persistence);
+4. with ``redeliver_queued`` (embedded workers: their in-memory queue dies with the process, and
    a stand-alone embedded worker polls the database this way) every queued evaluation is
    published again under its latest delivery id -- harmless, claims are idempotent.
 """
@@ -84,6 +87,16 @@ def sweep(db: Database, dispatcher: Dispatcher, settings: Settings, *, redeliver
                 evaluation.status, evaluation.claimed_by, evaluation.lease_expires_at = "queued", None, None
                 created.append(OutboxMessage(evaluation_id=evaluation.id, attempts=0))
                 requeued += 1
+        lost_before = now - timedelta(seconds=settings.queued_republish_seconds)
+        newest = (select(OutboxMessage.evaluation_id, func.max(OutboxMessage.id).label("message_id"))
+                  .group_by(OutboxMessage.evaluation_id).subquery())
+        lost = session.scalars(
+            select(Evaluation).join(newest, newest.c.evaluation_id == Evaluation.id)
+            .join(OutboxMessage, OutboxMessage.id == newest.c.message_id)
+            .where(Evaluation.status == "queued", OutboxMessage.published_at < lost_before)).all()
+        for evaluation in lost:
+            created.append(OutboxMessage(evaluation_id=evaluation.id, attempts=0))
+        republished = len(lost)
         session.add_all(created)
         session.flush()
         fresh = [message.id for message in created]
@@ -94,4 +107,4 @@ def sweep(db: Database, dispatcher: Dispatcher, settings: Settings, *, redeliver
     sent = publish(db, dispatcher, sorted(set(overdue) | set(fresh)))
     if redeliver_queued:
         sent += redeliver(db, dispatcher)
-    return {"requeued": requeued, "gave_up": gave_up, "published": sent}
+    return {"requeued": requeued, "gave_up": gave_up, "republished": republished, "published": sent}

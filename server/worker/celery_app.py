@@ -89,7 +89,8 @@ class CeleryDispatcher:
     def ping(self) -> str:
         import redis
 
-        redis.Redis.from_url(settings.broker_url, socket_timeout=1, socket_connect_timeout=1).ping()
+        # This dispatcher's broker, not the module's (an app may be made for other settings).
+        redis.Redis.from_url(self.celery.conf.broker_url, socket_timeout=1, socket_connect_timeout=1).ping()
         return "ok"
 
 
