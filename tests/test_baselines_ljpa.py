@@ -5,10 +5,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+import baselines.ljpa as ljpa_module
 from baselines.ljpa import (
     LjpaProblem,
     argmax_pose,
     associate_box,
+    branch_and_bound,
     cost_from_probability,
     merge_by_joint,
     objective,
@@ -171,3 +173,35 @@ def test_ljpa_decodes_the_most_confident_kept_detection_of_each_type():
     assert pose.keypoints[3].tolist() == [10.0, 20.0]
     assert pose.scores[3] == 0.75
     assert pose.num_joints == 2
+
+
+def _enumerated_optimum(problem: LjpaProblem) -> np.ndarray:
+    n = problem.size
+    masks = ((np.arange(1 << n)[:, None] >> np.arange(n)) & 1).astype(np.float64)
+    values = masks @ problem.unary + ((masks[:, problem.pair_i] * masks[:, problem.pair_j]) @ problem.pair_cost)
+    return masks[int(np.argmin(values))] > 0.5
+
+
+def test_branch_and_bound_finds_the_enumerated_optimum():
+    for seed in range(5):
+        problem = _random_problem(14, 100 + seed)
+        assert branch_and_bound(problem).tolist() == _enumerated_optimum(problem).tolist()
+
+
+def test_branch_and_bound_and_highs_select_the_same_candidates():
+    for seed in range(4):
+        problem = _random_problem(24, 200 + seed)
+        assert solve_reduced(problem, solver="bnb").tolist() == solve_reduced(problem, solver="highs").tolist()
+
+
+def test_branch_and_bound_gives_up_beyond_its_node_limit_and_highs_takes_over(monkeypatch):
+    problem = _random_problem(24, 201)
+    assert branch_and_bound(problem, max_nodes=1) is None
+    expected = solve_reduced(problem, solver="highs")
+    monkeypatch.setattr(ljpa_module, "BNB_MAX_NODES", 1)
+    assert solve_reduced(problem).tolist() == expected.tolist()
+
+
+def test_unknown_ljpa_solver_is_rejected():
+    with pytest.raises(ValueError, match="solver: found 'cplex'"):
+        solve_reduced(_random_problem(4, 0), solver="cplex")
