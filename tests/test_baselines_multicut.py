@@ -141,3 +141,29 @@ def test_heuristic_reaches_the_ilp_optimum_on_planted_clusters():
     assert exact.optimal
     assert energy(problem, solve(problem)) == pytest.approx(exact.energy, abs=1e-9)
     assert solve(problem).tolist() == truth.tolist()
+
+
+def test_dense_and_dict_gaec_contract_identically(monkeypatch):
+    import baselines.multicut as multicut_module
+
+    problems = [_random_problem(seed, n=40, density=0.5) for seed in range(4)]
+    rng = np.random.default_rng(7)
+    # Integer weights: many equal weights and exact sums, so every tie-breaking rule is exercised.
+    iu, ju = np.triu_indices(30, 1)
+    problems.append(MulticutProblem.from_pairs(30, iu, ju, rng.integers(-3, 4, iu.size).astype(float)))
+    dense = [gaec(p) for p in problems]
+    monkeypatch.setattr(multicut_module, "GAEC_DENSE_MAX_NODES", -1)
+    for problem, labels in zip(problems, dense):
+        assert gaec(problem).tolist() == labels.tolist()
+
+
+def test_from_pairs_binned_and_sorted_paths_agree(monkeypatch):
+    import baselines.multicut as multicut_module
+
+    rng = np.random.default_rng(3)
+    u, v, w = rng.integers(0, 20, 300), rng.integers(0, 20, 300), rng.normal(size=300)
+    binned = MulticutProblem.from_pairs(20, u, v, w)
+    monkeypatch.setattr(multicut_module, "_DENSE_PAIR_NODES", 0)
+    sorted_ = MulticutProblem.from_pairs(20, u, v, w)
+    assert binned.edges.tolist() == sorted_.edges.tolist()
+    assert binned.weights.tolist() == sorted_.weights.tolist()
