@@ -9,7 +9,7 @@ import json
 
 import pytest
 from conftest import shared_path
-from hypothesis import HealthCheck, assume, given, settings
+from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from evaluator.errors import Report
@@ -34,17 +34,7 @@ posetrack_like = st.fixed_dictionaries(
 posetrack17_like = st.fixed_dictionaries({"annolist": st.lists(json_values, max_size=4)})
 
 
-def _container_ids(doc) -> bool:
-    """An annotation whose image_id or track_id is a list or object (the known defects)."""
-    annotations = doc.get("annotations") if isinstance(doc, dict) else None
-    return isinstance(annotations, list) and any(
-        isinstance(a, dict) and isinstance(a.get(key), (list, dict)) for a in annotations for key in ("image_id", "track_id"))
-
-
 def read(doc, role: str):
-    # Known reader defects, pinned by their own strict xfails below; kept out of the search so
-    # that hypothesis keeps looking for other ones.
-    assume(not _container_ids(doc))
     report = Report()
     seq = read_sequence_document(doc, FILE, "000100_mpii_test", report, role=role)
     if seq is None:
@@ -103,9 +93,6 @@ def test_loading_arbitrary_bytes_reports_the_file(tmp_path, blob):
         assert report.errors and all(str(path) in p.file for p in report.errors)
 
 
-@pytest.mark.xfail(strict=True, raises=(TypeError, ValueError),
-                   reason="evaluator.formats.posetrack18 raises on a list/object image_id (posetrack18.py:329, "
-                          "`in index_of_image`) or track_id (posetrack18.py:280, numpy array of ids)")
 @pytest.mark.parametrize(("key", "value"), [("image_id", [1]), ("image_id", {"id": 1}), ("track_id", [1, 2])])
 def test_container_id_is_reported_not_raised(valid_doc, key, value):
     doc = copy.deepcopy(valid_doc)

@@ -277,8 +277,11 @@ def _fast_annotations(annotations: list, index_of_image: dict, num_kp: int, is_g
             return None
         track_ids = np.full(n, -1, dtype=np.int64)  # predictions without tracking
     else:
-        track_ids = np.array(track_list) if n else np.zeros(0, np.int64)
-        if track_ids.dtype.kind not in "iu" or (track_ids < 0).any():
+        try:
+            track_ids = np.array(track_list) if n else np.zeros(0, np.int64)
+        except (ValueError, TypeError):
+            return None  # e.g. lists among the ids; the slow path names them
+        if track_ids.ndim != 1 or track_ids.dtype.kind not in "iu" or (track_ids < 0).any():
             return None
         track_ids = track_ids.astype(np.int64)
         pairs = frame_of.astype(np.int64) * (1 << 32) + track_ids
@@ -326,7 +329,7 @@ def _slow_annotation_problems(annotations, index_of_image, num_kp, is_gt, proble
             problems.error(where, describe(ann), "a person annotation object")
             continue
         image_id = ann.get("image_id")
-        if image_id not in index_of_image:
+        if not is_int(image_id) or image_id not in index_of_image:
             problems.error(
                 f"{where}.image_id", describe(image_id) if "image_id" in ann else "no image_id",
                 "the id of an image listed in 'images'",
@@ -339,7 +342,7 @@ def _slow_annotation_problems(annotations, index_of_image, num_kp, is_gt, proble
                 problems.error(f"{where}.track_id", "no track_id", "a non-negative integer track id")
         elif not is_int(track_id) or track_id < 0:
             problems.error(f"{where}.track_id", describe(track_id), "a non-negative integer track id")
-        else:
+        elif is_int(image_id):
             with_ids += 1
             key = (image_id, track_id)
             if key in seen:
