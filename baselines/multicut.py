@@ -354,8 +354,51 @@ def _move_pass(adj: sp.csr_matrix, labels: np.ndarray, patience: int) -> tuple[n
         best[alone_new] = -np.inf
         return best, target
 
+    def row_best_after_move(rows: np.ndarray, a: int, b: int, w_rows: np.ndarray) -> None:
+        """row_best for rows whose gains changed only in columns a and b since their last exact
+        evaluation, and whose penalty changed in at most ``max_log`` logged columns.
+
+        Since that evaluation every column below the old target held a smaller value and every
+        other column at most its value; so the new argmax is the old target unless a changed
+        column reaches it (ties to the lower column, as argmax), and an exact re-evaluation is
+        needed only when the old target itself dropped.
+        """
+        target = best_target[rows]
+        lag = epoch - row_epoch[rows]
+        full = (lag > max_log) | ((target == a) & (w_rows > 0)) | ((target == b) & (w_rows < 0))
+        changed = [a, b]
+        if (lag[~full] > 0).any():
+            since = epoch - int(lag[~full].max())
+            changed += log_cols[since:]
+            dropped = [c for c, down in zip(log_cols[since:], log_down[since:]) if down]
+            full |= np.isin(target, dropped) & (lag > 0)
+        if full.any():
+            exact = rows[full]
+            best_gain[exact], best_target[exact] = row_best(exact)
+            row_epoch[exact] = epoch
+        rows, target = rows[~full], target[~full]
+        if not rows.size:
+            return
+        row_epoch[rows] = epoch
+        own_cluster = labels[rows]
+        cols = np.concatenate([target[:, None], np.broadcast_to(np.array(changed), (rows.size, len(changed)))], axis=1)
+        vals = gains[rows[:, None], cols] + penalty[cols]
+        vals[cols == own_cluster[:, None]] = -np.inf
+        top = vals.max(axis=1, keepdims=True)
+        target = np.where(vals == top, cols, width).min(axis=1)
+        best = (gains[rows, target] + penalty[target]) - (gains[rows, own_cluster] + penalty[own_cluster])
+        best[(sizes[own_cluster] == 1) & (sizes[target] == 0)] = -np.inf
+        best_gain[rows], best_target[rows] = best, target
+
     update_penalty()
     best_gain, best_target = row_best(np.arange(n))
+    # Rows evaluated exactly under the current penalty vector carry its epoch.
+    epoch = 0
+    row_epoch = np.zeros(n, dtype=np.int64)
+    log_cols: list[int] = []  # column whose penalty changed at each epoch
+    log_down: list[bool] = []  # ... and whether it went down (to -inf)
+    max_log = 8
+    edge_weight = np.zeros(n)  # weight of each node's edge to the node just moved (0: none)
     moved = np.zeros(n, dtype=bool)
     history: list[tuple[int, int, int]] = []
     total = 0.0
@@ -373,11 +416,21 @@ def _move_pass(adj: sp.csr_matrix, labels: np.ndarray, patience: int) -> tuple[n
         labels[i] = b
         sizes[a] -= 1
         sizes[b] += 1
+        # The offered "new cluster" column changes when b was it (the next empty one is offered:
+        # its penalty goes up) or when a empties (a is offered: the old offered one goes down).
         if sizes[b] == 1 and empty and empty[-1] == b:
             empty.pop()
+            if empty:
+                log_cols.append(empty[-1])
+                log_down.append(False)
         if sizes[a] == 0:
+            if empty:
+                log_cols.append(empty[-1])
+                log_down.append(True)
             empty.append(a)
-        update_penalty()
+        if len(log_cols) != epoch:
+            update_penalty()
+            epoch = len(log_cols)
         nbrs = indices[indptr[i] : indptr[i + 1]]
         w = data[indptr[i] : indptr[i + 1]]
         gains[nbrs, a] -= w
@@ -390,10 +443,14 @@ def _move_pass(adj: sp.csr_matrix, labels: np.ndarray, patience: int) -> tuple[n
             refresh = np.union1d(refresh, np.flatnonzero((labels == a) | (labels == b)))
         refresh = refresh[~moved[refresh]]
         if refresh.size:
-            best_gain[refresh], best_target[refresh] = row_best(refresh)
+            edge_weight[nbrs] = w
+            row_best_after_move(refresh, a, b, edge_weight[refresh])
+            edge_weight[nbrs] = 0.0
         if not empty:
             # A new empty column became the "new cluster" column for every row.
-            best_gain[~moved], best_target[~moved] = row_best(np.flatnonzero(~moved))
+            rows = np.flatnonzero(~moved)
+            best_gain[rows], best_target[rows] = row_best(rows)
+            row_epoch[rows] = epoch
     for i, a, _ in reversed(history[best_len:]):
         labels[i] = a
     return labels, best_total
