@@ -33,8 +33,8 @@ class Settings(BaseSettings):
 
     # Worker limits; the broker visibility timeout must exceed the hard limit, or Redis would
     # redeliver a message that is still being worked on.
-    task_soft_time_limit: int = 1800
-    task_hard_time_limit: int = 1900
+    task_soft_time_limit: float = 1800
+    task_hard_time_limit: float = 1900
     broker_visibility_timeout: int = 3600
     # How often a worker looks for messages of dead workers whose visibility timeout expired.
     broker_restore_interval_seconds: int = 60

@@ -241,6 +241,17 @@ def record_failure(db: Database, plan: Plan, message: str) -> bool:
     return True
 
 
+def record_timeout(db: Database, evaluation_id: int, delivery: str, message: str) -> bool:
+    """Fail a claimed evaluation whose worker process was killed at the hard time limit (called
+    by the worker's main process: the killed child cannot record anything, and Celery
+    acknowledges the message, so it is never redelivered)."""
+    with db.read_session() as session:
+        submission_id = session.scalar(select(Evaluation.submission_id).where(Evaluation.id == evaluation_id))
+    if submission_id is None:
+        return False
+    return record_failure(db, Plan(evaluation_id, submission_id, delivery, Path(), Path(), "", "", 0), message)
+
+
 # --- computing ----------------------------------------------------------------------------------
 
 def _collections(plan: Plan):
@@ -300,6 +311,8 @@ def finish_chunks(plan: Plan, blobs: list[bytes]) -> dict:
 
 
 def failure_message(exc: BaseException) -> str:
+    if type(exc).__name__ == "SoftTimeLimitExceeded":  # celery's; not imported here (embedded has none)
+        return "evaluation exceeded the soft time limit"
     if isinstance(exc, InvalidInput):
         return f"invalid input: {exc}"
     return f"evaluation error: {type(exc).__name__}: {exc}"

@@ -19,6 +19,7 @@ import logging
 from celery import Celery, chord
 from celery.exceptions import SoftTimeLimitExceeded
 from celery.signals import worker_process_init
+from celery.worker.request import Request
 from sqlalchemy.exc import OperationalError
 
 from ..db import Database
@@ -106,7 +107,23 @@ def _plan(args: dict) -> evaluation.Plan:
     return evaluation.Plan(**{**args, "gt_dir": Path(args["gt_dir"]), "pred_dir": Path(args["pred_dir"])})
 
 
-@app.task(name="server.evaluate", bind=True, autoretry_for=(OperationalError,), retry_backoff=True, max_retries=5)
+class EvaluateRequest(Request):
+    """A hard time limit fails the evaluation at once, with a message: Celery acknowledges a
+    timed-out message (no redelivery) and the killed child process cannot record anything, so
+    without this the submission would stay ``running`` until its lease expired."""
+
+    def on_timeout(self, soft, timeout):
+        super().on_timeout(soft, timeout)
+        if not soft:
+            try:
+                evaluation.record_timeout(database(), int(self.args[0]), self.id,
+                                          f"evaluation exceeded the hard time limit of {timeout:g} s")
+            except Exception:  # noqa: BLE001 - the lease-expiry sweep still recovers it
+                log.exception("recording the time-out of %s failed", self.id)
+
+
+@app.task(name="server.evaluate", bind=True, autoretry_for=(OperationalError,), retry_backoff=True, max_retries=5,
+          Request=EvaluateRequest)
 def evaluate_task(self, evaluation_id: int) -> str:
     plan = evaluation.claim(database(), settings, evaluation_id, self.request.id)
     if plan is None:
