@@ -1,0 +1,255 @@
+"""Load on the Celery deployment, loopback only and bounded in time: N concurrent uploads while
+leaderboards are requested at a fixed rate, then every upload must be evaluated.
+
+Deployment: ``posetrack-server serve`` (uvicorn, one process) + one ``celery worker`` (2 processes,
+beat) + PostgreSQL and Redis on 127.0.0.1 (a fresh database and Redis db, dropped afterwards).
+GT: the poseval conformance case ``basic`` (3 sequences); each upload is its predictions.
+
+Phases
+1. reference, measured in the same run on the idle server: 200 sequential leaderboard requests,
+   and one upload (request latency and upload -> finished);
+2. load: ``--uploads`` uploads started at once (threads, one connection each) while leaderboard
+   GETs are scheduled open-loop at ``--rate`` per second for ``--duration`` seconds over 20
+   keep-alive connections; a request's latency counts from its scheduled time, so queueing
+   under overload is measured, not hidden;
+3. drain: every upload is polled (every 0.25 s, from the end of the upload burst, also while
+   the leaderboard load runs) until it is finished, bounded by ``--drain-timeout``.
+
+Prints p50/p99 of leaderboard and upload latency with their ratios to the idle reference, the
+achieved request rate, the time until all uploads were evaluated, and the evaluation throughput.
+Exit code 1 if an upload was not evaluated or any response was an error.
+
+Usage: python bench/load.py [--uploads 50] [--rate 200] [--duration 60] [--short] [--json out.json]
+``--short`` (CI): 20 s at the same rate with the same 50 uploads.
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import json
+import statistics
+import sys
+import tempfile
+import threading
+import time
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(REPO / "tests"))
+
+import httpx  # noqa: E402
+from server_helpers import (  # noqa: E402
+    api_server,
+    celery_worker,
+    fresh_postgres_database,
+    fresh_redis_db,
+    postgres_reachable,
+    redis_reachable,
+    server_env,
+    zip_folder,
+)
+
+CHALLENGE, TASK, SPLIT = "load", "pose-tracking", "test"
+CONNECTIONS = 20
+
+
+def percentile(values: list[float], q: float) -> float:
+    ordered = sorted(values)
+    return ordered[min(len(ordered) - 1, int(q * len(ordered)))] if ordered else float("nan")
+
+
+def prepare(data_dir: Path, database_url: str, broker: str, gt: Path) -> str:
+    from server.settings import Settings
+    from server_helpers import prepare_database
+
+    settings = Settings(database_url=database_url, broker_url=broker, data_dir=data_dir, daily_quota=10_000,
+                        total_quota=10_000, write_rate_per_minute=0)
+    db, _admin, token, _ = prepare_database(settings, [(CHALLENGE, TASK, SPLIT, gt, "posetrack")])
+    db.dispose()
+    return token
+
+
+class Board:
+    """Raw keep-alive HTTP/1.1 GETs (a client library would cost more CPU than the server)."""
+
+    def __init__(self, base: str):
+        self.host, port = base.removeprefix("http://").split(":")
+        self.port = int(port)
+        self.request = (f"GET /api/v1/challenges/{CHALLENGE}/leaderboard?task={TASK}&split={SPLIT} HTTP/1.1\r\n"
+                        f"Host: {self.host}:{self.port}\r\n\r\n").encode()
+
+    async def connect(self):
+        return await asyncio.open_connection(self.host, self.port)
+
+    async def get(self, reader, writer) -> int:
+        writer.write(self.request)
+        await writer.drain()
+        head = await reader.readuntil(b"\r\n\r\n")
+        length = 0
+        for line in head.split(b"\r\n"):
+            if line.lower().startswith(b"content-length:"):
+                length = int(line.split(b":", 1)[1])
+        await reader.readexactly(length)
+        return int(head[9:12])
+
+
+async def idle_board(board: Board, count: int) -> list[float]:
+    reader, writer = await board.connect()
+    await board.get(reader, writer)
+    times = []
+    for _ in range(count):
+        started = time.perf_counter()
+        await board.get(reader, writer)
+        times.append(time.perf_counter() - started)
+    writer.close()
+    return times
+
+
+async def paced_board(board: Board, rate: float, duration: float) -> tuple[list[float], list[int], float]:
+    """Open loop: request i is due at t0 + i / rate; latency = completion - due time."""
+    queue: asyncio.Queue = asyncio.Queue()
+    latencies, statuses = [], []
+
+    async def connection():
+        reader, writer = await board.connect()
+        while (due := await queue.get()) is not None:
+            statuses.append(await board.get(reader, writer))
+            latencies.append(time.perf_counter() - due)
+        writer.close()
+
+    workers = [asyncio.create_task(connection()) for _ in range(CONNECTIONS)]
+    t0 = time.perf_counter()
+    total = int(rate * duration)
+    for i in range(total):
+        due = t0 + i / rate
+        if (delay := due - time.perf_counter()) > 0:
+            await asyncio.sleep(delay)
+        queue.put_nowait(due)
+    for _ in workers:
+        queue.put_nowait(None)
+    await asyncio.gather(*workers)
+    return latencies, statuses, time.perf_counter() - t0
+
+
+def upload(base: str, token: str, payload: bytes, name: str) -> tuple[float, int, int | None, float]:
+    """(request latency, status, submission id, start time)."""
+    started = time.perf_counter()
+    with httpx.Client(timeout=300) as client:
+        response = client.post(f"{base}/api/v1/challenges/{CHALLENGE}/tasks/{TASK}/splits/{SPLIT}/submissions",
+                               headers={"Authorization": f"Bearer {token}"}, data={"method_name": name},
+                               files={"file": ("submission.zip", payload)})
+    body = response.json() if response.status_code == 202 else {}
+    return time.perf_counter() - started, response.status_code, body.get("id"), started
+
+
+def wait_finished(base: str, token: str, ids: list[int], timeout: float) -> dict[int, tuple[str, float]]:
+    """{id: (final status, time it was first seen terminal)}; polls every 0.25 s."""
+    done: dict[int, tuple[str, float]] = {}
+    deadline = time.perf_counter() + timeout
+    with httpx.Client(timeout=60) as client:
+        while len(done) < len(ids) and time.perf_counter() < deadline:
+            for submission_id in ids:
+                if submission_id in done:
+                    continue
+                body = client.get(f"{base}/api/v1/submissions/{submission_id}",
+                                  headers={"Authorization": f"Bearer {token}"}).json()
+                if body["status"] in ("finished", "failed", "cancelled"):
+                    done[submission_id] = (body["status"], time.perf_counter())
+            time.sleep(0.25)
+    return done
+
+
+def run(args) -> dict:
+    gt = REPO.parent / "shared" / "conformance" / "poseval" / "basic"
+    if not gt.exists():
+        sys.exit(f"needs {gt}")
+    payload = zip_folder(gt / "pred")
+    work = Path(tempfile.mkdtemp(prefix="posetrack-load-"))
+    with fresh_postgres_database() as database_url, fresh_redis_db() as broker:
+        token = prepare(work, database_url, broker, gt / "gt")
+        env = server_env(work, database_url, broker, write_rate_per_minute=0, sweep_interval_seconds=2)
+        with api_server(env, work / "api.log", embedded=False) as base, \
+                celery_worker(env, work / "worker.log", concurrency=2):
+            board = Board(base)
+            # 1. reference on the idle server
+            ref_upload, status, ref_id, ref_start = upload(base, token, payload, "reference")
+            assert status == 202, status
+            ref_done = wait_finished(base, token, [ref_id], 120)
+            ref_finish = ref_done[ref_id][1] - ref_start if ref_id in ref_done else float("nan")
+            idle = asyncio.run(idle_board(board, 200))
+            # 2. load
+            results: list = []
+            done: dict = {}
+            pool = ThreadPoolExecutor(max_workers=args.uploads)
+            t0 = time.perf_counter()
+
+            def start_uploads():
+                # Then poll while the leaderboard load goes on: finish times are not postponed.
+                futures = [pool.submit(upload, base, token, payload, f"load {i}") for i in range(args.uploads)]
+                results.extend(f.result() for f in futures)
+                done.update(wait_finished(base, token, [r[2] for r in results if r[2] is not None],
+                                          args.drain_timeout))
+
+            uploader = threading.Thread(target=start_uploads)
+            uploader.start()
+            latencies, statuses, elapsed = asyncio.run(paced_board(board, args.rate, args.duration))
+            uploader.join()  # returns once every upload is evaluated (or the drain timed out)
+            pool.shutdown()
+            ids = [r[2] for r in results if r[2] is not None]  # 3. drained in the uploader thread
+            drained = (max(t for _, t in done.values()) - t0) if done else float("nan")
+    finished = sum(1 for s, _ in done.values() if s == "finished")
+    upload_times = [r[0] for r in results]
+    to_finished = [done[r[2]][1] - r[3] for r in results if r[2] in done]
+    summary = {
+        "uploads": args.uploads, "uploads_accepted": len(ids), "uploads_finished": finished,
+        "upload_statuses": sorted({r[1] for r in results}),
+        "board_requests": len(latencies), "board_errors": sum(s != 200 for s in statuses),
+        "board_rate_target": args.rate, "board_rate_achieved": len(latencies) / elapsed,
+        "board_p50_ms": percentile(latencies, 0.5) * 1e3, "board_p99_ms": percentile(latencies, 0.99) * 1e3,
+        "board_idle_p50_ms": percentile(idle, 0.5) * 1e3, "board_idle_p99_ms": percentile(idle, 0.99) * 1e3,
+        "upload_p50_s": percentile(upload_times, 0.5), "upload_p99_s": percentile(upload_times, 0.99),
+        "upload_idle_s": ref_upload,
+        "finished_p50_s": percentile(to_finished, 0.5), "finished_p99_s": percentile(to_finished, 0.99),
+        "all_evaluated_after_s": drained, "evaluations_per_s": finished / drained if drained == drained else 0.0,
+        "reference_upload_to_finished_s": ref_finish,
+    }
+    return summary
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--uploads", type=int, default=50)
+    parser.add_argument("--rate", type=float, default=200.0)
+    parser.add_argument("--duration", type=float, default=60.0)
+    parser.add_argument("--drain-timeout", type=float, default=300.0)
+    parser.add_argument("--short", action="store_true", help="CI variant: 20 s of load")
+    parser.add_argument("--json", type=Path, default=None, help="also write the figures here")
+    args = parser.parse_args()
+    if args.short:
+        args.duration = min(args.duration, 20.0)
+    for reason in (postgres_reachable(), redis_reachable()):
+        if reason:
+            sys.exit(f"skipped: {reason}")
+    s = run(args)
+    print(f"uploads: {s['uploads_accepted']}/{s['uploads']} accepted (statuses {s['upload_statuses']}), "
+          f"{s['uploads_finished']} evaluated; all evaluated {s['all_evaluated_after_s']:.1f} s after the start "
+          f"({s['evaluations_per_s']:.2f} evaluations/s)")
+    print(f"upload request p50 / p99: {s['upload_p50_s']:.2f} / {s['upload_p99_s']:.2f} s "
+          f"= {s['upload_p50_s'] / s['upload_idle_s']:.1f}x / {s['upload_p99_s'] / s['upload_idle_s']:.1f}x "
+          f"the idle upload ({s['upload_idle_s']:.3f} s)")
+    print(f"upload -> finished p50 / p99: {s['finished_p50_s']:.1f} / {s['finished_p99_s']:.1f} s")
+    print(f"leaderboard: {s['board_requests']} requests, {s['board_errors']} errors, "
+          f"{s['board_rate_achieved']:.0f}/s of {s['board_rate_target']:.0f}/s target; "
+          f"p50 / p99 {s['board_p50_ms']:.1f} / {s['board_p99_ms']:.1f} ms = "
+          f"{s['board_p50_ms'] / s['board_idle_p50_ms']:.1f}x / {s['board_p99_ms'] / s['board_idle_p99_ms']:.1f}x "
+          f"idle ({s['board_idle_p50_ms']:.1f} / {s['board_idle_p99_ms']:.1f} ms)")
+    if args.json:
+        args.json.write_text(json.dumps(s, indent=2))
+    ok = s["uploads_finished"] == s["uploads"] and s["board_errors"] == 0 and s["upload_statuses"] == [202]
+    sys.exit(0 if ok else 1)
+
+
+if __name__ == "__main__":
+    main()
