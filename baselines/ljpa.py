@@ -457,8 +457,10 @@ def associate_box(
     *,
     tau: float = TAU,
     max_per_joint: int = MAX_PER_JOINT,
+    solver: str = "bnb",
 ) -> BoxAssociation:
-    """L-JPA in one box: select candidates, solve the reduced ILP exactly, decode the person.
+    """L-JPA in one box: select candidates, solve the reduced problem exactly (``solver`` as in
+    :func:`solve_reduced`), decode the person.
 
     Joint positions: the most confident kept detection of each type; confidences: the calibrated
     (in-box) unary probabilities.
@@ -470,7 +472,7 @@ def associate_box(
     sel_joint = joint[selected].astype(np.intp)
     unary_p = models.box_unary_probability(sel_joint, score[selected])
     problem = box_problem(xy[selected], sel_joint, unary_p, box_xyxy, models)
-    keep = solve_reduced(problem)
+    keep = solve_reduced(problem, solver=solver)
     kept = selected[keep]
     # The person's joint is its most confident kept detection of that type. (The weighted mean of
     # all kept same-type detections, as stgraph merges, was measured worse on tiny val: mAP 43.7

@@ -8,8 +8,9 @@ two endpoints belong together. A labeling cuts edge e when its endpoints get dif
                                  = energy(labels) - sum_e w_e           (same minimiser; constant offset)
 
 Solvers:
-  * :func:`gaec` -- greedy additive edge contraction, dependency-free (heapq), pinned tie-breaking
-    (largest weight first, then smallest (u, v)); it is the test oracle and the fallback;
+  * :func:`gaec` -- greedy additive edge contraction, dependency-free (heapq + numpy rows, dicts
+    for very large windows), pinned tie-breaking (largest weight first, then smallest (u, v)); it
+    is the test oracle and the fallback;
   * :func:`kernighan_lin` -- Kernighan-Lin style improvement: sequences of single-node moves between
     clusters keeping the best prefix, alternated with joins of clusters whose connecting weight is
     positive (the KLj scheme of Keuper et al. 2015);
@@ -340,9 +341,14 @@ def _move_pass(adj: sp.csr_matrix, labels: np.ndarray, patience: int) -> tuple[n
         if empty:
             penalty[empty[-1]] = 0.0
 
-    def row_best(rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        block = gains[rows]
-        block += penalty
+    def row_best(rows: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+        """(best gain, target) of ``rows`` (None: every row) from the current gains."""
+        if rows is None:
+            rows = np.arange(n)
+            block = gains + penalty  # one pass instead of a row gather and an in-place add
+        else:
+            block = gains[rows]
+            block += penalty
         r = np.arange(rows.size)
         own_cluster = labels[rows]
         own = block[r, own_cluster]  # own cluster is never empty: penalty 0
@@ -391,7 +397,7 @@ def _move_pass(adj: sp.csr_matrix, labels: np.ndarray, patience: int) -> tuple[n
         best_gain[rows], best_target[rows] = best, target
 
     update_penalty()
-    best_gain, best_target = row_best(np.arange(n))
+    best_gain, best_target = row_best(None)
     # Rows evaluated exactly under the current penalty vector carry its epoch.
     epoch = 0
     row_epoch = np.zeros(n, dtype=np.int64)

@@ -6,8 +6,10 @@ GAEC + Kernighan-Lin and bioimage-cpp GAEC + KLj; the exact cutting-plane ILP's 
 status under a time limit; and each heuristic's gap to the best ILP bound,
 ``gap = (obj_heuristic - bound) / |bound|`` with obj the thesis ILP's edge term ``sum_e c_e s_e``.
 Because the full windows rarely finish, the same is done on 3-frame sub-windows of at most 220
-nodes, where the ILP proves optimality within its limit. Then L-JPA per person box (reduced ILP) against argmax-only, and the full
-formulation on the boxes small enough for it.
+nodes, where the ILP proves optimality within its limit. Then GAEC + KL on every window of the split
+against the 0.2 s target, and L-JPA per person box -- branch and bound, and the HiGHS MILP it
+replaced, on the same boxes -- against argmax-only, and the full formulation on small boxes.
+The dict-contraction GAEC (the bookkeeping before the numpy rows) is timed beside the numpy one.
 
     python bench/solver_speed.py [--benchmark DIR] [--windows 4] [--ilp-time 60]
 
@@ -34,7 +36,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 from baselines.bbox_tracking import frame_boxes  # noqa: E402
 from baselines.evidence import evidence_path, read_evidence  # noqa: E402
 from baselines.ljpa import argmax_pose, associate_box, box_problem, objective, select_in_box, solve_full, solve_reduced  # noqa: E402
-from baselines.multicut import MulticutProblem, bioimage_available, gaec, join_cost, kernighan_lin, solve  # noqa: E402
+from baselines.multicut import (  # noqa: E402
+    MulticutProblem, _first_occurrence_ids, _gaec_dict, bioimage_available, gaec, join_cost, kernighan_lin, solve,
+)
 from baselines.multicut_ilp import solve_ilp  # noqa: E402
 from baselines.pairwise import train_from_benchmark  # noqa: E402
 from baselines.runner import split_sequences  # noqa: E402
@@ -66,10 +70,21 @@ def windows_of(benchmark: Path, split: str, models, frames: int):
             yield name, start, window
 
 
+def gaec_dict(problem: MulticutProblem) -> np.ndarray:
+    """GAEC with the dict-of-dicts contraction (the pre-numpy bookkeeping; same labels)."""
+    roots = np.asarray(_gaec_dict(problem), dtype=np.intp)
+    while not np.array_equal(roots[roots], roots):
+        roots = roots[roots]
+    return _first_occurrence_ids(roots)
+
+
 def heuristics(problem: MulticutProblem):
     rows = {}
     labels, t = timed(gaec, problem)
     rows["gaec (numpy)"] = (join_cost(problem, labels), t)
+    dict_labels, t = timed(gaec_dict, problem)
+    assert np.array_equal(dict_labels, labels), "dict and numpy GAEC disagree"
+    rows["gaec (dict contraction)"] = (join_cost(problem, dict_labels), t)
     labels, t = timed(lambda p: kernighan_lin(p, gaec(p)), problem)
     rows["gaec+kl (numpy)"] = (join_cost(problem, labels), t)
     if bioimage_available():
@@ -144,6 +159,13 @@ def main() -> None:
             summary.append(report_window(f"{name} frames {start}-{start + 30} "
                                          f"({window.num_spatial} spatial, {window.num_temporal} temporal edges)",
                                          window.problem, args.ilp_time))
+        # Every window of the split against the 0.2 s target (GAEC + KL, median of 3 runs each).
+        totals = np.array([timed(lambda p: kernighan_lin(p, gaec(p)), w[2].problem)[1] for w in full])
+        nodes = np.array([w[2].problem.num_nodes for w in full])
+        print(f"\n== gaec+kl (numpy) on all {len(full)} windows: median {np.median(totals) * 1e3:.0f} ms, "
+              f"max {totals.max() * 1e3:.0f} ms ({nodes[np.argmax(totals)]} nodes); "
+              f"{int((totals <= 0.2).sum())}/{len(full)} within 0.2 s; "
+              f"windows over 0.2 s have {', '.join(str(k) for k in sorted(nodes[totals > 0.2])) or 'none'} nodes")
         small = sorted(windows_of(benchmark, args.split, models, 3), key=lambda w: -w[2].problem.num_nodes)
         # Sub-windows of about 200 nodes: the size the exact ILP proves within its time limit.
         small = [w for w in small if w[2].problem.num_nodes <= SUB_WINDOW_NODES]
@@ -171,17 +193,25 @@ def main() -> None:
         for xy, joint, score, box in boxes:
             argmax_pose(xy, joint, score, select_in_box(xy, joint, score, box))
         t_argmax = (time.perf_counter() - start) / max(len(boxes), 1)
-        per_box, sizes = [], []
+        per_box = {"bnb": [], "highs": []}
+        sizes, agree_solvers = [], 0
         for xy, joint, score, box in boxes:
-            start = time.perf_counter()
-            result = associate_box(xy, joint, score, box, models)
-            per_box.append(time.perf_counter() - start)
+            kept = {}
+            for solver in ("highs", "bnb"):  # HiGHS: the pre-branch-and-bound solver, same run
+                start = time.perf_counter()
+                result = associate_box(xy, joint, score, box, models, solver=solver)
+                per_box[solver].append(time.perf_counter() - start)
+                kept[solver] = result.kept
             sizes.append(result.candidates.size)
-        per_box = np.array(per_box)
+            agree_solvers += np.array_equal(kept["bnb"], kept["highs"])
         print(f"  argmax-only (reference)  {t_argmax * 1e3:7.3f} ms/box")
-        print(f"  L-JPA reduced ILP        median {np.median(per_box) * 1e3:6.2f} ms/box "
-              f"({np.median(per_box) / t_argmax:,.0f}x argmax), p90 {np.percentile(per_box, 90) * 1e3:.2f} ms, "
-              f"max {per_box.max() * 1e3:.2f} ms; candidates per box median {np.median(sizes):.0f}, max {max(sizes)}")
+        for solver, label in (("highs", "L-JPA, HiGHS MILP     "), ("bnb", "L-JPA, branch & bound ")):
+            t = np.array(per_box[solver])
+            print(f"  {label}   median {np.median(t) * 1e3:6.2f} ms/box ({np.median(t) / t_argmax:,.0f}x argmax), "
+                  f"p90 {np.percentile(t, 90) * 1e3:.2f} ms, p99 {np.percentile(t, 99) * 1e3:.2f} ms, "
+                  f"max {t.max() * 1e3:.2f} ms, {int((t > 0.02).sum())} boxes over 20 ms")
+        print(f"  same kept candidates with both solvers on {agree_solvers}/{len(boxes)} boxes; "
+              f"candidates per box median {np.median(sizes):.0f}, max {max(sizes)}")
         agree, t_full, t_red = 0, [], []
         checked = 0
         for xy, joint, score, box in boxes:
