@@ -168,6 +168,9 @@ def contract_fixed(problem: MulticutProblem, fixed_labels: np.ndarray | None) ->
 # Dense bookkeeping holds an (m, m) float64 matrix over the m nodes with a positive edge; above
 # this many such nodes (72 MB) the dict-of-dicts contraction is used instead (same result).
 GAEC_DENSE_MAX_NODES = 3000
+# Dense rows cost O(n) per contraction, dicts O(degree): measured on the `small` test windows,
+# rows win from a mean degree of about 80 (2.0x at 123) and lose below (1.4x slower at 31).
+GAEC_DENSE_MIN_DEGREE = 80.0
 
 
 def gaec(problem: MulticutProblem) -> np.ndarray:
@@ -177,12 +180,14 @@ def gaec(problem: MulticutProblem) -> np.ndarray:
     Ties are broken by the smaller (u, v) pair (heap order), so runs are reproducible; the cluster
     with more neighbours keeps its id (ties: u). Returns labels 0.. in order of each cluster's
     first node. Two exact implementations of the same contraction sequence: numpy rows
-    (:func:`_gaec_dense`) up to ``GAEC_DENSE_MAX_NODES`` contractible nodes, dicts above.
+    (:func:`_gaec_dense`) for dense graphs (mean degree >= ``GAEC_DENSE_MIN_DEGREE``) with up to
+    ``GAEC_DENSE_MAX_NODES`` contractible nodes, dicts (:func:`_gaec_dict`) otherwise.
     """
     n = problem.num_nodes
     positive = problem.weights > 0
     contractible = np.unique(problem.edges[positive])
-    if contractible.size <= GAEC_DENSE_MAX_NODES:
+    mean_degree = 2.0 * problem.edges.shape[0] / max(n, 1)
+    if contractible.size <= GAEC_DENSE_MAX_NODES and mean_degree >= GAEC_DENSE_MIN_DEGREE:
         parent = _gaec_dense(problem, contractible)
     else:
         parent = _gaec_dict(problem)
@@ -207,11 +212,10 @@ def _positive_heap(problem: MulticutProblem) -> list[tuple[float, int, int]]:
 def _gaec_dict(problem: MulticutProblem) -> list[int]:
     """GAEC with one dict of neighbour weights per node; returns the parent of every node."""
     n = problem.num_nodes
-    adj = _adjacency_csr(problem)
-    indptr, indices, data = adj.indptr.tolist(), adj.indices.tolist(), adj.data.tolist()
-    adjacency: list[dict[int, float]] = [
-        dict(zip(indices[indptr[i] : indptr[i + 1]], data[indptr[i] : indptr[i + 1]])) for i in range(n)
-    ]
+    adjacency: list[dict[int, float]] = [dict() for _ in range(n)]
+    for u, v, w in zip(problem.edges[:, 0].tolist(), problem.edges[:, 1].tolist(), problem.weights.tolist()):
+        adjacency[u][v] = w
+        adjacency[v][u] = w
     heap = _positive_heap(problem)
     parent = list(range(n))
     while heap:
