@@ -198,13 +198,10 @@ def build_corpus(pred_dir: Path) -> list[HostileCase]:
     case("track_id as a string", base.mutate(_set(["annotations", 0, "track_id"], "seven")), 422, first, "track_id")
     case("track_id fractional", base.mutate(_set(["annotations", 0, "track_id"], 1.5)), 422, first, "track_id")
     case("image_id of no image", base.mutate(_set(["annotations", 0, "image_id"], 123456789)), 422, first, "image_id")
-    unhashable = "evaluator.formats.posetrack18 raises TypeError on an unhashable image_id (the server answers 422 naming the file)"
-    case("image_id as a list", base.mutate(_set(["annotations", 0, "image_id"], [image0])), 422, first, "image_id",
-         gap=unhashable)
+    case("image_id as a list", base.mutate(_set(["annotations", 0, "image_id"], [image0])), 422, first, "image_id")
     case("image_id as an object", base.mutate(_set(["annotations", 0, "image_id"], {"id": image0})), 422, first,
-         "image_id", gap=unhashable)
-    case("track_id as a list", base.mutate(_set(["annotations", 0, "track_id"], [1, 2])), 422, first, "track_id",
-         gap="evaluator.formats.posetrack18 raises ValueError on a list track_id (the server answers 422 naming the file)")
+         "image_id")
+    case("track_id as a list", base.mutate(_set(["annotations", 0, "track_id"], [1, 2])), 422, first, "track_id")
     case("2017 annolist not a list", base.zip_with({first: b'{"annolist": 7}'}), 422, first, "annolist")
 
     # --- duplicate ids -----------------------------------------------------------------------------
