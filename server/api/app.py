@@ -132,6 +132,12 @@ def create_app(settings: Settings | None = None, *, runtime: Runtime | None = No
             from ..worker.embedded import EmbeddedWorker
 
             rt.worker = EmbeddedWorker(rt.db, settings, rt.dispatcher, threads=worker_threads).start()
+        web_module = _web_module()
+        if web_module is not None:
+            try:  # build the leaderboard pages in the background so the first visitor does not wait
+                web_module.warm_boards(rt)
+            except Exception:  # noqa: BLE001 - a cold cache is slower, never fatal
+                log.exception("warming the leaderboard pages failed")
         try:
             yield
         finally:
@@ -155,11 +161,16 @@ def create_app(settings: Settings | None = None, *, runtime: Runtime | None = No
     return app
 
 
-def _web_router():
-    """``server.web.routes:router`` (the HTML leaderboard pages), when that module exists."""
+def _web_module():
+    """``server.web.routes`` (the HTML leaderboard pages), when that module exists."""
     try:
         if importlib.util.find_spec("server.web.routes") is None:
             return None
     except ModuleNotFoundError:
         return None
-    return importlib.import_module("server.web.routes").router
+    return importlib.import_module("server.web.routes")
+
+
+def _web_router():
+    module = _web_module()
+    return module.router if module is not None else None
