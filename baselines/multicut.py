@@ -168,9 +168,11 @@ def contract_fixed(problem: MulticutProblem, fixed_labels: np.ndarray | None) ->
 # Dense bookkeeping holds an (m, m) float64 matrix over the m nodes with a positive edge; above
 # this many such nodes (72 MB) the dict-of-dicts contraction is used instead (same result).
 GAEC_DENSE_MAX_NODES = 3000
-# Dense rows cost O(n) per contraction, dicts O(degree): measured on the `small` test windows,
-# rows win from a mean degree of about 80 (2.0x at 123) and lose below (1.4x slower at 31).
-GAEC_DENSE_MIN_DEGREE = 80.0
+# Dicts cost a Python step per edge (set-up) and per neighbour of each contracted node; rows cost
+# O(n) numpy work per contracted node. Measured on the `small` test windows, rows win from about
+# 40 edges per contractible node (2.0x at 73, 1.2x at 47) and lose below (1.4x slower at 17); the
+# cluster graphs of the Kernighan-Lin join passes (few contractible nodes) are far above.
+GAEC_DENSE_MIN_EDGES_PER_NODE = 40.0
 
 
 def gaec(problem: MulticutProblem) -> np.ndarray:
@@ -180,14 +182,15 @@ def gaec(problem: MulticutProblem) -> np.ndarray:
     Ties are broken by the smaller (u, v) pair (heap order), so runs are reproducible; the cluster
     with more neighbours keeps its id (ties: u). Returns labels 0.. in order of each cluster's
     first node. Two exact implementations of the same contraction sequence: numpy rows
-    (:func:`_gaec_dense`) for dense graphs (mean degree >= ``GAEC_DENSE_MIN_DEGREE``) with up to
-    ``GAEC_DENSE_MAX_NODES`` contractible nodes, dicts (:func:`_gaec_dict`) otherwise.
+    (:func:`_gaec_dense`) for graphs with many edges per contractible node (at least
+    ``GAEC_DENSE_MIN_EDGES_PER_NODE``) and at most ``GAEC_DENSE_MAX_NODES`` contractible nodes,
+    dicts (:func:`_gaec_dict`) otherwise.
     """
     n = problem.num_nodes
     positive = problem.weights > 0
     contractible = np.unique(problem.edges[positive])
-    mean_degree = 2.0 * problem.edges.shape[0] / max(n, 1)
-    if contractible.size <= GAEC_DENSE_MAX_NODES and mean_degree >= GAEC_DENSE_MIN_DEGREE:
+    edges_per_node = problem.edges.shape[0] / max(contractible.size, 1)
+    if contractible.size <= GAEC_DENSE_MAX_NODES and edges_per_node >= GAEC_DENSE_MIN_EDGES_PER_NODE:
         parent = _gaec_dense(problem, contractible)
     else:
         parent = _gaec_dict(problem)

@@ -151,7 +151,7 @@ def test_dense_and_dict_gaec_contract_identically(monkeypatch):
     # Integer weights: many equal weights and exact sums, so every tie-breaking rule is exercised.
     iu, ju = np.triu_indices(30, 1)
     problems.append(MulticutProblem.from_pairs(30, iu, ju, rng.integers(-3, 4, iu.size).astype(float)))
-    monkeypatch.setattr(multicut_module, "GAEC_DENSE_MIN_DEGREE", 0.0)
+    monkeypatch.setattr(multicut_module, "GAEC_DENSE_MIN_EDGES_PER_NODE", 0.0)
     dense = [gaec(p) for p in problems]
     monkeypatch.setattr(multicut_module, "GAEC_DENSE_MAX_NODES", -1)
     for problem, labels in zip(problems, dense):
