@@ -1,7 +1,8 @@
 """Faults with real processes (celery workers, uvicorn, our own redis-server and PostgreSQL):
 Redis restarted while submissions are queued, PostgreSQL stopped under a running API, a worker
-exceeding the hard time limit, duplicate delivery, and the sweeper re-queueing work whose worker
-was lost. (A worker SIGKILLed mid-flight and a queue without workers: tests/test_server_faults.py.)"""
+SIGKILLed while the evaluation is running, a worker exceeding the hard time limit, duplicate
+delivery, and the sweeper re-queueing work whose worker was lost. (A worker killed right after
+receiving its message and a queue without workers: tests/test_server_faults.py.)"""
 
 from __future__ import annotations
 
@@ -178,6 +179,37 @@ def test_hard_time_limit_fails_the_submission_with_a_message_and_refunds_the_quo
     assert [status for status, rows in evaluations_of(stack["db"], submission_id)] == ["failed"]
     with stack["db"].read_session() as session:  # failed on the first claim, not after lease expiries
         assert session.scalar(select(Evaluation.attempts).where(Evaluation.submission_id == submission_id)) == 1
+
+
+def test_worker_killed_mid_evaluation_finishes_after_a_worker_returns_with_one_evaluation(redis_stack):
+    """SIGKILL of the worker's process group while the evaluation is ``running`` (a ~2 s
+    evaluation, checked in the database): the unacknowledged message comes back after the
+    visibility timeout and the redelivery reclaims the evaluation by its delivery id."""
+    stack = redis_stack
+    submission_id = _submit(stack, heavy_predictions(stack["basic"] / "pred", 70))
+    env = {**stack["env"], "POSETRACK_BROKER_VISIBILITY_TIMEOUT": "10", "POSETRACK_TASK_HARD_TIME_LIMIT": "8",
+           "POSETRACK_TASK_SOFT_TIME_LIMIT": "7"}
+
+    def status() -> str:
+        with stack["db"].read_session() as session:
+            return session.scalar(select(Evaluation.status).where(Evaluation.submission_id == submission_id))
+
+    with celery_worker(env, stack["dir"] / "mid-1.log") as worker:
+        deadline = time.monotonic() + 30
+        while (current := status()) != "running":
+            assert time.monotonic() < deadline and current == "queued", current
+            time.sleep(0.02)
+        time.sleep(0.3)
+        assert status() == "running"
+        worker.kill()
+    with celery_worker(env, stack["dir"] / "mid-2.log"):
+        body = wait_status(stack["client"], "", submission_id, token=stack["token"], timeout=90)
+    assert (body["status"], body["error"]) == ("finished", None)
+    statuses = evaluations_of(stack["db"], submission_id)
+    assert len(statuses) == 1 and statuses[0][0] == "finished" and statuses[0][1] > 0
+    with stack["db"].read_session() as session:
+        assert session.scalar(select(Evaluation.attempts).where(Evaluation.submission_id == submission_id)) == 2
+    assert duplicated_rows(stack["db"]) == []
 
 
 # --- PostgreSQL stopped under a running API ---------------------------------------------------------
