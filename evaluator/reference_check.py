@@ -16,7 +16,7 @@ from pathlib import Path
 from typing import Any
 
 from .errors import Report
-from .formats.jsonio import read_json
+from .formats.jsonio import FAILED, read_json
 
 METADATA_KEYS = frozenset({"evaluator_version", "generated_at", "generator"})
 _MISSING = object()
@@ -138,7 +138,7 @@ def compare(reference: dict, results: dict, *, tolerance: float = 1e-6) -> Check
 def load_scores(path: Path, report: Report, role: str) -> dict | None:
     """Read a reference or results JSON object; problems go to ``report``."""
     document = read_json(Path(path), report)
-    if document is None:
+    if document is FAILED:
         return None
     if not isinstance(document, dict):
         report.error(str(path), "", f"a JSON {type(document).__name__}", f"a JSON object of {role} scores")

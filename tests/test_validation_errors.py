@@ -174,3 +174,16 @@ def test_cli_exits_2_after_printing_every_problem(tmp_path):
     assert result.exit_code == 2
     assert "annotations[0].scores[0]" in result.output and "annotations[1].track_id" in result.output
     assert "2 error(s)" in result.output
+
+
+def test_images_disagreeing_with_nframes(tmp_path):
+    doc = pred_doc()
+    del doc["images"][-1]
+    doc["annotations"] = [a for a in doc["annotations"] if a["image_id"] in {i["id"] for i in doc["images"]}]
+    problems = only(problems_of(tmp_path, {SEQ: doc}))
+    assert any(p.path == "images" and p.found == "2 frames listed" and "3 frames" in p.expected for p in problems)
+
+
+def test_json_null_document_is_named_as_such(tmp_path):
+    (p,) = only(problems_of(tmp_path, {SEQ: "null"}))
+    assert p.file.endswith(f"{SEQ}.json") and p.found == "null" and "PoseTrack 2018 object" in p.expected

@@ -13,7 +13,7 @@ from typing import Any, Callable, Iterator
 
 from ..errors import Report
 from ..model import Collection, Sequence
-from .jsonio import dumps, read_json, write_atomic
+from .jsonio import FAILED, dumps, read_json, write_atomic
 from .posetrack17 import read_posetrack17, sequence_to_posetrack17
 from .posetrack18 import read_posetrack18, sequence_to_posetrack18
 
@@ -106,11 +106,11 @@ def iter_documents(path: Path, report: Report) -> Iterator[tuple[str, str, Any]]
             report.error(str(path), "", "a folder without *.json files", "one PoseTrack JSON file per sequence")
         for file in files:
             doc = read_json(file, report)
-            if doc is not None:
+            if doc is not FAILED:
                 yield str(file), file.stem, doc
     elif path.is_file():
         doc = read_json(path, report)
-        if doc is None:
+        if doc is FAILED:
             return
         parts = _split_merged(doc)
         if parts is None:

@@ -21,7 +21,7 @@ import numpy as np
 
 from ..errors import Report
 from ..metrics.oks import KeypointDetections, KeypointGroundTruth
-from .jsonio import describe, is_int, is_number, numeric_matrix, read_json
+from .jsonio import FAILED, describe, is_int, is_number, numeric_matrix, read_json
 
 COCO_NUM_KEYPOINTS = 17
 
@@ -50,7 +50,7 @@ def read_coco_ground_truth(
     """Read a COCO keypoint GT file; None (with problems in ``report``) when it is invalid."""
     file = str(path)
     doc = read_json(Path(path), report)
-    if doc is None:
+    if doc is FAILED:
         return None
     if not isinstance(doc, dict):
         report.error(file, "", describe(doc), "a COCO object with 'images', 'annotations' and 'categories'")
@@ -144,7 +144,7 @@ def read_coco_results(path: Path, gt: KeypointGroundTruth, report: Report) -> Ke
     """Read a COCO keypoint results file (a list of detections) against its GT."""
     file = str(path)
     doc = read_json(Path(path), report)
-    if doc is None:
+    if doc is FAILED:
         return None
     if not isinstance(doc, list):
         report.error(file, "", describe(doc), "a list of keypoint results {image_id, category_id, keypoints, score}")

@@ -15,20 +15,23 @@ from ..errors import Report
 MAX_JSON_BYTES = 2 * 1024**3  # a single file larger than this is refused, not parsed
 
 
-def read_json(path: Path, report: Report) -> Any | None:
-    """Parse ``path``; on failure record one problem and return None."""
+FAILED = object()  # read_json's result for a file that could not be parsed (None is JSON null)
+
+
+def read_json(path: Path, report: Report) -> Any:
+    """Parse ``path``; on failure record one problem and return ``FAILED``."""
     try:
         size = path.stat().st_size
         if size > MAX_JSON_BYTES:
             report.error(str(path), "", f"a file of {size} bytes", f"at most {MAX_JSON_BYTES} bytes")
-            return None
+            return FAILED
         data = path.read_bytes()
     except OSError as exc:
         report.error(str(path), "", f"an unreadable file ({exc.strerror or exc})", "a readable JSON file")
-        return None
+        return FAILED
     if not data.strip():
         report.error(str(path), "", "an empty file", "a JSON document")
-        return None
+        return FAILED
     try:
         return orjson.loads(data)
     except orjson.JSONDecodeError as exc:
@@ -40,7 +43,7 @@ def read_json(path: Path, report: Report) -> Any | None:
         else:
             found = f"invalid JSON ({message})"
         report.error(str(path), "", found, "a valid UTF-8 JSON document with finite numbers")
-        return None
+        return FAILED
 
 
 def _has_nan_literal(data: bytes, pos: int) -> bool:

@@ -109,6 +109,13 @@ def _read_images(images: list, problems: _FileProblems) -> dict[str, Any] | None
         file_names.append(file_name)
         labeled.append(is_labeled)
         regions.append(_read_ignore_regions(image, where, problems))
+    declared = {image.get("nframes") for image in images if isinstance(image, dict) and is_int(image.get("nframes"))}
+    if len(declared) == 1 and (count := next(iter(declared))) != len(images):
+        problems.error(
+            "images", f"{len(images)} frames listed",
+            f"{count} frames, as the images' nframes says (one image per frame of the video)",
+        )
+        ok = False
     if not ok:
         return None
     return {

@@ -217,7 +217,7 @@ def build_corpus(pred_dir: Path) -> list[HostileCase]:
     case("missing sequence", base.zip_with(drop=(second,)), 422, Path(second).stem)
     case("wrong frame count (frames dropped)", base.mutate(lambda d: {**d, "images": d["images"][:-5],
                                                                        "annotations": [a for a in d["annotations"] if a["image_id"] in {i["id"] for i in d["images"][:-5]}]}),
-         422, first, "frame", gap="evaluator.validation accepts a prediction with fewer images than its nframes")
+         422, first, "frame")
     case("wrong frame count (a frame added)",
          base.mutate(lambda d: d["images"].append({**d["images"][-1], "id": d["images"][-1]["id"] + 1000,
                                                    "frame_id": d["images"][-1]["frame_id"] + 1000,
