@@ -38,9 +38,12 @@ class Settings(BaseSettings):
     broker_visibility_timeout: int = 3600
     # How often a worker looks for messages of dead workers whose visibility timeout expired.
     broker_restore_interval_seconds: int = 60
-    # Submissions with more sequences than this are evaluated as a chord over chunks.
-    chord_min_sequences: int = 64
-    chord_chunk_sequences: int = 32
+    # Submissions with more sequences than this are evaluated as a chord over chunks. A chord
+    # pays off only with more worker cores than the reduce and transfer overhead costs: on the
+    # 2-core reference machine a 170-sequence submission ran 1.2x the offline time as one task
+    # and 1.85x as a chord of 6 chunks (bench/server_e2e.py), hence PoseTrack-val size stays whole.
+    chord_min_sequences: int = 256
+    chord_chunk_sequences: int = 64
     # Outbox rows unpublished for this long are re-sent; running work older than the lease is
     # re-queued by the sweeper.
     outbox_retry_seconds: float = 10.0
