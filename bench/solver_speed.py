@@ -136,6 +136,7 @@ def main() -> None:
     parser.add_argument("--ilp-time", type=float, default=60.0, help="ILP time limit per full window (s)")
     parser.add_argument("--sub-windows", type=int, default=6, help="3-frame sub-windows solved exactly")
     parser.add_argument("--sub-time", type=float, default=120.0, help="ILP time limit per sub-window (s)")
+    parser.add_argument("--boxes", type=int, default=300, help="person boxes for L-JPA (first N of the split)")
     args = parser.parse_args()
 
     with tempfile.TemporaryDirectory() as tmp:
@@ -187,7 +188,7 @@ def main() -> None:
                 print(f"  {label:20s} {solver:24s} median {np.median(times) * 1e3:7.1f} ms/window, "
                       f"max {max(times) * 1e3:7.1f} ms; {gap_text}")
 
-        boxes = ljpa_boxes(benchmark, args.split, models)
+        boxes = ljpa_boxes(benchmark, args.split, models, limit=args.boxes)
         print(f"\n== L-JPA on {len(boxes)} person boxes of {args.split}")
         start = time.perf_counter()
         for xy, joint, score, box in boxes:
