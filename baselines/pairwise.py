@@ -373,14 +373,7 @@ def _in_box_candidates(evidence, usable: np.ndarray) -> list[np.ndarray]:
 def _box_pair_labels(evidence, labels: np.ndarray, usable: np.ndarray) -> np.ndarray:
     """Same-person labels of the pairs of usable candidates inside each person box (score >= 0.5)."""
     out = []
-    starts = evidence.candidate_slices()
-    for b in np.flatnonzero(evidence.box_score >= 0.5):
-        f = int(evidence.box_frame[b])
-        idx = np.arange(starts[f], starts[f + 1])
-        idx = idx[usable[idx]]
-        x1, y1, x2, y2 = evidence.box_xyxy[b]
-        xy = evidence.cand_xy[idx]
-        idx = idx[(xy[:, 0] >= x1) & (xy[:, 0] <= x2) & (xy[:, 1] >= y1) & (xy[:, 1] <= y2)]
+    for idx in _in_box_candidates(evidence, usable):
         i, j = np.triu_indices(idx.size, k=1)
         out.append(labels[idx[i]] == labels[idx[j]])
     return np.concatenate(out) if out else np.zeros(0, dtype=bool)
