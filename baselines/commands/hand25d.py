@@ -7,10 +7,11 @@ Reads hand-3d files (``keypoints_25d`` and ``camera`` required), writes them bac
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 
 import click
+
+from evaluator.commands.common import guarded
 import numpy as np
 import orjson
 
@@ -71,18 +72,10 @@ def run(in_path: Path, out_path: Path, bone_lengths_file: Path | None, root_choi
               help="prior: the root whose skeleton fits the bone lengths best; plus: always the '+' root (thesis).")
 @click.option("--prior-sigma", default=0.05, show_default=True, type=click.FloatRange(min=0, min_open=True),
               help="Relative spread of the bone-length ratios (tiny: the lengths are the hands' own).")
+@guarded
 def hand25d_command(in_path: Path, out_path: Path, bone_lengths_file: Path | None, root_choice: str,
                     prior_sigma: float) -> None:
     """Reconstruct absolute 3D hands from IN (hand-3d file or folder with keypoints_25d) into OUT."""
-    try:
-        stats = run(in_path, out_path, bone_lengths_file, root_choice, prior_sigma)
-    except InvalidInput as exc:
-        for problem in exc.report.problems:
-            click.echo(str(problem), err=True)
-        click.echo(f"{len(exc.report.errors)} error(s): input is invalid", err=True)
-        sys.exit(2)
-    except Exception as exc:  # noqa: BLE001 - exit code 1 for anything unexpected
-        click.echo(f"internal error: {exc!r}", err=True)
-        sys.exit(1)
+    stats = run(in_path, out_path, bone_lengths_file, root_choice, prior_sigma)
     click.echo(f"{stats['hands']} hands reconstructed; both roots in front of the camera for {stats['ambiguous']}; "
                f"a root other than '+' chosen for {stats['not_plus_root']}")

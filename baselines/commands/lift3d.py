@@ -7,12 +7,11 @@ camera coordinates). The library is built from the given BVH clips (CMU skeleton
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 
 import click
 
-from evaluator.errors import InvalidInput
+from evaluator.commands.common import guarded
 
 
 def run(in_path: Path, out_path: Path, libraries: tuple[Path, ...], step: int, k: int, eps: float, alpha: float,
@@ -63,18 +62,10 @@ def run(in_path: Path, out_path: Path, libraries: tuple[Path, ...], step: int, k
 @click.option("--seed", default=0, show_default=True, help="Seed of the synthetic motion library.")
 @click.option("--motions-per-kind", default=4, show_default=True,
               help="Synthetic library size: clips per motion kind (6 kinds x 120 frames each).")
+@guarded
 def lift3d_command(in_path: Path, out_path: Path, libraries: tuple[Path, ...], step: int, k: int, eps: float,
                    alpha: float, seed: int, motions_per_kind: int) -> None:
     """Lift the 2D poses of IN (body-3d file or folder) to 3D, writing OUT."""
-    try:
-        stats = run(in_path, out_path, libraries, step, k, eps, alpha, seed, motions_per_kind)
-    except InvalidInput as exc:
-        for problem in exc.report.problems:
-            click.echo(str(problem), err=True)
-        click.echo(f"{len(exc.report.errors)} error(s): input is invalid", err=True)
-        sys.exit(2)
-    except Exception as exc:  # noqa: BLE001 - exit code 1 for anything unexpected
-        click.echo(f"internal error: {exc!r}", err=True)
-        sys.exit(1)
+    stats = run(in_path, out_path, libraries, step, k, eps, alpha, seed, motions_per_kind)
     sizes = ", ".join(f"{s}: {n} entries" for s, n in stats["library_entries"].items())
     click.echo(f"{stats['poses']} poses lifted (library {sizes})")
