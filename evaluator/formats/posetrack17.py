@@ -36,11 +36,8 @@ def posetrack18_image_id(file_name: str, position: int) -> int:
 
 
 def read_posetrack17(doc: Any, file: str, name: str, report: Report, *, role: str) -> Sequence | None:
-    problems = _FileProblems(file, report)
-    try:
-        return _read(doc, file, name, problems, role)
-    finally:
-        problems.finish()
+    """Convert a parsed PoseTrack 2017 document into a :class:`Sequence` (None on errors)."""
+    return _FileProblems.run(_read, doc, file, name, report, role)
 
 
 def _read(doc: Any, file: str, name: str, problems: _FileProblems, role: str) -> Sequence | None:

@@ -31,6 +31,15 @@ class _FileProblems:
         if self.count <= MAX_PROBLEMS_PER_FILE:
             self.report.error(self.file, path, found, expected)
 
+    @classmethod
+    def run(cls, read, doc: Any, file: str, name: str, report: Report, role: str):
+        """``read(doc, file, name, problems, role)`` with this file's capped problem list."""
+        problems = cls(file, report)
+        try:
+            return read(doc, file, name, problems, role)
+        finally:
+            problems.finish()
+
     def finish(self) -> None:
         if self.count > MAX_PROBLEMS_PER_FILE:
             self.report.error(
@@ -152,11 +161,7 @@ def _read_ignore_regions(image: dict, where: str, problems: _FileProblems) -> tu
 
 def read_posetrack18(doc: Any, file: str, name: str, report: Report, *, role: str) -> Sequence | None:
     """Convert a parsed PoseTrack 2018 document into a :class:`Sequence` (None on errors)."""
-    problems = _FileProblems(file, report)
-    try:
-        return _read(doc, file, name, problems, role)
-    finally:
-        problems.finish()
+    return _FileProblems.run(_read, doc, file, name, report, role)
 
 
 def _read(doc: Any, file: str, name: str, problems: _FileProblems, role: str) -> Sequence | None:

@@ -173,17 +173,21 @@ def _stack(rows: list[np.ndarray], n: int, dim: int) -> np.ndarray:
     return np.stack(rows) if rows else np.empty((0, n, dim))
 
 
-# ---- body-3d ---------------------------------------------------------------------------------
-def read_body3d(path: str | Path, *, require: Iterable[str] = ("joints_3d",)) -> tuple[dict[str, BodySequence], Report]:
-    """Read every body-3d file under ``path``; returns sequences by name and all problems."""
+def _read_all(path: str | Path, require: tuple[str, ...], read_file) -> tuple[dict, Report]:
+    """Every file under ``path`` read by ``read_file``; sequences by name and all problems."""
     report = Report()
-    require = tuple(require)
-    sequences: dict[str, BodySequence] = {}
+    sequences: dict = {}
     for file in json_files(path, report):
-        seq = _read_body_file(file, require, report)
+        seq = read_file(file, require, report)
         if seq is not None:
             sequences[seq.name] = seq
     return sequences, report
+
+
+# ---- body-3d ---------------------------------------------------------------------------------
+def read_body3d(path: str | Path, *, require: Iterable[str] = ("joints_3d",)) -> tuple[dict[str, BodySequence], Report]:
+    """Read every body-3d file under ``path``; returns sequences by name and all problems."""
+    return _read_all(path, tuple(require), _read_body_file)
 
 
 def _read_body_file(file: Path, require: tuple[str, ...], report: Report) -> BodySequence | None:
@@ -271,14 +275,7 @@ def read_hand3d(
     path: str | Path, *, require: Iterable[str] = ("keypoints_2d", "keypoints_3d")
 ) -> tuple[dict[str, HandSequence], Report]:
     """Read every hand-3d file under ``path``; returns sequences by name and all problems."""
-    report = Report()
-    require = tuple(require)
-    sequences: dict[str, HandSequence] = {}
-    for file in json_files(path, report):
-        seq = _read_hand_file(file, require, report)
-        if seq is not None:
-            sequences[seq.name] = seq
-    return sequences, report
+    return _read_all(path, tuple(require), _read_hand_file)
 
 
 def _read_hand_file(file: Path, require: tuple[str, ...], report: Report) -> HandSequence | None:
