@@ -184,7 +184,8 @@ def finalize(stats: SequenceStats, *, per_sequence: bool = False, bootstrap: int
     ``bootstrap=None``: ``DEFAULT_BOOTSTRAP`` resamples when the statistics hold the extended
     metrics (the default evaluation), none for a ``--basic`` evaluation.
     """
-    extended = bool(stats.records) and "hota" in stats.records[0] or bool(stats.records) and "oks.score" in stats.records[0]
+    first = stats.records[0] if stats.records else {}
+    extended = "hota" in first or "oks.score" in first  # written by batch_stats(extended=True)
     if bootstrap is None:
         bootstrap = DEFAULT_BOOTSTRAP if extended else 0
     result = {
