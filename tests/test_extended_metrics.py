@@ -207,7 +207,8 @@ def test_permuting_track_ids_changes_nothing(seed, permutation):
     renamed = [[{**a, "track_id": mapping[a["track_id"]]} for a in people] for people in pred_frames]
     a = evaluate_docs({SEQ: sequence(gt_frames)}, {SEQ: sequence(pred_frames)})
     b = evaluate_docs({SEQ: sequence(gt_frames)}, {SEQ: sequence(renamed)})
-    assert _headlines(a) == _headlines(b)
+    # Equal up to floating-point summation order (HOTA sums over ids in id order).
+    assert _headlines(b) == pytest.approx(_headlines(a), rel=1e-12, abs=1e-12)
 
 
 @settings(max_examples=15, deadline=None, suppress_health_check=[HealthCheck.too_slow])
