@@ -137,13 +137,17 @@ def revoke_tokens(settings: Settings, name: str, prefix: str | None) -> None:
 @click.option("--challenge", required=True)
 @click.option("--task", required=True, type=click.Choice(["pose-estimation", "pose-tracking", "body-3d", "hand-3d"]))
 @click.option("--split", required=True, type=click.Choice(["val", "test"]))
-@click.option("--protocol", default="posetrack", show_default=True, type=click.Choice(["posetrack", "poseval"]))
+@click.option("--protocol", default="posetrack", show_default=True, type=click.Choice(["posetrack", "poseval"]),
+              help="2D evaluation protocol; the 3D tasks (one protocol) take the default.")
 @click.option("--title", default=None, help="Challenge title (when creating it).")
 @click.argument("gt_dir", type=click.Path(exists=True, file_okay=False, path_type=Path))
 @common
 @_fail_on_service_error
 def load_gt(settings: Settings, challenge: str, task: str, split: str, protocol: str, title: str | None, gt_dir: Path) -> None:
-    """Load a GT folder as the current GT of a split (creating challenge, task and split)."""
+    """Load a GT folder as the current GT of a split (creating challenge, task and split).
+
+    GT_DIR holds one JSON file per sequence: PoseTrack files for the 2D tasks, the body-3d /
+    hand-3d format (docs/formats_3d.md) for the 3D tasks."""
     from .services import catalog
 
     _require_schema(settings)

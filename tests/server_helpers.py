@@ -316,3 +316,41 @@ def degraded_copy(source: Path, target: Path, keep_every: int = 2) -> Path:
         doc["annotations"] = doc["annotations"][::keep_every]
         (target / path.name).write_bytes(orjson.dumps(doc))
     return target
+
+
+# --- 3D tasks (body-3d, hand-3d) ----------------------------------------------------------------
+
+def synth3d_split(task: str, out: Path, *, seed: int, sequences: int = 3, frames: int = 20) -> Path:
+    """A small seeded synthetic 3D split (what ``posetrack-baselines synth3d`` writes): ``out/gt``
+    and ``out/evidence``."""
+    if task == "body-3d":
+        from baselines.lift3d.heldout import write_body_split as write
+    else:
+        from baselines.hands.synthetic import write_hand_split as write
+    write(out, num_sequences=sequences, frames_per_sequence=frames, seed=seed)
+    return out
+
+
+def baseline_3d(task: str, evidence: Path, out: Path) -> Path:
+    """The task's 3D baseline (lift3d / hand25d, their commands' defaults) on ``evidence``."""
+    from server.demo import run_baseline_3d
+
+    run_baseline_3d(task, evidence, out)
+    return out
+
+
+def shifted_3d(task: str, source: Path, target: Path, millimetres: float) -> Path:
+    """A copy of 3D predictions with every 3D point but the first (the root of ``h36m17`` and of
+    the hand) moved by ``millimetres`` along x: a worse, still valid submission, also after root
+    alignment."""
+    import orjson
+
+    key, people = ("joints_3d", "people") if task == "body-3d" else ("keypoints_3d", "hands")
+    target.mkdir(parents=True, exist_ok=True)
+    for path in sorted(source.glob("*.json")):
+        doc = orjson.loads(path.read_bytes())
+        for frame in doc["frames"]:
+            for entry in frame[people]:
+                entry[key] = [entry[key][0]] + [[x + millimetres, y, z] for x, y, z in entry[key][1:]]
+        (target / path.name).write_bytes(orjson.dumps(doc))
+    return target

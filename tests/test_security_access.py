@@ -14,7 +14,7 @@ import zipfile
 import orjson
 import pytest
 from conftest import shared_path
-from server_helpers import REPO_ROOT, embedded_env, run_cli, server_env, submit, wait_status, zip_folder
+from server_helpers import REPO_ROOT, embedded_env, run_cli, server_env, submit, synth3d_split, wait_status, zip_folder
 from sqlalchemy import inspect, select, text
 
 from server.models import ApiToken
@@ -70,19 +70,47 @@ def leaked(body: bytes, prints: set[bytes]) -> int:
     return len(found & prints)
 
 
+TASKS_3D = ("body-3d", "hand-3d")
+
+
+def predictions_3d(task: str, gt_dir, out):
+    """Valid 3D predictions sharing no number with the GT: every coordinate moved, the fields the
+    evaluator does not need left out."""
+    fields = {"body-3d": ("people", {"joints_3d": 3}), "hand-3d": ("hands", {"keypoints_2d": 2, "keypoints_3d": 3})}
+    entries, keep = fields[task]
+    out.mkdir(parents=True)
+    for path in sorted(gt_dir.glob("*.json")):
+        doc = orjson.loads(path.read_bytes())
+        for frame in doc["frames"]:
+            frame[entries] = [{**{k: v for k, v in e.items() if k not in ("joints_2d", "keypoints_25d", *keep)},
+                               **{k: [[c + 1.37 * (i + 1) for i, c in enumerate(point)] for point in e[k]] for k in keep}}
+                              for e in frame[entries]]
+        (out / path.name).write_bytes(orjson.dumps(doc))
+    return out
+
+
 @pytest.fixture(scope="module")
 def env(tmp_path_factory):
     test_gt = shared_path("conformance", "poseval", TEST_GT, "gt")
     val_gt = shared_path("conformance", "poseval", VAL_GT, "gt")
     gts = [("s", "pose-tracking", "test", test_gt, "posetrack"), ("s", "pose-tracking", "val", val_gt, "posetrack"),
            ("s", "pose-estimation", "test", test_gt, "posetrack")]
+    root = tmp_path_factory.mktemp("access-3d")
+    splits = {}
+    for task in TASKS_3D:  # the 3D test GT is withheld the same way
+        for split, seed in (("test", 1), ("val", 2)):
+            splits[(task, split)] = synth3d_split(task, root / task / split, seed=seed) / "gt"
+            gts.append(("s", task, split, splits[(task, split)], "posetrack"))
+        splits[(task, "pred")] = predictions_3d(task, splits[(task, "test")], root / task / "pred")
     with embedded_env(tmp_path_factory.mktemp("access"), gts) as env:
+        env.splits_3d = splits
         yield env
 
 
 @pytest.fixture(scope="module")
 def submissions(env):
-    """Alice's public and private, Bob's private submission on the test split, all finished."""
+    """Alice's public and private, Bob's private submission on the test split, all finished; and
+    Alice's public submission on each 3D test split."""
     pred = shared_path("conformance", "poseval", PRED, "pred")
     ids = {}
     for key, token, public in (("alice_public", env.user_token, "true"), ("alice_private", env.user_token, "false"),
@@ -90,6 +118,10 @@ def submissions(env):
         response = submit(env.client, "", token, "s", "pose-tracking", "test", zip_folder(pred), public=public)
         assert response.status_code == 202, response.text
         ids[key] = response.json()["id"]
+    for task in TASKS_3D:
+        response = submit(env.client, "", env.user_token, "s", task, "test", zip_folder(env.splits_3d[(task, "pred")]))
+        assert response.status_code == 202, response.text
+        ids[f"alice_{task}"] = response.json()["id"]
     for key, submission_id in ids.items():
         assert wait_status(env.client, "", submission_id, token=env.admin_token)["status"] == "finished"
     return ids
@@ -214,7 +246,7 @@ def test_admin_routes_refuse_participants_and_anonymous_callers(env, submissions
 
 # --- every route --------------------------------------------------------------------------------------
 
-PATH_VALUES = {"challenge": ["s", "nope"], "task": ["pose-tracking", "pose-estimation"], "split": ["test", "val"],
+PATH_VALUES = {"challenge": ["s", "nope"], "task": ["pose-tracking", "pose-estimation", *TASKS_3D], "split": ["test", "val"],
                "name": ["style.css", "..%2f..%2fsettings.py"], "team": ["team-a"]}
 
 
@@ -234,7 +266,8 @@ def every_request(env, submissions):
             for method in sorted(methods):
                 if method == "HEAD":
                     continue
-                for query in ("", "?task=pose-tracking&split=test&format=csv", "?split=test&format=json&force=true"):
+                for query in ("", "?task=pose-tracking&split=test&format=csv", "?split=test&format=json&force=true",
+                              "?task=body-3d&split=test", "?task=hand-3d&split=test&format=csv"):
                     seen.append((method, url + query))
     return seen
 
@@ -276,6 +309,23 @@ def test_no_route_serves_test_split_gt_to_anyone(env, walk):
     assert len(prints) > 500
     leaks = [(caller, method, url, leaked(r.content, prints)) for caller, method, url, r in walk]
     assert [leak for leak in leaks if leak[3] > 2] == []
+
+
+@pytest.mark.parametrize("task", TASKS_3D)
+def test_no_route_serves_the_3d_test_gt_to_anyone(env, walk, task):
+    others = [env.splits_3d[key] for key in env.splits_3d if key != (task, "test")]
+    prints = coordinate_fingerprints(env.splits_3d[(task, "test")], others)
+    assert len(prints) > 500
+    leaks = [(caller, method, url, leaked(r.content, prints)) for caller, method, url, r in walk]
+    assert [leak for leak in leaks if leak[3] > 2] == []
+
+
+@pytest.mark.parametrize("task", TASKS_3D)
+def test_the_leak_detector_sees_the_3d_val_gt_where_it_is_served(env, walk, task):
+    others = [env.splits_3d[key] for key in env.splits_3d if key != (task, "val")]
+    prints = coordinate_fingerprints(env.splits_3d[(task, "val")], others)
+    hits = {url for _, method, url, r in walk if leaked(r.content, prints) > len(prints) // 2}
+    assert hits and all(f"/tasks/{task}/splits/val/gt" in url for url in hits)
 
 
 def test_the_leak_detector_sees_the_val_gt_where_it_is_served(env, walk):

@@ -18,7 +18,7 @@ from sqlalchemy.orm import Session
 from ..models import PROTOCOLS, SPLIT_NAMES, TASK_KINDS, Challenge, GtVersion, Split, Task
 from ..settings import Settings
 from .. import storage
-from . import audit
+from . import audit, tasks3d
 from .errors import Forbidden, InvalidUpload, NotFound
 
 from evaluator.errors import Problem
@@ -103,13 +103,21 @@ def load_gt(session: Session, settings: Settings, challenge: str, task: str, spl
 
     if protocol not in PROTOCOLS:
         raise InvalidUpload("unknown protocol", [Problem("--protocol", "", repr(protocol), f"one of {', '.join(PROTOCOLS)}")])
+    if tasks3d.is_3d(task) and protocol != "posetrack":
+        # The 3D metrics have one definition; a stored "poseval" would suggest otherwise.
+        raise InvalidUpload("protocol does not apply", [Problem(
+            "--protocol", "", repr(protocol), f"the default 'posetrack' (the {task} metrics have no protocol variants)")])
     gt_dir = Path(gt_dir)
     files = storage.sequence_files(gt_dir) if gt_dir.is_dir() else []
     if not files:
         raise InvalidUpload("no GT files", [Problem(str(gt_dir), "", "no .json files", "a folder of per-sequence GT files")])
-    collection, report = load_collection(gt_dir, role="gt")
-    if report.errors:
-        raise InvalidUpload(f"{len(report.errors)} problem(s) in the GT", report.errors)
+    if tasks3d.is_3d(task):
+        num_sequences = tasks3d.check_gt(task, gt_dir)
+    else:
+        collection, report = load_collection(gt_dir, role="gt")
+        if report.errors:
+            raise InvalidUpload(f"{len(report.errors)} problem(s) in the GT", report.errors)
+        num_sequences = len(collection)
     split_row = ensure_split(session, settings, challenge, task, split, title=title)
     content_hash = storage.gt_content_hash(gt_dir)
     existing = session.scalar(select(GtVersion).where(
@@ -118,13 +126,13 @@ def load_gt(session: Session, settings: Settings, challenge: str, task: str, spl
     session.execute(update(GtVersion).where(GtVersion.split_id == split_row.id).values(is_current=False))
     if existing is None:
         existing = GtVersion(split_id=split_row.id, content_hash=content_hash, protocol=protocol,
-                             storage_dir=str(relative), num_sequences=len(collection), is_current=True)
+                             storage_dir=str(relative), num_sequences=num_sequences, is_current=True)
         session.add(existing)
     else:
         existing.is_current = True
     session.flush()
     audit.record(session, None, "gt.load", f"{challenge}/{task}/{split}", content_hash=content_hash,
-                 protocol=protocol, sequences=len(collection))
+                 protocol=protocol, sequences=num_sequences)
     return existing
 
 

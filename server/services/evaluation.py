@@ -9,7 +9,8 @@ result rows, so duplicate or late deliveries compute at most in vain and never w
 Large submissions are split into chunks of sequences; each chunk reduces to the evaluator's
 mergeable :class:`SequenceStats` (``sequence_stats`` per sequence, ``merge_stats`` per chunk) and
 the reduce step merges the chunks in sequence-name order and calls ``finalize`` -- the same
-per-sequence statistics the single-process ``evaluate`` is built from.
+per-sequence statistics the single-process ``evaluate`` is built from. The 3D tasks are always
+one task: ``evaluate_body3d`` / ``evaluate_hand3d`` (see ``tasks3d``).
 """
 
 from __future__ import annotations
@@ -40,6 +41,7 @@ from ..models import (
     utcnow,
 )
 from ..settings import Settings
+from . import tasks3d
 from .errors import Conflict, NotFound
 
 log = logging.getLogger(__name__)
@@ -215,7 +217,7 @@ def record_success(db: Database, plan: Plan, results: dict) -> bool:
         if done != 1:
             return False
         session.add_all(ResultRow(evaluation_id=plan.evaluation_id, metric=m, joint=j, value=v)
-                        for m, j, v in flatten_results(results))
+                        for m, j, v in flatten_results(results, plan.task))
         submission = session.get(Submission, plan.submission_id)
         submission.status, submission.error = "finished", None
         submission.current_evaluation_id = plan.evaluation_id
@@ -259,16 +261,20 @@ def _collections(plan: Plan):
 
 
 def evaluate_whole(plan: Plan) -> dict:
-    """Single-process evaluation: exactly what ``posetrack-eval`` computes on the same files."""
+    """Single-process evaluation: exactly what ``posetrack-eval`` (``evaluate``, or ``pose3d`` /
+    ``hand3d`` for the 3D tasks) computes on the same files."""
     from evaluator.evaluate import evaluate
 
+    if tasks3d.is_3d(plan.task):
+        return tasks3d.evaluate(plan.task, plan.gt_dir, plan.pred_dir)
     gt, pred = _collections(plan)
     return evaluate(gt, pred, protocol=plan.protocol, tasks=(plan.task,), per_sequence=True)
 
 
 def chunks_of(plan: Plan, settings: Settings) -> list[list[str]] | None:
-    """Sequence-name chunks for a chord, or ``None`` when the submission is small."""
-    if plan.num_sequences < settings.chord_min_sequences:
+    """Sequence-name chunks for a chord, or ``None`` when the submission is small or of a 3D task
+    (the 3D evaluator has no per-sequence statistics to merge: always one task)."""
+    if tasks3d.is_3d(plan.task) or plan.num_sequences < settings.chord_min_sequences:
         return None
     names = sorted(COLLECTIONS.get(plan.gt_dir, "gt"))
     size = max(1, settings.chord_chunk_sequences)
@@ -335,19 +341,27 @@ def run_in_process(db: Database, settings: Settings, evaluation_id: int, deliver
 
 # --- results as rows ------------------------------------------------------------------------------
 
-def _joint_names() -> set[str]:
+def _joint_names(task: str | None, results: dict) -> set[str]:
     from evaluator.joints import JOINT_NAMES
 
+    if task is not None and tasks3d.is_3d(task):
+        return set(tasks3d.joint_names(task, results)) | {"total"}
     return set(JOINT_NAMES) | {"total"}
 
 
-def flatten_results(results: dict) -> list[tuple[str, str, float | None]]:
+def flatten_results(results: dict, task: str | None = None) -> list[tuple[str, str, float | None]]:
     """(metric, joint, value) rows of the numeric leaves:
     ``{"pose_estimation": {"ap": {"nose": 70.1, "total": 75.0}}}`` gives ("pose_estimation.ap",
     "nose", 70.1) and ("pose_estimation.ap", "total", 75.0); ``{"counts": {"nose": {"misses": 3}}}``
     gives ("...counts.misses", "nose", 3); a leaf outside any joint gets joint "total".
-    ``per_sequence`` and non-numeric leaves stay in the JSON only."""
-    joints = _joint_names()
+    ``per_sequence`` and non-numeric leaves stay in the JSON only.
+
+    3D results (``task`` body-3d / hand-3d) have their metrics at the top level and the task's
+    joints (the skeleton's, or the 21 hand keypoints): ``{"mpjpe": {"pelvis": 12.0, "total": 40.1}}``
+    gives ("mpjpe", "pelvis", 12.0), ``{"epe3d_mean": {"root_relative": {"total": 9.1}}}`` gives
+    ("epe3d_mean.root_relative", "total", 9.1), and the top-level counts (``num_poses``) become
+    (key, "total") rows."""
+    joints = _joint_names(task, results)
     rows: list[tuple[str, str, float | None]] = []
 
     def number(value) -> float | None:
@@ -369,9 +383,12 @@ def flatten_results(results: dict) -> list[tuple[str, str, float | None]]:
             elif numeric:
                 rows.append((f"{prefix}.{key}", joint or "total", number(value)))
 
+    is_3d = task is not None and tasks3d.is_3d(task)
     for section, node in results.items():
         if section != "per_sequence" and isinstance(node, dict):
             walk(section, node, None)
+        elif is_3d and isinstance(node, (int, float)) and not isinstance(node, bool):
+            rows.append((section, "total", number(node)))
     return rows
 
 

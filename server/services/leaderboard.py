@@ -24,20 +24,53 @@ from evaluator.joints import JOINT_NAMES
 
 from ..db import Database
 from ..models import Challenge, ResultRow, Split, Submission, Task, Team, as_utc
+from . import tasks3d
 from .catalog import find_split
 from .errors import InvalidUpload
 
-# Headline metric -> stored metric name, per task.
+# Headline metric -> stored metric name, per task. The 3D names are the evaluator's keys
+# (evaluator/pose3d/evaluate.py); hand-3d headlines are root-relative unless named otherwise.
 HEADLINES: dict[str, dict[str, str]] = {
     "pose-estimation": {"ap": "pose_estimation.ap", "precision": "pose_estimation.precision",
                         "recall": "pose_estimation.recall"},
     "pose-tracking": {"mota": "pose_tracking.mota", "motp": "pose_tracking.motp",
                       "precision": "pose_tracking.precision", "recall": "pose_tracking.recall"},
+    "body-3d": {"mpjpe": "mpjpe", "mpjpe_root_aligned": "mpjpe_root_aligned", "pa_mpjpe": "pa_mpjpe",
+                "pck3d_150": "pck3d_150", "auc3d_0_150": "auc3d_0_150"},
+    "hand-3d": {"epe3d_mean": "epe3d_mean.root_relative", "epe3d_median": "epe3d_median.root_relative",
+                "auc3d_20_50": "auc3d_20_50.root_relative", "epe3d_mean_absolute": "epe3d_mean.absolute",
+                "epe2d_mean": "epe2d_mean.absolute"},
 }
-DEFAULT_SORT = {"pose-estimation": "ap", "pose-tracking": "mota"}
-PER_JOINT = {"pose-estimation": ("ap",), "pose-tracking": ("mota",)}
+# Errors in mm / px: smaller is better, so these sort ascending unless ``:desc`` is asked for.
+LOWER_IS_BETTER: dict[str, frozenset[str]] = {
+    "body-3d": frozenset({"mpjpe", "mpjpe_root_aligned", "pa_mpjpe"}),
+    "hand-3d": frozenset({"epe3d_mean", "epe3d_median", "epe3d_mean_absolute", "epe2d_mean"}),
+}
+DEFAULT_SORT = {"pose-estimation": "ap", "pose-tracking": "mota", "body-3d": "mpjpe", "hand-3d": "epe3d_mean"}
+PER_JOINT = {"pose-estimation": ("ap",), "pose-tracking": ("mota",), "body-3d": ("mpjpe",), "hand-3d": ("epe3d_mean",)}
 CARD_FIELDS = ("submission_id", "method_name", "team", "is_baseline", "description", "paper_url",
                "code_url", "extra_data", "submitted_at")
+
+
+def lower_is_better(task: str, metric: str) -> bool:
+    return metric in LOWER_IS_BETTER.get(task, ())
+
+
+def fixed_joint_names(task: str) -> tuple[str, ...] | None:
+    """The per-joint columns of a task, or ``None`` for body-3d (they depend on the GT's
+    skeleton, so they are the joints found in the stored results)."""
+    if task == "body-3d":
+        return None
+    if task == "hand-3d":
+        return tasks3d.joint_names(task)
+    return JOINT_NAMES
+
+
+def _seen_joint_names(task: str, seen: set[str]) -> tuple[str, ...]:
+    names = fixed_joint_names(task)
+    if names is not None:
+        return names
+    return tuple(j for j in tasks3d.joint_names(task) if j in seen)  # skeleton order
 
 
 @dataclass(frozen=True)
@@ -58,7 +91,7 @@ class SortKey:
             problems.append(Problem("query", "sort", repr(direction), "'asc' or 'desc' after ':'"))
         if problems:
             raise InvalidUpload("invalid sort", problems)
-        default_desc = name in HEADLINES.get(task, {})
+        default_desc = name in HEADLINES.get(task, {}) and not lower_is_better(task, name)
         return SortKey(name, default_desc if not direction else direction == "desc")
 
 
@@ -89,6 +122,7 @@ def build_rows(session: Session, split_id: int, task: str) -> list[dict]:
                 metrics[evaluation_id][short] = value
             if metric in wanted and joint != "total":
                 per_joint[evaluation_id].setdefault(short, {})[joint] = value
+    joints = _seen_joint_names(task, {j for by_metric in per_joint.values() for js in by_metric.values() for j in js})
     rows = []
     for evaluation_id, (s, team) in by_evaluation.items():
         rows.append({
@@ -96,7 +130,7 @@ def build_rows(session: Session, split_id: int, task: str) -> list[dict]:
             "description": s.description, "paper_url": s.paper_url, "code_url": s.code_url,
             "extra_data": s.extra_data, "submitted_at": as_utc(s.created_at).isoformat(),
             "metrics": {name: metrics[evaluation_id].get(name) for name in headlines},
-            "per_joint": {name: {j: per_joint[evaluation_id].get(name, {}).get(j) for j in JOINT_NAMES}
+            "per_joint": {name: {j: per_joint[evaluation_id].get(name, {}).get(j) for j in joints}
                           for name in PER_JOINT.get(task, ())},
         })
     return rows
@@ -125,7 +159,10 @@ def sort_rows(rows: list[dict], key: SortKey) -> list[dict]:
 
 def to_csv(rows: list[dict], task: str) -> str:
     headline = list(HEADLINES.get(task, {}))
-    joint_columns = [(m, j) for m in PER_JOINT.get(task, ()) for j in JOINT_NAMES]
+    joints = fixed_joint_names(task)
+    if joints is None:  # body-3d: the skeleton's joints, as build_rows found them
+        joints = tuple(dict.fromkeys(j for row in rows for by_joint in row["per_joint"].values() for j in by_joint))
+    joint_columns = [(m, j) for m in PER_JOINT.get(task, ()) for j in joints]
     buffer = io.StringIO()
     writer = csv.writer(buffer, lineterminator="\n")
     writer.writerow(["rank", *CARD_FIELDS, *headline, *(f"{m}.{j}" for m, j in joint_columns)])
@@ -191,7 +228,8 @@ class LeaderboardCache:
         else:
             body = orjson.dumps({"challenge": challenge, "task": task, "split": split,
                                  "sort": f"{key_sort.metric}:{'desc' if key_sort.descending else 'asc'}",
-                                 "headline": list(HEADLINES.get(task, {})), "rows": rows})
+                                 "headline": list(HEADLINES.get(task, {})),
+                                 "lower_is_better": sorted(LOWER_IS_BETTER.get(task, ())), "rows": rows})
         with self._lock:
             self._bodies[key] = (version, body, time.monotonic(), generation)
         return body

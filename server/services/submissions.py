@@ -25,7 +25,7 @@ from .. import storage
 from ..db import Database, is_sqlite
 from ..models import ACTIVE_STATUSES, Evaluation, Submission, Team, as_utc, utcnow
 from ..settings import Settings
-from . import audit, evaluation, outbox, quotas
+from . import audit, evaluation, outbox, quotas, tasks3d
 from .accounts import Principal
 from .catalog import SplitRef, current_gt, split_ref
 from .errors import Conflict, Forbidden, InvalidUpload, NotFound
@@ -127,10 +127,14 @@ def create_submission(db: Database, settings: Settings, dispatcher, principal: P
         gt = current_gt(session, ref.split_id)
     stored = storage.store_upload(upload, filename, settings.data_dir, _limits(settings))
     try:
-        pred = validate_upload(settings.data_dir / gt.storage_dir, stored.files_dir, gt.protocol, ref.task)
-        if getattr(dispatcher, "name", "") == "embedded":
-            # Hand the parsed predictions to the in-process worker, which then skips re-parsing.
-            evaluation.COLLECTIONS.put(stored.files_dir, "pred", pred)
+        if tasks3d.is_3d(ref.task):
+            num_sequences = tasks3d.validate_upload(ref.task, settings.data_dir / gt.storage_dir, stored.files_dir)
+        else:
+            pred = validate_upload(settings.data_dir / gt.storage_dir, stored.files_dir, gt.protocol, ref.task)
+            num_sequences = len(pred)
+            if getattr(dispatcher, "name", "") == "embedded":
+                # Hand the parsed predictions to the in-process worker, which then skips re-parsing.
+                evaluation.COLLECTIONS.put(stored.files_dir, "pred", pred)
         lock = _SQLITE_QUOTA_LOCK if is_sqlite(db.engine) else None
         if lock:
             lock.acquire()
@@ -144,7 +148,7 @@ def create_submission(db: Database, settings: Settings, dispatcher, principal: P
                     code_url=card.code_url, extra_data=card.extra_data, is_baseline=is_baseline,
                     is_public=card.public, hidden=False, status="queued",
                     upload_dir=str(stored.files_dir.relative_to(settings.data_dir)),
-                    upload_sha256=stored.sha256, num_sequences=len(pred))
+                    upload_sha256=stored.sha256, num_sequences=num_sequences)
                 session.add(submission)
                 session.flush()
                 message = evaluation.enqueue(session, submission, gt)

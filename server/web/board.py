@@ -11,7 +11,7 @@ import threading
 import time
 from concurrent.futures import Future, ThreadPoolExecutor
 from concurrent.futures import TimeoutError as FutureTimeout
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from urllib.parse import urlencode
 
 import orjson
@@ -21,6 +21,7 @@ from evaluator.joints import JOINT_NAMES
 from evaluator.report import COLUMNS, column_values
 
 from ..services.errors import InvalidUpload, NotFound
+from ..services.leaderboard import DEFAULT_SORT, HEADLINES, PER_JOINT, lower_is_better
 from . import plots
 from .readmodel import split_versions
 from .summaries import SUMMARIES, ResultSummary
@@ -38,6 +39,12 @@ class Column:
     title: str  # what the number means, shown as the header's tooltip and in the legend
     numeric: bool = True
     ci: str = ""  # key of its bootstrap interval in ``ci95``, when the evaluator reports one
+    lower_is_better: bool = False  # errors (mm, px): ascending by default
+    digits: int = 1  # shown decimals (AUCs are fractions)
+
+    @property
+    def default_descending(self) -> bool:
+        return self.numeric and self.key != "rank" and not self.lower_is_better
 
 
 def columns_for(task: str) -> list[Column]:
@@ -62,9 +69,40 @@ def columns_for(task: str) -> list[Column]:
                    Column("idf1", "IDF1", "Keypoint identity F1 (%)", ci="idf1")]
         metrics += [Column(f"mota.{c}", c, f"MOTA (%) of the {c} joints (mean over the joints of the column)")
                     for c in COLUMNS]
+    elif task == "body-3d":
+        metrics = [Column("mpjpe", "MPJPE", "Mean per-joint position error (mm) in camera coordinates, over all "
+                                            "joints of all matched poses (evaluator key mpjpe)"),
+                   Column("mpjpe_root_aligned", "MPJPE root-al.", "MPJPE (mm) after subtracting each pose's root "
+                          "(pelvis or hip midpoint) from GT and prediction (mpjpe_root_aligned)"),
+                   Column("pa_mpjpe", "PA-MPJPE", "MPJPE (mm) after aligning each predicted pose to its GT by the best "
+                                                  "similarity transform, Procrustes (pa_mpjpe)"),
+                   Column("pck3d_150", "PCK@150", "Root-aligned joint errors <= 150 mm, % (pck3d_150)"),
+                   Column("auc3d_0_150", "AUC 0-150", "Normalised area under the root-aligned PCK curve on "
+                                                      "[0, 150] mm, a fraction in [0, 1] (auc3d_0_150)", digits=3)]
+    elif task == "hand-3d":
+        metrics = [Column("epe3d_mean", "EPE3D mean", "Mean 3D keypoint error (mm), root-relative: keypoint 0 "
+                          "subtracted from GT and prediction (epe3d_mean.root_relative)"),
+                   Column("epe3d_median", "EPE3D median", "Median 3D keypoint error (mm), root-relative "
+                          "(epe3d_median.root_relative)"),
+                   Column("auc3d_20_50", "AUC 20-50", "Normalised area under the root-relative 3D PCK curve on "
+                          "[20, 50] mm, a fraction in [0, 1] (auc3d_20_50.root_relative)", digits=3),
+                   Column("epe3d_mean_absolute", "EPE3D abs.", "Mean 3D keypoint error (mm) in camera coordinates "
+                          "(epe3d_mean.absolute)"),
+                   Column("epe2d_mean", "EPE2D", "Mean 2D keypoint error (px) (epe2d_mean.absolute)")]
     else:
         metrics = []
+    # The direction is the leaderboard service's (errors ascend), so API and page agree.
+    metrics = [replace(c, lower_is_better=lower_is_better(task, c.key)) for c in metrics]
     return card + metrics + tail
+
+
+def caption_note(task: str) -> str:
+    """What the numbers of a board are, for its caption."""
+    if task == "body-3d":
+        return "Errors in mm (lower is better), PCK in %, AUC as a fraction."
+    if task == "hand-3d":
+        return "Errors in mm or px (lower is better), AUC as a fraction."
+    return "Values in %; Head…Ankl are per-joint columns; bracketed ranges are 95% bootstrap intervals over sequences."
 
 
 @dataclass(frozen=True)
@@ -90,14 +128,16 @@ class Board:
     sort_key: str
     descending: bool
     complete: bool  # every row is shown, so the browser may re-sort without a reload
+    note: str  # the caption's explanation of the numbers
     plots: dict[str, str]  # name -> inline SVG
     links: dict[str, str]
 
 
 def parse_sort(task: str, sort: str | None, columns: list[Column]) -> tuple[str, bool]:
-    """``sort=KEY`` or ``KEY:asc`` / ``KEY:desc`` over any column; numbers default to descending."""
+    """``sort=KEY`` or ``KEY:asc`` / ``KEY:desc`` over any column; scores default to descending,
+    errors (lower is better) and text to ascending."""
     keys = {c.key: c for c in columns}
-    default = "ap" if task == "pose-estimation" else "mota" if task == "pose-tracking" else "submitted_at"
+    default = DEFAULT_SORT.get(task, "submitted_at")
     name, _, direction = (sort or default).strip().partition(":")
     problems = []
     if name not in keys:
@@ -106,7 +146,7 @@ def parse_sort(task: str, sort: str | None, columns: list[Column]) -> tuple[str,
         problems.append(Problem("query", "sort", repr(direction), "'asc' or 'desc' after ':'"))
     if problems:
         raise InvalidUpload("invalid sort", problems)
-    descending = (keys[name].numeric and name != "rank") if not direction else direction == "desc"
+    descending = keys[name].default_descending if not direction else direction == "desc"
     return name, descending
 
 
@@ -120,10 +160,12 @@ def _row_values(row: dict, task: str, summary: ResultSummary | None) -> dict:
     return values
 
 
-def _group_values(row: dict) -> dict:
+def _group_values(row: dict, task: str) -> dict:
     """The official table columns (Head ... Ankl) of each per-joint metric, by the evaluator's
-    own grouping (mean over the column's joints)."""
+    own grouping (mean over the column's joints); the 3D tasks have no such columns."""
     values = {}
+    if task not in PARTNER:
+        return values
     for metric, per_joint in row["per_joint"].items():
         if any(v is not None for v in per_joint.values()):
             groups = column_values({**per_joint, "total": row["metrics"].get(metric)})
@@ -142,6 +184,8 @@ def _ordered(rows: list[BoardRow], key: str, descending: bool) -> list[BoardRow]
 
 def _plots(challenge: str, task: str, split: str, ordered: list[BoardRow], partner_rows: list[dict],
            summaries: dict[int, ResultSummary]) -> dict[str, str]:
+    if task not in PARTNER:
+        return _plots_3d(task, ordered, summaries)
     out = {}
     # mAP vs MOTA: a method is the same (team, method name) on both tasks of this split; its
     # best-ranked submission of each task stands for it.
@@ -195,6 +239,33 @@ def _plots(challenge: str, task: str, split: str, ordered: list[BoardRow], partn
         out["joints"] = plots.bars([plots.Bar(j, joints.get(j)) for j in JOINT_NAMES],
                                    title=f"Per-joint {per_joint_metric.upper()} of {leader.values['method_name']}",
                                    value_label=f"{per_joint_metric.upper()} (%)", kind="joints")
+    return out
+
+
+def _plots_3d(task: str, ordered: list[BoardRow], summaries: dict[int, ResultSummary]) -> dict[str, str]:
+    """3D boards: sequence difficulty (mean per-sequence headline error, largest first) and the
+    first row's per-joint error; no mAP/MOTA scatter (no partner task)."""
+    metric = PER_JOINT[task][0]
+    label = next(c.label for c in columns_for(task) if c.key == metric)
+    unit = "mm"  # both tasks' per-joint metric (mpjpe, epe3d_mean) is a 3D error
+    by_sequence: dict[str, list[float]] = {}
+    for r in ordered:
+        summary = summaries.get(r.submission_id)
+        for name, value in (summary.per_sequence.items() if summary else ()):
+            if value is not None:
+                by_sequence.setdefault(name, []).append(value)
+    means = sorted(((sum(v) / len(v), name) for name, v in by_sequence.items()), reverse=True)
+    shown = means[:20]
+    out = {"difficulty": plots.bars([plots.Bar(name, mean) for mean, name in shown],
+                                    title=f"Sequence difficulty ({len(shown)} hardest of {len(means)})",
+                                    value_label=f"mean {label} over {len(ordered)} submissions ({unit})",
+                                    kind="difficulty")}
+    if ordered:
+        leader = ordered[0]
+        joints = leader.values.get("_per_joint", {})
+        out["joints"] = plots.bars([plots.Bar(j, v) for j, v in joints.items()],
+                                   title=f"Per-joint {label} of {leader.values['method_name']}",
+                                   value_label=f"{label} ({unit})", kind="joints")
     return out
 
 
@@ -268,7 +339,7 @@ class BoardCache:
 
     def prefetch(self, runtime, challenge: str, task: str, split: str, render) -> None:
         """Start building the default board when it is missing or outdated; never waits."""
-        if task not in PARTNER:
+        if task not in HEADLINES:
             return
         columns = columns_for(task)
         sort_key, descending = parse_sort(task, None, columns)
@@ -303,7 +374,7 @@ class BoardCache:
             partner_rows = orjson.loads(runtime.leaderboards.render(runtime.db, challenge, partner, split, None,
                                                                     "json"))["rows"]
         summaries = SUMMARIES.for_split(runtime.db, versions[task][0])
-        per_joint_metric = task_headline(task)
+        per_joint_metric = PER_JOINT.get(task, ("",))[0]
         by_id = {r["submission_id"]: r for r in service_rows}
         built = []
         for r in service_rows:
@@ -316,18 +387,18 @@ class BoardCache:
         grouped = "." in sort_key
         if grouped:  # ordering by a column group needs it on every row
             for row in built:
-                row.values.update(_group_values(by_id[row.submission_id]))
+                row.values.update(_group_values(by_id[row.submission_id], task))
         ordered = _ordered(built, sort_key, descending)
         shown = ordered if limit is None else ordered[:limit]
         if not grouped:  # otherwise only the shown rows need their column groups
             for row in shown:
-                row.values.update(_group_values(by_id[row.submission_id]))
+                row.values.update(_group_values(by_id[row.submission_id], task))
         api = f"/api/v1/challenges/{challenge}/leaderboard?"
         order = f"{sort_key}:{'desc' if descending else 'asc'}"
         links = {"csv": api + board_query(task, split, format="csv"), "json": api + board_query(task, split, format="json"),
                  "all_rows": f"/challenges/{challenge}?" + board_query(task, split, sort=order, rows="all")}
         return Board(challenge, task, split, columns, shown, len(ordered), sort_key, descending,
-                     len(shown) == len(ordered), _plots(challenge, task, split, ordered, partner_rows, summaries), links)
+                     len(shown) == len(ordered), caption_note(task), _plots(challenge, task, split, ordered, partner_rows, summaries), links)
 
 
 BOARDS = BoardCache()

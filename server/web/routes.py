@@ -21,9 +21,9 @@ from markupsafe import Markup
 from evaluator.joints import JOINT_NAMES
 from evaluator.report import COLUMNS, column_values
 
-from ..services import catalog, submissions
+from ..services import catalog, submissions, tasks3d
 from ..services.errors import InvalidUpload, NotFound, ServiceError, Unauthorized
-from ..services.leaderboard import available_tasks
+from ..services.leaderboard import HEADLINES, PER_JOINT, available_tasks
 from . import plots
 from .auth import COOKIE, check_token, page_principal
 from .board import BOARDS, TASK_TITLES, board_query
@@ -160,6 +160,8 @@ def submission_page(request: Request, submission_id: int):
         return _error_page(request, exc)
     results = view["results"] or {}
     task = view["task"]
+    if tasks3d.is_3d(task):
+        return _submission_page_3d(request, view, results)
     block_name = "pose_estimation" if task == "pose-estimation" else "pose_tracking"
     block = results.get(block_name) or {}
     metric_tables = _metric_tables(block)
@@ -188,6 +190,53 @@ def submission_page(request: Request, submission_id: int):
     return _page(request, "submission.html", {
         "view": view, "block": block, "metric_tables": metric_tables, "summary": summary,
         "per_sequence": per_sequence, "joint_names": JOINT_NAMES, "columns": COLUMNS,
+        "figures": {k: Markup(v) for k, v in figures.items()}, "terminal": view["status"] in TERMINAL})
+
+
+def _tables_3d(node: dict, joints: tuple[str, ...], prefix: str = "") -> list[tuple[str, dict]]:
+    """(dotted metric key, {joint: value, "total"}) of every per-joint metric of a 3D result
+    (``mpjpe``, ``epe3d_mean.root_relative``, ...), in the evaluator's order."""
+    out = []
+    for key, value in node.items():
+        if key == "per_sequence" or not isinstance(value, dict):
+            continue
+        name = f"{prefix}{key}"
+        if "total" in value and all(j in value for j in joints) and not any(isinstance(v, (dict, list)) for v in value.values()):
+            out.append((name, value))
+        else:
+            out += _tables_3d(value, joints, f"{name}.")
+    return out
+
+
+def _submission_page_3d(request: Request, view: dict, results: dict) -> HTMLResponse:
+    """A body-3d / hand-3d submission: every per-joint metric of the evaluator's result, per
+    sequence totals, the per-joint and sequence-difficulty bars; nothing recomputed."""
+    task = view["task"]
+    joints = tasks3d.joint_names(task, results) if results else ()
+    metric_tables = _tables_3d(results, joints) if results else []
+    figures = {}
+    headline = PER_JOINT[task][0]
+    stored = HEADLINES[task][headline]
+    table = dict(metric_tables).get(stored)
+    if table:
+        figures["joints"] = plots.bars([plots.Bar(j, table.get(j)) for j in joints], title=f"Per-joint {stored}",
+                                       value_label=f"{stored} (mm)", kind="joints")
+    summary = summarize(results) if results else None
+    if summary and summary.per_sequence:
+        ranked = sorted(summary.per_sequence.items(), key=lambda kv: (kv[1] is None, -(kv[1] or 0.0)))
+        figures["difficulty"] = plots.bars([plots.Bar(n, v) for n, v in ranked[:20]],
+                                           title="Hardest sequences of this submission (largest error first)",
+                                           value_label=f"{stored} (mm)", kind="difficulty")
+    per_sequence = []
+    for name, seq in sorted((results.get("per_sequence") or {}).items()):
+        per_sequence.append((name, {m: v.get("total") for m, v in _tables_3d(seq, joints)}))
+    unit = "errors in mm (EPE2D in px), PCK in %, AUC as a fraction"
+    return _page(request, "submission.html", {
+        "view": view, "block": results, "metric_tables": metric_tables, "summary": None,
+        "per_sequence": per_sequence, "joint_names": joints, "columns": (),
+        "joint_caption": f"Per-joint values ({unit}); Total is over all joints of all matched "
+                         f"{'hands' if task == 'hand-3d' else 'poses'}.",
+        "sequence_caption": f"Each sequence evaluated on its own (Total over joints; {unit}).",
         "figures": {k: Markup(v) for k, v in figures.items()}, "terminal": view["status"] in TERMINAL})
 
 

@@ -49,8 +49,28 @@ def _number(value) -> float | None:
     return float(value) if isinstance(value, (int, float)) and not isinstance(value, bool) and value == value else None
 
 
+def _per_sequence_3d(results: dict) -> tuple[str, dict[str, float | None]]:
+    """A 3D result's per-sequence value of the task's per-joint headline (``mpjpe`` for body-3d,
+    root-relative ``epe3d_mean`` for hand-3d), read from the evaluator's ``per_sequence``."""
+    from ..services.leaderboard import HEADLINES, PER_JOINT
+
+    task = results["task"]
+    metric = PER_JOINT[task][0]
+    path = HEADLINES[task][metric].split(".")
+    out = {}
+    for name, seq in (results.get("per_sequence") or {}).items():
+        node = seq
+        for key in path:
+            node = node.get(key) if isinstance(node, dict) else None
+        out[name] = _number(node.get("total")) if isinstance(node, dict) else None
+    return metric, out
+
+
 def summarize(results: dict) -> ResultSummary:
     """Pick the displayed extras out of one evaluator result document (missing parts stay empty)."""
+    if results.get("task") in ("body-3d", "hand-3d"):
+        metric, per_sequence = _per_sequence_3d(results)
+        return ResultSummary(sequence_metric=metric, per_sequence=per_sequence)
     tracking = results.get("pose_tracking") or {}
     hota = ((tracking.get("hota") or {}).get("hota") or {}).get("total")
     idf1 = ((tracking.get("idf1") or {}).get("idf1") or {}).get("total")

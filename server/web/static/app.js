@@ -7,7 +7,9 @@ function sortTable(table, th) {
   const key = th.dataset.key;
   const numeric = th.dataset.numeric === "true" && key !== "rank";
   const current = th.getAttribute("aria-sort");
-  const descending = current ? current === "ascending" : numeric;
+  // A column's first click uses its natural order: errors (data-descending="false") ascend.
+  const natural = th.dataset.descending ? th.dataset.descending === "true" : numeric;
+  const descending = current ? current === "ascending" : natural;
   const index = Array.from(th.parentNode.children).indexOf(th);
   const body = table.tBodies[0];
   const rows = Array.from(body.rows);

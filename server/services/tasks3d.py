@@ -1,0 +1,107 @@
+"""The 3D tasks (``body-3d``, ``hand-3d``): GT checks, upload validation and evaluation, all done by
+the evaluator's 3D readers and ``evaluate_body3d`` / ``evaluate_hand3d`` -- nothing is computed here.
+
+The 3D evaluator has no mergeable per-sequence statistics (its merge is a concatenation of error
+arrays inside one call), so these tasks are always evaluated as one task, never as a chord.
+
+Upload validation runs the evaluator's entry point itself (``per_sequence=False``, result
+discarded): its readers and its pairing and skeleton checks are then the only rules, and an upload
+it accepts is one the worker can evaluate. The metric computation this costs is small next to
+parsing the JSON (a validation-only entry point in the evaluator would save it).
+"""
+
+from __future__ import annotations
+
+import logging
+from pathlib import Path
+
+from evaluator.errors import InvalidInput, Problem
+
+from .errors import InvalidUpload
+
+log = logging.getLogger(__name__)
+
+TASKS_3D = ("body-3d", "hand-3d")
+
+
+def is_3d(task: str) -> bool:
+    return task in TASKS_3D
+
+
+def _evaluate(task: str):
+    from evaluator.pose3d.evaluate import evaluate_body3d, evaluate_hand3d
+
+    return evaluate_body3d if task == "body-3d" else evaluate_hand3d
+
+
+def _reader(task: str):
+    from evaluator.pose3d.formats import read_body3d, read_hand3d
+
+    # The readers' default ``require`` is exactly what the evaluator requires of GT.
+    return read_body3d if task == "body-3d" else read_hand3d
+
+
+def check_gt(task: str, gt_dir: Path) -> int:
+    """Number of sequences of a 3D GT folder; InvalidUpload with every problem otherwise.
+
+    Format problems come from the reader (once per file); GT-level rules (one skeleton for all
+    body sequences, at least one person / hand) from the evaluator run on the GT against itself.
+    """
+    sequences, report = _reader(task)(gt_dir)
+    if report.errors:
+        raise InvalidUpload(f"{len(report.errors)} problem(s) in the GT", report.errors)
+    try:
+        _evaluate(task)(gt_dir, gt_dir, per_sequence=False)
+    except InvalidInput as exc:
+        raise InvalidUpload(f"{len(exc.report.errors)} problem(s) in the GT", exc.report.errors) from exc
+    return len(sequences)
+
+
+def _strip(text: str, folder: Path) -> str:
+    """A problem's file names the uploaded member (``seq.json``), not where the server stored it."""
+    for root in (str(folder.resolve()), str(folder)):
+        text = text.replace(root + "/", "").replace(root, "upload")
+    return text
+
+
+def relative_problem(problem: Problem, folder: Path) -> Problem:
+    return Problem(_strip(problem.file, folder), problem.path, problem.found, problem.expected, problem.severity)
+
+
+def validate_upload(task: str, gt_dir: Path, files_dir: Path) -> int:
+    """Check an unpacked upload against the GT; returns its number of evaluated sequences.
+    Raises InvalidUpload with every error (file, JSON path, found, expected)."""
+    try:
+        result = _evaluate(task)(gt_dir, files_dir, per_sequence=False)
+    except InvalidInput as exc:
+        problems = [relative_problem(p, files_dir) for p in exc.report.errors]
+        raise InvalidUpload(f"{len(problems)} validation error(s) in the submission", problems) from exc
+    except Exception as exc:  # noqa: BLE001 - a reader defect must not become a 500 for the uploader
+        log.exception("reading 3D upload %s failed", files_dir)
+        raise InvalidUpload("the submission could not be read", [Problem(
+            "upload", "", f"content the reader cannot handle ({type(exc).__name__}: {exc})",
+            f"a {task} JSON file per sequence with the documented field types (docs/formats_3d.md)")]) from exc
+    return int(result["num_sequences"])
+
+
+def evaluate(task: str, gt_dir: Path, pred_dir: Path) -> dict:
+    """What ``posetrack-eval pose3d|hand3d GT PRED`` computes on the same folders (per sequence
+    included); only the warnings' file names are made relative to the upload."""
+    result = _evaluate(task)(gt_dir, pred_dir, per_sequence=True)
+    result["warnings"] = [_strip(w, pred_dir) for w in result.get("warnings", [])]
+    return result
+
+
+def joint_names(task: str, results: dict | None = None) -> tuple[str, ...]:
+    """The joints of a 3D result: the skeleton's (body-3d; all skeletons' when ``results`` is not
+    given) or the 21 hand keypoints."""
+    from evaluator.pose3d.skeletons import HAND_KEYPOINT_NAMES, SKELETONS
+
+    if task == "hand-3d":
+        return HAND_KEYPOINT_NAMES
+    if results is not None and results.get("skeleton") in SKELETONS:
+        return SKELETONS[results["skeleton"]].joint_names
+    names: list[str] = []
+    for skeleton in SKELETONS.values():
+        names += [n for n in skeleton.joint_names if n not in names]
+    return tuple(names)
