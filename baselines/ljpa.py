@@ -15,8 +15,10 @@ The primary-person rows force ``s_dd' = v_d * v_d'``, which makes transitivity r
 problem is the quadratic pseudo-boolean program ``min c.v + sum c_dd' v_d v_d'``. The **reduced**
 formulation linearises it with y_dd' = v_d v_d' and keeps only the rows that can bind:
 ``y >= v_d + v_d' - 1`` where c_dd' > 0 and ``y <= v_d, y <= v_d'`` where c_dd' < 0 (pairs with
-c_dd' = 0 are dropped). Both are solved exactly with HiGHS (``scipy.optimize.milp``); the full one
-only for small instances (its transitivity rows grow as n^3) to check that the optima agree.
+c_dd' = 0 are dropped). The reduced program is solved exactly by a compiled branch and bound
+(:mod:`baselines.ljpa_search`, the default), by its numpy version below (the dependency-free
+fallback and test oracle) or by HiGHS (``scipy.optimize.milp``); the full formulation only for
+small instances (its transitivity rows grow as n^3) to check that the optima agree.
 """
 
 from __future__ import annotations
@@ -28,6 +30,8 @@ import scipy.sparse as sp
 from scipy.optimize import Bounds, LinearConstraint, milp
 
 from evaluator.joints import NUM_JOINTS
+
+from . import ljpa_search
 
 TAU = 0.2  # candidates below this detector score are suppressed
 MAX_PER_JOINT = 5  # at most N candidates per joint type and box
@@ -42,23 +46,28 @@ def cost_from_probability(p: np.ndarray) -> np.ndarray:
 
 @dataclass(frozen=True, eq=False)
 class LjpaProblem:
-    """Unary costs of n candidates and costs of the pairs ``(pair_i, pair_j)``, pair_i < pair_j."""
+    """Unary costs of n candidates and costs of the pairs ``(pair_i, pair_j)``, pair_i < pair_j.
+
+    ``group`` (optional, (n,) integers): candidates the compiled search bounds together -- in a
+    person box, the joint types. It changes the search, never the optimum.
+    """
 
     unary: np.ndarray  # (n,)
     pair_i: np.ndarray  # (P,) intp
     pair_j: np.ndarray  # (P,) intp
     pair_cost: np.ndarray  # (P,)
+    group: np.ndarray | None = None  # (n,) int
 
     @property
     def size(self) -> int:
         return int(self.unary.shape[0])
 
     @staticmethod
-    def complete(unary: np.ndarray, pair_costs: np.ndarray) -> "LjpaProblem":
+    def complete(unary: np.ndarray, pair_costs: np.ndarray, group: np.ndarray | None = None) -> "LjpaProblem":
         """From a symmetric (n, n) matrix of pair costs (diagonal ignored)."""
         n = unary.shape[0]
         i, j = np.triu_indices(n, k=1)
-        return LjpaProblem(np.asarray(unary, dtype=np.float64), i, j, np.asarray(pair_costs)[i, j])
+        return LjpaProblem(np.asarray(unary, dtype=np.float64), i, j, np.asarray(pair_costs)[i, j], group)
 
 
 def objective(problem: LjpaProblem, keep: np.ndarray) -> float:
@@ -107,24 +116,36 @@ def fix_persistent(problem: LjpaProblem) -> np.ndarray:
         state[keep] = 1
 
 
-SOLVERS = ("bnb", "highs")
-BNB_MAX_NODES = 20000  # beyond this many search nodes the instance goes to HiGHS instead
+SOLVERS = ("bnb", "bnb-numpy", "highs")
+BNB_MAX_NODES = 20000  # numpy search: beyond this many nodes the instance goes to HiGHS instead
+# Compiled search: about 10 s of search on the crowded boxes measured in docs/baselines.md
+# (the worst needs 1.4e4 nodes); beyond it HiGHS, which proves such boxes with cuts at its root.
+COMPILED_MAX_NODES = 1_000_000
 
 
 def solve_reduced(problem: LjpaProblem, *, solver: str = "bnb") -> np.ndarray:
     """Exact optimum of ``min c.v + sum c_dd' v_d v_d'``; returns the (n,) boolean selection v.
 
-    Candidates fixed by :func:`fix_persistent` are removed first (the kept ones' pair costs fold
-    into the unary costs of the rest); the rest is solved by :func:`branch_and_bound` (``"bnb"``,
-    falling back to HiGHS beyond ``BNB_MAX_NODES`` search nodes) or by HiGHS on the reduced
-    linearisation (``"highs"``). Both are exact; they can differ only between optima whose costs
-    differ by less than HiGHS's absolute gap (1e-6).
+    ``"bnb"``: the compiled branch and bound of :mod:`baselines.ljpa_search` with the problem's
+    groups (HiGHS beyond ``COMPILED_MAX_NODES`` nodes; the numpy search when numba is missing).
+    ``"bnb-numpy"``: candidates fixed by :func:`fix_persistent` are removed (the kept ones' pair
+    costs fold into the unary costs of the rest) and the rest is solved by
+    :func:`branch_and_bound`, falling back to HiGHS beyond ``BNB_MAX_NODES`` nodes. ``"highs"``:
+    the same reduction, then HiGHS on the reduced linearisation. All are exact; they can differ only
+    between optima whose costs differ by less than HiGHS's absolute gap (1e-6), or between exactly
+    equal optima.
     """
     if solver not in SOLVERS:
         raise ValueError(f"solver: found {solver!r}; expected one of {SOLVERS}")
     n = problem.size
     if n == 0:
         return np.zeros(0, dtype=bool)
+    if solver == "bnb" and ljpa_search.available():
+        group = problem.group if problem.group is not None else np.arange(n)
+        chosen, _nodes = ljpa_search.search(_cost_matrix(problem), problem.unary, group, COMPILED_MAX_NODES)
+        if chosen is not None:
+            return chosen
+        solver = "highs"
     state = fix_persistent(problem)
     if (state >= 0).all():
         return state == 1
@@ -135,7 +156,7 @@ def solve_reduced(problem: LjpaProblem, *, solver: str = "bnb") -> np.ndarray:
         cost = _cost_matrix(problem)
         sub = LjpaProblem.complete(problem.unary[rest] + cost[np.ix_(rest, np.flatnonzero(kept))].sum(axis=1),
                                    cost[np.ix_(rest, rest)])
-    chosen = branch_and_bound(sub) if solver == "bnb" else None
+    chosen = branch_and_bound(sub) if solver != "highs" else None
     if chosen is None:
         chosen = _solve_milp(sub)
     if sub is problem:
@@ -440,12 +461,12 @@ class BoxAssociation:
 
 def box_problem(xy: np.ndarray, joint: np.ndarray, unary_p: np.ndarray, box_xyxy: np.ndarray, models) -> LjpaProblem:
     """Costs of one box's candidates: unary from the calibrated probability, pairs from the
-    spatial model with the box height as the scale and the in-box prior."""
+    spatial model with the box height as the scale and the in-box prior; groups: the joint types."""
     n = xy.shape[0]
     i, j = np.triu_indices(n, k=1)
     height = max(float(box_xyxy[3] - box_xyxy[1]), 1.0)
     p = models.box_spatial_probability(joint[i], xy[i], joint[j], xy[j], np.full(i.size, height))
-    return LjpaProblem(cost_from_probability(unary_p), i, j, cost_from_probability(p))
+    return LjpaProblem(cost_from_probability(unary_p), i, j, cost_from_probability(p), np.asarray(joint))
 
 
 def associate_box(

@@ -191,7 +191,9 @@ def test_branch_and_bound_finds_the_enumerated_optimum():
 def test_branch_and_bound_and_highs_select_the_same_candidates():
     for seed in range(4):
         problem = _random_problem(24, 200 + seed)
-        assert solve_reduced(problem, solver="bnb").tolist() == solve_reduced(problem, solver="highs").tolist()
+        expected = solve_reduced(problem, solver="highs").tolist()
+        assert solve_reduced(problem, solver="bnb-numpy").tolist() == expected
+        assert solve_reduced(problem, solver="bnb").tolist() == expected
 
 
 def test_branch_and_bound_gives_up_beyond_its_node_limit_and_highs_takes_over(monkeypatch):
@@ -199,7 +201,94 @@ def test_branch_and_bound_gives_up_beyond_its_node_limit_and_highs_takes_over(mo
     assert branch_and_bound(problem, max_nodes=1) is None
     expected = solve_reduced(problem, solver="highs")
     monkeypatch.setattr(ljpa_module, "BNB_MAX_NODES", 1)
+    assert solve_reduced(problem, solver="bnb-numpy").tolist() == expected.tolist()
+
+
+# --------------------------------------------------------------------------- compiled search
+
+
+def _grouped(problem: LjpaProblem, group) -> LjpaProblem:
+    return LjpaProblem(problem.unary, problem.pair_i, problem.pair_j, problem.pair_cost, np.asarray(group))
+
+
+GROUPINGS = {
+    "singletons": lambda n, rng: np.arange(n),
+    "joint types of <= 5": lambda n, rng: rng.integers(0, (n + 2) // 3, n),
+    "one oversized group": lambda n, rng: np.where(np.arange(n) < 8, 0, 1 + np.arange(n) % 3),
+    "all in one group": lambda n, rng: np.zeros(n, dtype=int),
+}
+
+
+def _crowd_problem(n: int, seed: int, people: int = 3) -> LjpaProblem:
+    """Candidates of several people plus clutter: attractive within a person, repulsive across,
+    so the first solution the search dives into is often not the optimum and a bound that
+    over-estimates prunes it (this catches a wrong bound; 2-people problems rarely do)."""
+    rng = np.random.default_rng(seed)
+    person = rng.integers(0, people + 1, n)  # label ``people``: clutter
+    real = person < people
+    unary = cost_from_probability(np.where(real, rng.uniform(0.4, 0.95, n), rng.uniform(0.1, 0.5, n)))
+    same = (person[:, None] == person[None, :]) & real[:, None]
+    p = np.where(same, rng.uniform(0.5, 0.97, (n, n)), rng.uniform(0.03, 0.55, (n, n)))
+    return LjpaProblem.complete(unary, cost_from_probability(np.triu(p, 1) + np.triu(p, 1).T))
+
+
+@pytest.mark.parametrize("grouping", sorted(GROUPINGS))
+def test_compiled_search_finds_the_enumerated_optimum_whatever_the_groups(grouping):
+    # Groups only shape the bounds; the optimum must be the same for every grouping (oversized
+    # groups take the per-candidate bound, the tree skips them).
+    for seed in range(80):
+        problem = _random_problem(13, 300 + seed) if seed % 4 == 0 else _crowd_problem(14, seed)
+        group = GROUPINGS[grouping](problem.size, np.random.default_rng(seed))
+        chosen, nodes = ljpa_module.ljpa_search.search(ljpa_module._cost_matrix(problem), problem.unary, group, 10**6)
+        best = _enumerated_optimum(problem)
+        assert objective(problem, chosen) == pytest.approx(objective(problem, best), abs=1e-9), (grouping, seed)
+        assert nodes >= 1
+
+
+def test_compiled_search_handles_empty_and_decided_problems():
+    empty = LjpaProblem.complete(np.zeros(0), np.zeros((0, 0)))
+    assert solve_reduced(empty).tolist() == []
+    # Two strongly attractive candidates and one hopeless one: persistency alone decides.
+    cost = np.array([[0.0, -9.0, 5.0], [-9.0, 0.0, 5.0], [5.0, 5.0, 0.0]])
+    problem = LjpaProblem.complete(np.array([-1.0, -1.0, 4.0]), cost, np.array([0, 1, 1]))
+    chosen, nodes = ljpa_module.ljpa_search.search(cost, problem.unary, problem.group, 10)
+    assert chosen.tolist() == [True, True, False] and nodes == 1
+
+
+def test_compiled_search_on_a_crowded_box_agrees_with_highs_and_the_numpy_search():
+    # Four people overlapping in one box, each with duplicated joints: the frustrated instances
+    # (every pair of people repels) on which the group and tree bounds matter.
+    models = template_models()
+    rng = np.random.default_rng(7)
+    parts = [_person((100.0 + 12 * k, 200.0 + 6 * k), 120.0, 0.6 + 0.08 * k, rng, 0.02) for k in range(4)]
+    xy = np.concatenate([p[0] for p in parts])
+    joint = np.concatenate([p[1] for p in parts])
+    score = np.concatenate([p[2] for p in parts])
+    box = np.array([20.0, 100.0, 220.0, 300.0])
+    sel = select_in_box(xy, joint, score, box)
+    problem = ljpa_module.box_problem(xy[sel], joint[sel].astype(np.intp), models.box_unary_probability(
+        joint[sel].astype(np.intp), score[sel]), box, models)
+    assert problem.size >= 40 and problem.group is not None
+    expected = solve_reduced(problem, solver="highs")
+    for solver in ("bnb", "bnb-numpy"):
+        assert objective(problem, solve_reduced(problem, solver=solver)) == pytest.approx(
+            objective(problem, expected), abs=1e-6)
+
+
+def test_compiled_search_gives_up_beyond_its_node_limit_and_highs_takes_over(monkeypatch):
+    problem = _random_problem(24, 201)
+    cost = ljpa_module._cost_matrix(problem)
+    assert ljpa_module.ljpa_search.search(cost, problem.unary, np.arange(24), 1)[0] is None
+    expected = solve_reduced(problem, solver="highs")
+    monkeypatch.setattr(ljpa_module, "COMPILED_MAX_NODES", 1)
     assert solve_reduced(problem).tolist() == expected.tolist()
+
+
+def test_without_numba_the_default_solver_is_the_numpy_search(monkeypatch):
+    problem = _random_problem(24, 202)
+    monkeypatch.setattr(ljpa_module.ljpa_search, "available", lambda: False)
+    monkeypatch.setattr(ljpa_module.ljpa_search, "search", None)  # must not be called
+    assert solve_reduced(problem).tolist() == solve_reduced(problem, solver="bnb-numpy").tolist()
 
 
 def test_unknown_ljpa_solver_is_rejected():
