@@ -165,3 +165,36 @@ def test_error_arrays_survive_serialisation_and_merge_to_the_same_summary():
     restored = [BodyErrors.from_bytes(p.to_bytes()) for p in parts]
     whole = summarize_body(body_errors(gt, pred, w), H36M17_NAMES)
     assert summarize_body(merge_body_errors(restored), H36M17_NAMES) == whole
+
+
+def test_validation_reports_unreadable_files_and_missing_sequences_together_without_metrics(tmp_path):
+    from evaluator.pose3d.evaluate import validate_body3d, validate_hand3d
+
+    gt, pred = tmp_path / "gt", tmp_path / "pred"
+    gt.mkdir()
+    pred.mkdir()
+    for name in ("a", "b", "c"):
+        _body_file(gt / f"{name}.json", _gt_poses(seed=ord(name)))
+    _body_file(pred / "a.json", _gt_poses(seed=ord("a")))
+    (pred / "b.json").write_text("{not json")  # unreadable; c.json is missing altogether
+    report, evaluated = validate_body3d(gt, pred)
+    messages = [str(p) for p in report.errors]
+    assert any("b.json" in m for m in messages), messages
+    assert any("c.json" in m and "no prediction file" in m for m in messages), messages
+    assert not any("b.json" in m and "no prediction file" in m for m in messages), messages  # said once
+    assert evaluated == 1
+    with pytest.raises(InvalidInput) as caught:  # evaluation refuses with the same problems
+        evaluate_body3d(gt, pred)
+    assert [str(p) for p in caught.value.report.errors] == messages
+
+    _body_file(pred / "b.json", _gt_poses(seed=ord("b")))
+    _body_file(pred / "c.json", _gt_poses(seed=ord("c")))
+    report, evaluated = validate_body3d(gt, pred)
+    assert report.ok and evaluated == 3
+
+    kp2d = np.random.default_rng(0).uniform(0, 300, (2, 21, 2))
+    kp3d = np.random.default_rng(1).normal(size=(2, 21, 3)) * 30 + np.array([0, 0, 500])
+    _hand_file(tmp_path / "hand_gt.json", kp2d, kp3d)
+    (tmp_path / "hand_pred.json").write_text(json.dumps({"frames": []}))
+    report, evaluated = validate_hand3d(tmp_path / "hand_gt.json", tmp_path / "hand_pred.json")
+    assert not report.ok and evaluated == 1  # one sequence paired, its hands missing

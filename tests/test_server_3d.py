@@ -240,7 +240,11 @@ def test_hand_upload_without_3d_keypoints_names_each_hand(env, data):
 
 def test_hand_upload_of_invalid_json_and_a_2d_file_are_rejected(env, data):
     errors = rejected(env, "hand-3d", b"{not json", "hands_0000.json")
-    assert [e["file"] for e in errors] == ["hands_0000.json"] and "invalid JSON" in errors[0]["found"]
+    # Reported together: the unreadable file and the GT sequences the upload has no file for.
+    assert errors[0]["file"] == "hands_0000.json" and "invalid JSON" in errors[0]["found"]
+    gt_names = sorted(p.name for p in (data[("hand-3d", "test")] / "gt").glob("*.json"))
+    assert sorted(e["file"] for e in errors[1:] if e["found"] == "no prediction file") == \
+        [n for n in gt_names if n != "hands_0000.json"]
     posetrack = orjson.dumps({"images": [], "annotations": []})
     errors = rejected(env, "hand-3d", zip_members({"hands_0000.json": posetrack}))
     assert any(e["file"] == "hands_0000.json" and e["path"] == "frames" for e in errors)

@@ -55,6 +55,11 @@ def _pair_single_files(gt: dict, pred: dict, gt_path, pred_path) -> dict:
     return pred
 
 
+def _unreadable(report: Report) -> frozenset[str]:
+    """Sequence names (file stems) of prediction files that already have an error."""
+    return frozenset(Path(p.file).stem for p in report.errors)
+
+
 def _per_joint(values_total: float, values_joint: np.ndarray, names: tuple[str, ...]) -> dict[str, float]:
     out = {"total": float(values_total)}
     out.update({name: float(v) for name, v in zip(names, values_joint)})
@@ -140,17 +145,36 @@ def _skeleton_of(gt: dict[str, BodySequence], pred: dict[str, BodySequence], rep
     return skeleton
 
 
-def evaluate_body3d(gt_path: str | Path, pred_path: str | Path, *, per_sequence: bool = True) -> dict:
-    """Evaluate body-3d predictions against GT (files or folders); raises InvalidInput with every problem."""
-    gt, report = read_body3d(gt_path, require=("joints_3d",))
+def _body_inputs(gt_path: str | Path, pred_path: str | Path, report: Report):
+    """Read and pair body-3d GT and predictions, adding every problem to ``report`` (reading,
+    skeleton, pairing together); returns (gt, pred, pairs, skeleton), pairs None when the GT is
+    unreadable."""
+    gt, gt_report = read_body3d(gt_path, require=("joints_3d",))
     pred, pred_report = read_body3d(pred_path, require=("joints_3d",))
+    report.extend(gt_report.problems)
     report.extend(pred_report.problems)
-    report.raise_if_errors()
+    if gt_report.errors:
+        return gt, pred, None, None  # nothing to pair against
     pred = _pair_single_files(gt, pred, gt_path, pred_path)
     skeleton = _skeleton_of(gt, pred, report)
-    pairs = pair_sequences(gt, pred, body_keys, "person", str(pred_path), report)
+    pairs = pair_sequences(gt, pred, body_keys, "person", str(pred_path), report, _unreadable(pred_report))
     if gt and not any(s.num_persons for s in gt.values()):
         report.error(str(gt_path), "frames", "no people", "at least one GT person")
+    return gt, pred, pairs, skeleton
+
+
+def validate_body3d(gt_path: str | Path, pred_path: str | Path) -> tuple[Report, int]:
+    """Every problem of body-3d predictions against GT at once, no metrics computed; returns the
+    report and the number of sequences that would be evaluated."""
+    report = Report()
+    _gt, _pred, pairs, _skeleton = _body_inputs(gt_path, pred_path, report)
+    return report, len(pairs or {})
+
+
+def evaluate_body3d(gt_path: str | Path, pred_path: str | Path, *, per_sequence: bool = True) -> dict:
+    """Evaluate body-3d predictions against GT (files or folders); raises InvalidInput with every problem."""
+    report = Report()
+    gt, pred, pairs, skeleton = _body_inputs(gt_path, pred_path, report)
     report.raise_if_errors()
     sk = SKELETONS[skeleton]
     per_seq = {name: body_errors(gt[name].joints_3d, pred[name].joints_3d[rows], sk.root_weights) for name, rows in pairs.items()}
@@ -217,17 +241,35 @@ def summarize_hand(errors: HandErrors) -> dict:
     return out
 
 
-def evaluate_hand3d(gt_path: str | Path, pred_path: str | Path, *, per_sequence: bool = True) -> dict:
-    """Evaluate hand-3d predictions against GT (files or folders); raises InvalidInput with every problem."""
+def _hand_inputs(gt_path: str | Path, pred_path: str | Path, report: Report):
+    """Read and pair hand-3d GT and predictions, adding every problem to ``report``; returns
+    (gt, pred, pairs), pairs None when the GT is unreadable."""
     required = ("keypoints_2d", "keypoints_3d")
-    gt, report = read_hand3d(gt_path, require=required)
+    gt, gt_report = read_hand3d(gt_path, require=required)
     pred, pred_report = read_hand3d(pred_path, require=required)
+    report.extend(gt_report.problems)
     report.extend(pred_report.problems)
-    report.raise_if_errors()
+    if gt_report.errors:
+        return gt, pred, None
     pred = _pair_single_files(gt, pred, gt_path, pred_path)
-    pairs = pair_sequences(gt, pred, hand_keys, "hand", str(pred_path), report)
+    pairs = pair_sequences(gt, pred, hand_keys, "hand", str(pred_path), report, _unreadable(pred_report))
     if gt and not any(s.num_hands for s in gt.values()):
         report.error(str(gt_path), "frames", "no hands", "at least one GT hand")
+    return gt, pred, pairs
+
+
+def validate_hand3d(gt_path: str | Path, pred_path: str | Path) -> tuple[Report, int]:
+    """Every problem of hand-3d predictions against GT at once, no metrics computed; returns the
+    report and the number of sequences that would be evaluated."""
+    report = Report()
+    _gt, _pred, pairs = _hand_inputs(gt_path, pred_path, report)
+    return report, len(pairs or {})
+
+
+def evaluate_hand3d(gt_path: str | Path, pred_path: str | Path, *, per_sequence: bool = True) -> dict:
+    """Evaluate hand-3d predictions against GT (files or folders); raises InvalidInput with every problem."""
+    report = Report()
+    gt, pred, pairs = _hand_inputs(gt_path, pred_path, report)
     report.raise_if_errors()
     per_seq = {name: hand_errors(gt[name], pred[name], rows) for name, rows in pairs.items()}
     result = {"task": "hand-3d", "num_sequences": len(per_seq)}
@@ -236,9 +278,3 @@ def evaluate_hand3d(gt_path: str | Path, pred_path: str | Path, *, per_sequence:
         result["per_sequence"] = {name: summarize_hand(e) for name, e in per_seq.items()}
     result["warnings"] = [str(p) for p in report.warnings]
     return result
-
-
-__all__ = [
-    "BodyErrors", "HandErrors", "body_errors", "hand_errors", "merge_body_errors", "merge_hand_errors",
-    "summarize_body", "summarize_hand", "evaluate_body3d", "evaluate_hand3d", "InvalidInput",
-]

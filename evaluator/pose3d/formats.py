@@ -364,15 +364,19 @@ def _pair_keys(gt_keys: list[tuple], pred_keys: list[tuple]) -> np.ndarray:
     return np.array([index.get(k, -1) for k in gt_keys], dtype=np.intp)
 
 
-def pair_sequences(gt: dict, pred: dict, key_of, what: str, pred_root: str, report: Report) -> dict[str, np.ndarray]:
+def pair_sequences(gt: dict, pred: dict, key_of, what: str, pred_root: str, report: Report,
+                   unreadable: frozenset[str] = frozenset()) -> dict[str, np.ndarray]:
     """Per GT sequence, the prediction row of every GT row (by ``key_of(seq)``); problems for gaps.
 
     Missing sequences and missing rows are errors; extra prediction sequences and rows are
-    warnings (they are ignored).
+    warnings (they are ignored). Sequences in ``unreadable`` (their file already has an error)
+    are skipped without a second "no prediction file" error.
     """
     pairs: dict[str, np.ndarray] = {}
     for name, g in gt.items():
         p = pred.get(name)
+        if p is None and name in unreadable:
+            continue
         if p is None:
             report.error(f"{pred_root}/{name}.json", "", "no prediction file", f"predictions for GT sequence {name!r}")
             continue

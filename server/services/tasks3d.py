@@ -4,10 +4,9 @@ the evaluator's 3D readers and ``evaluate_body3d`` / ``evaluate_hand3d`` -- noth
 The 3D evaluator has no mergeable per-sequence statistics (its merge is a concatenation of error
 arrays inside one call), so these tasks are always evaluated as one task, never as a chord.
 
-Upload validation runs the evaluator's entry point itself (``per_sequence=False``, result
-discarded): its readers and its pairing and skeleton checks are then the only rules, and an upload
-it accepts is one the worker can evaluate. The metric computation this costs is small next to
-parsing the JSON (a validation-only entry point in the evaluator would save it).
+Upload validation is the evaluator's ``validate_body3d`` / ``validate_hand3d``: the same readers,
+pairing and skeleton checks as its evaluation (so an upload it accepts is one the worker can
+evaluate), every problem reported at once, no metrics computed.
 """
 
 from __future__ import annotations
@@ -68,20 +67,27 @@ def relative_problem(problem: Problem, folder: Path) -> Problem:
     return Problem(_strip(problem.file, folder), problem.path, problem.found, problem.expected, problem.severity)
 
 
+def _validate(task: str):
+    from evaluator.pose3d.evaluate import validate_body3d, validate_hand3d
+
+    return validate_body3d if task == "body-3d" else validate_hand3d
+
+
 def validate_upload(task: str, gt_dir: Path, files_dir: Path) -> int:
     """Check an unpacked upload against the GT; returns its number of evaluated sequences.
-    Raises InvalidUpload with every error (file, JSON path, found, expected)."""
+    Raises InvalidUpload with every error at once (unreadable files, missing sequences and rows,
+    skeleton mismatches: file, JSON path, found, expected)."""
     try:
-        result = _evaluate(task)(gt_dir, files_dir, per_sequence=False)
-    except InvalidInput as exc:
-        problems = [relative_problem(p, files_dir) for p in exc.report.errors]
-        raise InvalidUpload(f"{len(problems)} validation error(s) in the submission", problems) from exc
+        report, evaluated = _validate(task)(gt_dir, files_dir)
     except Exception as exc:  # noqa: BLE001 - a reader defect must not become a 500 for the uploader
         log.exception("reading 3D upload %s failed", files_dir)
         raise InvalidUpload("the submission could not be read", [Problem(
             "upload", "", f"content the reader cannot handle ({type(exc).__name__}: {exc})",
             f"a {task} JSON file per sequence with the documented field types (docs/formats_3d.md)")]) from exc
-    return int(result["num_sequences"])
+    if report.errors:
+        problems = [relative_problem(p, files_dir) for p in report.errors]
+        raise InvalidUpload(f"{len(problems)} validation error(s) in the submission", problems)
+    return evaluated
 
 
 def evaluate(task: str, gt_dir: Path, pred_dir: Path) -> dict:
