@@ -187,3 +187,51 @@ def test_images_disagreeing_with_nframes(tmp_path):
 def test_json_null_document_is_named_as_such(tmp_path):
     (p,) = only(problems_of(tmp_path, {SEQ: "null"}))
     assert p.file.endswith(f"{SEQ}.json") and p.found == "null" and "PoseTrack 2018 object" in p.expected
+
+
+def test_may_hold_array_booleans_only_flags_booleans_that_can_be_array_elements():
+    from evaluator.formats.jsonio import may_hold_array_booleans
+
+    assert not may_hold_array_booleans(b'{"images": [{"is_labeled": true}, {"is_labeled":false}], "a": [1, 2.5]}')
+    assert not may_hold_array_booleans(b'{"keypoints": [1, 2, 0]}')
+    assert may_hold_array_booleans(b'{"keypoints": [1, true, 0]}')
+    assert may_hold_array_booleans(b'{"keypoints": [false,2,0], "is_labeled": true}')
+    assert may_hold_array_booleans(b'{"file_name": "true_story.jpg"}')  # conservative: precise checks decide
+
+
+def test_boolean_keypoint_is_an_error_when_validating_and_a_number_when_evaluating(tmp_path):
+    doc = pred_doc()
+    doc["annotations"][1]["keypoints"][4] = True
+    doc["annotations"][2]["scores"][0] = False
+    for image in doc["images"]:
+        image["is_labeled"] = True  # object values: harmless, must not trigger anything
+    folder = tmp_path / "pred"
+    folder.mkdir()
+    (folder / f"{SEQ}.json").write_text(json.dumps(doc))
+    collection, report = load_collection(folder, "pred", exact_types=True)
+    paths = sorted(p.path for p in report.errors)
+    assert paths == ["annotations[1].keypoints[4]", "annotations[2].scores[0]"], report.problems
+    assert [p.found for p in sorted(report.errors, key=lambda p: p.path)] == ["the boolean true", "the boolean false"]
+    assert all(p.expected == "a number" for p in report.errors)
+    assert SEQ not in collection
+    # Evaluation reads validated input on the fast path: numpy takes the boolean as a number.
+    collection, report = load_collection(folder, "pred")
+    assert report.ok and SEQ in collection
+    # The CLI's validate command is the exact one.
+    write(tmp_path / "gt", {SEQ: gt_doc()})
+    result = CliRunner().invoke(cli, ["validate", str(folder), "--gt", str(tmp_path / "gt")])
+    assert result.exit_code == 2 and "annotations[1].keypoints[4]" in result.output
+
+
+def test_exact_types_changes_nothing_for_clean_files_with_object_booleans(tmp_path):
+    doc = pred_doc()
+    for image in doc["images"]:
+        image["is_labeled"] = True
+    folder = tmp_path / "pred"
+    folder.mkdir()
+    doc["info"] = {"note": "true, false"}  # the words inside a string: scanned as suspicious, found clean
+    (folder / f"{SEQ}.json").write_text(json.dumps(doc))
+    exact, exact_report = load_collection(folder, "pred", exact_types=True)
+    fast, fast_report = load_collection(folder, "pred")
+    assert exact_report.problems == fast_report.problems == []
+    assert exact[SEQ].keypoints.tobytes() == fast[SEQ].keypoints.tobytes()

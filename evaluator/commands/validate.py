@@ -30,10 +30,10 @@ def validate_command(path, gt_path, role, protocol, tasks):
     Exit codes: 0 valid (warnings may be printed), 2 invalid, 1 internal error.
     """
     role = ("pred" if gt_path else "gt") if role == "auto" else role
-    collection, report = load_collection(path, role)
+    collection, report = load_collection(path, role, exact_types=True)
     full = Report(list(report.problems))
     if gt_path is not None:
-        gt, gt_report = load_collection(gt_path, "gt")
+        gt, gt_report = load_collection(gt_path, "gt", exact_types=True)
         full.extend(gt_report.problems)
         if gt_report.ok:
             full.extend(validate_submission(gt, collection, protocol=protocol, tasks=tasks,

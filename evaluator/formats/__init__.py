@@ -13,7 +13,7 @@ from typing import Any, Callable, Iterator
 
 from ..errors import Report
 from ..model import Collection, Sequence
-from .jsonio import FAILED, dumps, read_json, write_atomic
+from .jsonio import FAILED, dumps, read_json, read_json_scanned, write_atomic
 from .posetrack17 import read_posetrack17, sequence_to_posetrack17
 from .posetrack18 import read_posetrack18, sequence_to_posetrack18
 
@@ -36,12 +36,15 @@ def detect_format(doc: Any) -> str | None:
     return None
 
 
-def read_sequence_document(doc: Any, file: str, name: str, report: Report, *, role: str) -> Sequence | None:
+def read_sequence_document(doc: Any, file: str, name: str, report: Report, *, role: str,
+                           exact_types: bool = False) -> Sequence | None:
+    """``exact_types``: also run the precise per-item checks on input the fast numeric path
+    accepted (it reads a JSON ``true`` among numbers as 1.0)."""
     fmt = detect_format(doc)
     if fmt == "posetrack17":
         return read_posetrack17(doc, file, name, report, role=role)
     if fmt == "posetrack18":
-        return read_posetrack18(doc, file, name, report, role=role)
+        return read_posetrack18(doc, file, name, report, role=role, exact_types=exact_types)
     report.error(
         file, "", describe_top(doc),
         "a PoseTrack 2018 object ('images', 'annotations', 'categories') or a PoseTrack 2017 object ('annolist')",
@@ -98,26 +101,27 @@ def _split_merged(doc: Any) -> dict[str, Any] | None:
     return None
 
 
-def iter_documents(path: Path, report: Report) -> Iterator[tuple[str, str, Any]]:
-    """(file, sequence name, parsed document) for each sequence under ``path``."""
+def iter_documents(path: Path, report: Report, *, scan: bool = False) -> Iterator[tuple[str, str, Any, bool]]:
+    """(file, sequence name, parsed document, may hold array booleans) for each sequence under
+    ``path``; the last is always False unless ``scan``."""
     if path.is_dir():
         files = sequence_files(path)
         if not files:
             report.error(str(path), "", "a folder without *.json files", "one PoseTrack JSON file per sequence")
         for file in files:
-            doc = read_json(file, report)
+            doc, suspicious = read_json_scanned(file, report, scan=scan)
             if doc is not FAILED:
-                yield str(file), file.stem, doc
+                yield str(file), file.stem, doc, suspicious
     elif path.is_file():
-        doc = read_json(path, report)
+        doc, suspicious = read_json_scanned(path, report, scan=scan)
         if doc is FAILED:
             return
         parts = _split_merged(doc)
         if parts is None:
-            yield str(path), path.stem, doc
+            yield str(path), path.stem, doc, suspicious
         else:
             for name, part in parts.items():
-                yield f"{path}#{name}", name, part
+                yield f"{path}#{name}", name, part, suspicious
     else:
         report.error(str(path), "", "no such file or folder", "a PoseTrack JSON file or a folder of them")
 
@@ -127,24 +131,29 @@ def load_collection(
     role: str = "pred",
     *,
     progress: Callable[[Iterator], Iterator] | None = None,
+    exact_types: bool = False,
 ) -> tuple[Collection, Report]:
     """Read every sequence under ``path``; problems are collected in the returned report.
 
     ``role`` is "gt" (stricter: head boxes, track ids and categories required) or "pred".
     Sequences that fail to read are left out of the collection and explained in the report.
+    ``exact_types`` (upload validation, ``posetrack-eval validate``): a file whose text may hold
+    a JSON ``true``/``false`` as an array element also gets the precise per-item checks, so a
+    boolean keypoint is an error instead of the number 1 (a few memory-speed scans of the bytes
+    per file; off for evaluation, which reads validated input).
     """
     if role not in ("gt", "pred"):
         raise ValueError(f"role must be 'gt' or 'pred', not {role!r}")
     report = Report()
     collection: Collection = {}
-    documents = iter_documents(Path(path), report)
+    documents = iter_documents(Path(path), report, scan=exact_types)
     if progress is not None:
         documents = progress(documents)
-    for file, name, doc in documents:
+    for file, name, doc, suspicious in documents:
         if name in collection:
             report.error(file, "", f"a second file for sequence {name!r}", "one file per sequence")
             continue
-        seq = read_sequence_document(doc, file, name, report, role=role)
+        seq = read_sequence_document(doc, file, name, report, role=role, exact_types=suspicious)
         if seq is not None:
             collection[name] = seq
     return dict(sorted(collection.items())), report

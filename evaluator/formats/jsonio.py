@@ -20,20 +20,26 @@ FAILED = object()  # read_json's result for a file that could not be parsed (Non
 
 def read_json(path: Path, report: Report) -> Any:
     """Parse ``path``; on failure record one problem and return ``FAILED``."""
+    return read_json_scanned(path, report, scan=False)[0]
+
+
+def read_json_scanned(path: Path, report: Report, *, scan: bool = True) -> tuple[Any, bool]:
+    """:func:`read_json`, plus whether the file may hold a JSON ``true``/``false`` as an array
+    element (see :func:`may_hold_array_booleans`; False when ``scan`` is off)."""
     try:
         size = path.stat().st_size
         if size > MAX_JSON_BYTES:
             report.error(str(path), "", f"a file of {size} bytes", f"at most {MAX_JSON_BYTES} bytes")
-            return FAILED
+            return FAILED, False
         data = path.read_bytes()
     except OSError as exc:
         report.error(str(path), "", f"an unreadable file ({exc.strerror or exc})", "a readable JSON file")
-        return FAILED
+        return FAILED, False
     if not data.strip():
         report.error(str(path), "", "an empty file", "a JSON document")
-        return FAILED
+        return FAILED, False
     try:
-        return orjson.loads(data)
+        doc = orjson.loads(data)
     except orjson.JSONDecodeError as exc:
         message = str(exc)
         if "utf-8" in message.lower() or "surrogate" in message.lower():
@@ -43,7 +49,35 @@ def read_json(path: Path, report: Report) -> Any:
         else:
             found = f"invalid JSON ({message})"
         report.error(str(path), "", found, "a valid UTF-8 JSON document with finite numbers")
-        return FAILED
+        return FAILED, False
+    return doc, scan and may_hold_array_booleans(data)
+
+
+def may_hold_array_booleans(data: bytes) -> bool:
+    """False when no ``true``/``false`` in the JSON text can be an array element.
+
+    The fast numeric readers turn a list with ``true`` among numbers into 1.0 (numpy promotes
+    bools), so a boolean keypoint would pass unseen. A ``true``/``false`` that is an object value
+    (``:true`` / ``: true``, as PoseTrack 2018's ``is_labeled``) is harmless. The words are found
+    with vectorised byte comparisons anchored on their rarest letters ('u', 'f'), so the scan
+    costs a few memory-speed passes, no per-element Python work; anything else -- a boolean in an
+    array, other spacing, the word inside a string -- only sends the file to the precise checks.
+    """
+    text = np.frombuffer(data, dtype=np.uint8)
+    starts = []
+    for word, anchor in ((b"true", 2), (b"false", 0)):
+        pos = np.flatnonzero(text == word[anchor]) - anchor
+        pos = pos[(pos >= 2) & (pos + len(word) <= text.size)]
+        for k, letter in enumerate(word):
+            if k != anchor and pos.size:
+                pos = pos[text[pos + k] == letter]
+        starts.append(pos)
+    pos = np.concatenate(starts)
+    if not pos.size:
+        return False
+    before, two_before = text[pos - 1], text[pos - 2]
+    value = (before == ord(":")) | ((before == ord(" ")) & (two_before == ord(":")))
+    return not bool(value.all())
 
 
 def _has_nan_literal(data: bytes, pos: int) -> bool:

@@ -32,11 +32,11 @@ class _FileProblems:
             self.report.error(self.file, path, found, expected)
 
     @classmethod
-    def run(cls, read, doc: Any, file: str, name: str, report: Report, role: str):
-        """``read(doc, file, name, problems, role)`` with this file's capped problem list."""
+    def run(cls, read, doc: Any, file: str, name: str, report: Report, role: str, **options):
+        """``read(doc, file, name, problems, role, **options)`` with this file's capped problem list."""
         problems = cls(file, report)
         try:
-            return read(doc, file, name, problems, role)
+            return read(doc, file, name, problems, role, **options)
         finally:
             problems.finish()
 
@@ -159,12 +159,15 @@ def _read_ignore_regions(image: dict, where: str, problems: _FileProblems) -> tu
     return tuple(polygons)
 
 
-def read_posetrack18(doc: Any, file: str, name: str, report: Report, *, role: str) -> Sequence | None:
-    """Convert a parsed PoseTrack 2018 document into a :class:`Sequence` (None on errors)."""
-    return _FileProblems.run(_read, doc, file, name, report, role)
+def read_posetrack18(doc: Any, file: str, name: str, report: Report, *, role: str,
+                     exact_types: bool = False) -> Sequence | None:
+    """Convert a parsed PoseTrack 2018 document into a :class:`Sequence` (None on errors).
+    ``exact_types``: run the precise per-annotation checks even when the fast path succeeds."""
+    return _FileProblems.run(_read, doc, file, name, report, role, exact_types=exact_types)
 
 
-def _read(doc: Any, file: str, name: str, problems: _FileProblems, role: str) -> Sequence | None:
+def _read(doc: Any, file: str, name: str, problems: _FileProblems, role: str, *,
+          exact_types: bool = False) -> Sequence | None:
     is_gt = role == "gt"
     if not isinstance(doc, dict):
         problems.error("", describe(doc), "a PoseTrack 2018 object with 'images' and 'annotations'")
@@ -187,6 +190,12 @@ def _read(doc: Any, file: str, name: str, problems: _FileProblems, role: str) ->
     index_of_image = {image_id: i for i, image_id in enumerate(frames["ids"])}
 
     persons = _fast_annotations(annotations, index_of_image, num_kp, is_gt)
+    if persons is not None and exact_types:
+        # numpy promoted any boolean among the numbers to 1.0; the precise walk names it.
+        before = problems.count
+        _slow_annotation_problems(annotations, index_of_image, num_kp, is_gt, problems)
+        if problems.count != before:
+            return None
     if persons is None:
         before = problems.count
         _slow_annotation_problems(annotations, index_of_image, num_kp, is_gt, problems)

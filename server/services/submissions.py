@@ -86,7 +86,7 @@ def validate_upload(gt_dir: Path, files_dir: Path, protocol: str, task: str):
     from evaluator.validation import validate_submission
 
     try:
-        pred, report = load_collection(files_dir, role="pred")
+        pred, report = load_collection(files_dir, role="pred", exact_types=True)
         gt = evaluation.COLLECTIONS.get(gt_dir, "gt")
         checked = validate_submission(gt, pred, protocol=protocol, tasks=(task,), pred_root=".", read_report=report)
     except InvalidInput:

@@ -190,8 +190,8 @@ def build_corpus(pred_dir: Path) -> list[HostileCase]:
          base.zip_with({first: raw.replace(b'"keypoints": [', b'"keypoints": [1e400, ', 1)
                         .replace(b'"keypoints":[', b'"keypoints":[1e400,', 1)}), 422, first, "non-finite")
     case("keypoint coordinate 1e300 (huge)", base.mutate(_keypoint(0, 1e300)), 422, first, "keypoints")
-    case("keypoint as a boolean", base.mutate(_keypoint(0, True)), 422, first, "keypoints",
-         gap="evaluator.formats.posetrack18 reads JSON true as the number 1")
+    case("keypoint as a boolean", base.mutate(_keypoint(0, True)), 422, first, "keypoints")
+    case("score as a boolean", base.mutate(_set(["annotations", 0, "scores", 2], False)), 422, first, "scores")
     case("scores wrong length", base.mutate(_set(["annotations", 0, "scores"], [0.5] * 3)), 422, first, "scores")
     case("score NaN", base.mutate(_set(["annotations", 0, "scores", 0], float("nan"))), 422, first, "non-finite")
     case("scores as a string", base.mutate(_set(["annotations", 0, "scores"], "high")), 422, first, "scores")
