@@ -104,6 +104,15 @@ def _open_members(state, gorder, gstart, members, msize):  # pragma: no cover - 
     return total
 
 
+def _candidate_bounds(unary, kp, on, members, g, m):  # pragma: no cover - compiled
+    """A group too large to enumerate, bounded candidate by candidate (the half-split bound)."""
+    total = 0.0
+    for a in range(m):
+        d = members[g, a]
+        total += min(0.0, unary[d] + kp[d] + 0.5 * on[d])
+    return total
+
+
 def _group_bound(cost, neg, unary, kp, on, kc, members, msize, s, val):  # pragma: no cover - compiled
     bound = kc
     for g in range(msize.shape[0]):
@@ -111,9 +120,7 @@ def _group_bound(cost, neg, unary, kp, on, kc, members, msize, s, val):  # pragm
         if m == 0:
             continue
         if m > MAX_GROUP:
-            for a in range(m):
-                d = members[g, a]
-                bound += min(0.0, unary[d] + kp[d] + 0.5 * on[d])
+            bound += _candidate_bounds(unary, kp, on, members, g, m)
             continue
         for a in range(m):
             d = members[g, a]
@@ -143,9 +150,7 @@ def _tree_bound(cost, neg, unary, kp, on, kc, members, msize, adj, parent, order
             val[g, 0] = 0.0
             continue
         if not in_tree[g]:
-            for a in range(m):
-                d = members[g, a]
-                bound += min(0.0, unary[d] + kp[d] + 0.5 * on[d])
+            bound += _candidate_bounds(unary, kp, on, members, g, m)
             continue
         for a in range(m):
             d = members[g, a]
@@ -328,6 +333,7 @@ if njit is not None:
     _fix = njit(cache=True)(_fix)
     _propagate = njit(cache=True)(_propagate)
     _subset_values = njit(cache=True)(_subset_values)
+    _candidate_bounds = njit(cache=True)(_candidate_bounds)
     _open_members = njit(cache=True)(_open_members)
     _group_bound = njit(cache=True)(_group_bound)
     _tree_bound = njit(cache=True)(_tree_bound)
