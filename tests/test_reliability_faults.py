@@ -181,6 +181,31 @@ def test_hard_time_limit_fails_the_submission_with_a_message_and_refunds_the_quo
         assert session.scalar(select(Evaluation.attempts).where(Evaluation.submission_id == submission_id)) == 1
 
 
+def test_hard_time_limit_in_a_chord_chunk_fails_the_evaluation_at_once(redis_stack):
+    """A chord of one chunk holding every sequence (chords from 1 sequence; the parent task only
+    dispatches, well inside the limit): the chunk killed at the hard limit cannot return a value,
+    so the chord never merges; the worker's main process records the failure instead of leaving
+    the evaluation ``running`` until its lease expires."""
+    stack = redis_stack
+    submission_id = _submit(stack, heavy_predictions(stack["basic"] / "pred", 70))
+    env = {**stack["env"], "POSETRACK_TASK_HARD_TIME_LIMIT": "0.5", "POSETRACK_TASK_SOFT_TIME_LIMIT": "0.5",
+           "POSETRACK_CHORD_MIN_SEQUENCES": "1", "POSETRACK_CHORD_CHUNK_SEQUENCES": "1000"}
+    with celery_worker(env, stack["dir"] / "chunk-limit.log") as worker:
+        body = wait_status(stack["client"], "", submission_id, token=stack["token"], timeout=150)
+        log = worker.log()
+    assert "chord of" in log, log[-2000:]
+    assert body["status"] == "failed"
+    # Equal soft and hard limits: usually the hard one lands first (then only the chunk's request
+    # hook can record the failure: without it the evaluation stays running); when the soft one
+    # does, the chunk returns its error as a value and merge_chunks records it.
+    assert body["error"] in ("an evaluation chunk exceeded the hard time limit of 0.5 s",
+                             "evaluation exceeded the soft time limit"), body["error"]
+    assert "Hard time limit (0.5" in log
+    assert [status for status, rows in evaluations_of(stack["db"], submission_id)] == ["failed"]
+    with stack["db"].read_session() as session:  # failed on the first claim, not after lease expiries
+        assert session.scalar(select(Evaluation.attempts).where(Evaluation.submission_id == submission_id)) == 1
+
+
 def test_worker_killed_mid_evaluation_finishes_after_a_worker_returns_with_one_evaluation(redis_stack):
     """SIGKILL of the worker's process group while the evaluation is ``running`` (a ~2 s
     evaluation, checked in the database): the unacknowledged message comes back after the

@@ -144,7 +144,24 @@ def evaluate_task(self, evaluation_id: int) -> str:
     return "finished" if evaluation.record_success(database(), plan, results) else "discarded"
 
 
-@app.task(name="server.evaluate_chunk")
+class ChunkRequest(Request):
+    """A chunk killed at the hard time limit fails its evaluation at once. Its chord then never
+    calls ``merge_chunks`` (a header task that died has no value to pass on), so without this the
+    evaluation would stay ``running`` until the sweeper found its lease expired. The claim is the
+    parent's delivery id, carried in the chunk's plan arguments."""
+
+    def on_timeout(self, soft, timeout):
+        super().on_timeout(soft, timeout)
+        if not soft:
+            try:
+                args = self.args[0]
+                evaluation.record_timeout(database(), int(args["evaluation_id"]), args["delivery_id"],
+                                          f"an evaluation chunk exceeded the hard time limit of {timeout:g} s")
+            except Exception:  # noqa: BLE001 - the lease-expiry sweep still recovers it
+                log.exception("recording the time-out of chunk %s failed", self.id)
+
+
+@app.task(name="server.evaluate_chunk", Request=ChunkRequest)
 def evaluate_chunk_task(args: dict, names: list[str]) -> dict:
     # Errors travel as values: a raising header task would leave the chord body never called.
     try:
