@@ -15,7 +15,7 @@ import scipy.sparse as sp
 from scipy.optimize import Bounds, LinearConstraint, milp
 from scipy.sparse.csgraph import connected_components, shortest_path
 
-from .multicut import MulticutProblem, _first_occurrence_ids, energy
+from .multicut import MulticutProblem, energy, first_occurrence_ids
 
 @dataclass(frozen=True)
 class IlpResult:
@@ -139,7 +139,7 @@ def solve_ilp(
         joined = x < 0.5
         graph = sp.csr_matrix((np.ones(int(joined.sum())), (e[joined, 0], e[joined, 1])), shape=(n, n))
         _, comp = connected_components(graph, directed=False)
-        labels = _first_occurrence_ids(comp)
+        labels = first_occurrence_ids(comp)
         candidate = energy(problem, labels)
         if candidate < best_energy:
             best_labels, best_energy = labels, candidate

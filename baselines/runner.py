@@ -26,6 +26,7 @@ from evaluator.joints import NUM_JOINTS
 from .bbox_tracking import frame_boxes, track_boxes
 from .evidence import evidence_path, read_evidence
 from .ljpa import TAU, argmax_pose, associate_box, select_in_box
+from .multicut import DEFAULT_SOLVER
 from .pairwise import PairwiseModels, train_from_benchmark
 from .predictions import prediction_sequence, write_prediction
 from .stgraph import stgraph_sequence
@@ -105,7 +106,7 @@ def _bbox_ljpa(evidence, models) -> _Rows:
     return rows
 
 
-def predict_sequence(name: str, evidence, models: PairwiseModels, split: str, *, solver: str = "numpy"):
+def predict_sequence(name: str, evidence, models: PairwiseModels, split: str, *, solver: str = DEFAULT_SOLVER):
     """One baseline on one sequence's evidence -> prediction :class:`evaluator.model.Sequence`."""
     if name == "argmax":
         arrays = _per_box(evidence, models, use_ljpa=False).arrays()
@@ -130,7 +131,7 @@ def run_baseline(
     *,
     progress: bool = False,
     models: PairwiseModels | None = None,
-    solver: str = "numpy",
+    solver: str = DEFAULT_SOLVER,
 ) -> Path:
     """Write ``out_dir/<sequence>.json`` for every sequence of the split; returns ``out_dir``.
 

@@ -29,7 +29,7 @@ import numpy as np
 from evaluator.joints import JOINT_INDEX
 
 from .ljpa import TAU, cost_from_probability, merge_by_joint
-from .multicut import MulticutProblem, solve
+from .multicut import DEFAULT_SOLVER, MulticutProblem, solve
 from .pairwise import candidate_scales
 
 WINDOW = 31
@@ -138,7 +138,7 @@ def build_window(graph: Graph, models, labels: np.ndarray, start: int, window: i
     return Window(start, nodes, fixed, problem, int(su.size), int(t_use.sum()))
 
 
-def partition(graph: Graph, models, *, window: int = WINDOW, solver: str = "numpy",
+def partition(graph: Graph, models, *, window: int = WINDOW, solver: str = DEFAULT_SOLVER,
               progress: bool = False) -> np.ndarray:
     """(n,) cluster id of every node over the whole sequence, window by window."""
     labels = np.full(graph.num_nodes, -1, dtype=np.int64)
@@ -242,7 +242,7 @@ def decode(graph: Graph, labels: np.ndarray) -> Persons:
                    np.array(pscore))
 
 
-def stgraph_sequence(evidence, models, *, window: int = WINDOW, solver: str = "numpy",
+def stgraph_sequence(evidence, models, *, window: int = WINDOW, solver: str = DEFAULT_SOLVER,
                      progress: bool = False) -> Persons:
     """The whole method on one sequence."""
     graph = build_graph(evidence, models)

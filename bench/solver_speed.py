@@ -1,21 +1,25 @@
-"""Solver speed and optimality of the 2D baselines, measured in one run on one core.
+"""Multicut solver speed and optimality of the spatio-temporal graph baseline, in one run on one core.
 
-Prints, for the 31-frame windows of the benchmark's test split closest to the thesis's size
-(~2,090 nodes): the time per window of the numpy GAEC (the reference every ratio is against), numpy
-GAEC + Kernighan-Lin and bioimage-cpp GAEC + KLj; the exact cutting-plane ILP's time, bound and
-status under a time limit; and each heuristic's gap to the best ILP bound,
-``gap = (obj_heuristic - bound) / |bound|`` with obj the thesis ILP's edge term ``sum_e c_e s_e``.
-Because the full windows rarely finish, the same is done on 3-frame sub-windows of at most 220
-nodes, where the ILP proves optimality within its limit. Then GAEC + KL on every window of the split
-against the 0.2 s target, and L-JPA per person box -- branch and bound, and the HiGHS MILP it
-replaced, on the same boxes -- against argmax-only, and the full formulation on small boxes.
-The dict-contraction GAEC (the bookkeeping before the numpy rows) is timed beside the numpy one.
+Times, on the same 31-frame windows of the benchmark's test split: numpy GAEC + Kernighan-Lin
+(the reference every ratio is against), the same GAEC + KL compiled with numba (labels asserted
+identical to numpy's on every window), and bioimage-cpp GAEC + KLj. The compiled solver's first
+call (numba compilation, or loading its on-disk cache) is timed once and excluded from the
+per-window times.
 
-    python bench/solver_speed.py [--benchmark DIR] [--windows 4] [--ilp-time 60]
+1. The windows closest to the thesis's size (~2,090 nodes): GAEC alone (numpy rows, dicts,
+   numba) and the three heuristics, with the exact cutting-plane ILP's time, bound and status under
+   a time limit and each heuristic's gap to the best ILP bound,
+   ``gap = (obj_heuristic - bound) / |bound|`` with obj the thesis ILP's edge term ``sum_e c_e s_e``.
+2. Because full windows rarely finish, the same on 3-frame sub-windows of at most 220 nodes, where
+   the ILP proves optimality within its limit.
+3. Every window of the split against the 0.2 s target: per-window time of each solver, how many
+   are within 0.2 s, the worst.
 
-Without --benchmark it generates the ``small`` benchmark (seed 0) in a temporary folder.
-Targets (issue 7): heuristic <= 0.2 s per window, within 0.5 % of the ILP optimum where it
-finishes; L-JPA <= 20 ms per box.
+    python bench/solver_speed.py [--benchmark DIR] [--windows 4] [--ilp-time 60] [--warm-cache]
+
+Without --benchmark it generates the ``small`` benchmark (seed 0) in a temporary folder. Without
+--warm-cache numba compiles into a fresh temporary cache, so the first-call time is the compile time.
+Targets (issue 7): heuristic <= 0.2 s per window, within 0.5 % of the ILP optimum where it finishes.
 """
 
 from __future__ import annotations
@@ -28,25 +32,29 @@ import time
 from pathlib import Path
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")  # one core, as the targets say
+os.environ.setdefault("NUMBA_NUM_THREADS", "1")
+if "--warm-cache" not in sys.argv and "NUMBA_CACHE_DIR" not in os.environ:
+    # Before numba is imported: a fresh cache makes the first call a real compilation.
+    os.environ["NUMBA_CACHE_DIR"] = tempfile.mkdtemp(prefix="solver_speed_numba_")
 
 import numpy as np  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from baselines.bbox_tracking import frame_boxes  # noqa: E402
 from baselines.evidence import evidence_path, read_evidence  # noqa: E402
-from baselines.ljpa import argmax_pose, associate_box, box_problem, objective, select_in_box, solve_full, solve_reduced  # noqa: E402
 from baselines.multicut import (  # noqa: E402
-    MulticutProblem, _first_occurrence_ids, _gaec_dict, bioimage_available, gaec, join_cost, kernighan_lin, solve,
+    MulticutProblem, bioimage_available, compiled, first_occurrence_ids, gaec, join_cost, kernighan_lin, solve,
 )
+from baselines.multicut.gaec_numpy import _gaec_dict  # noqa: E402
 from baselines.multicut_ilp import solve_ilp  # noqa: E402
 from baselines.pairwise import train_from_benchmark  # noqa: E402
 from baselines.runner import split_sequences  # noqa: E402
 from baselines.stgraph import build_graph, build_window  # noqa: E402
 
-
 THESIS_NODES = 2090
 SUB_WINDOW_NODES = 220
+TARGET = 0.2  # s per 31-frame window (issue 7)
+REFERENCE = "gaec+kl (numpy)"
 
 
 def timed(func, *args, repeat: int = 3, **kwargs):
@@ -60,7 +68,7 @@ def timed(func, *args, repeat: int = 3, **kwargs):
 
 
 def windows_of(benchmark: Path, split: str, models, frames: int):
-    """(name, window) for the first window of each sequence, starting at frame 0."""
+    """(name, start, window) for every window of every sequence of the split (labels all free)."""
     for name in split_sequences(benchmark, split):
         evidence = read_evidence(evidence_path(benchmark, split, name))
         graph = build_graph(evidence, models)
@@ -75,69 +83,113 @@ def gaec_dict(problem: MulticutProblem) -> np.ndarray:
     roots = np.asarray(_gaec_dict(problem), dtype=np.intp)
     while not np.array_equal(roots[roots], roots):
         roots = roots[roots]
-    return _first_occurrence_ids(roots)
+    return first_occurrence_ids(roots)
 
 
-def heuristics(problem: MulticutProblem):
+def numpy_solver(problem: MulticutProblem) -> np.ndarray:
+    return kernighan_lin(problem, gaec(problem))
+
+
+def numba_solver(problem: MulticutProblem) -> np.ndarray:
+    return compiled.kernighan_lin(problem, compiled.gaec(problem))
+
+
+def bioimage_solver(problem: MulticutProblem) -> np.ndarray:
+    return solve(problem, solver="bioimage")
+
+
+def heuristics(problem: MulticutProblem, repeat: int):
+    """name -> (objective, median seconds); the numba labels are asserted equal to numpy's."""
     rows = {}
-    labels, t = timed(gaec, problem)
+    labels, t = timed(gaec, problem, repeat=repeat)
     rows["gaec (numpy)"] = (join_cost(problem, labels), t)
-    dict_labels, t = timed(gaec_dict, problem)
+    dict_labels, t = timed(gaec_dict, problem, repeat=repeat)
     assert np.array_equal(dict_labels, labels), "dict and numpy GAEC disagree"
     rows["gaec (dict contraction)"] = (join_cost(problem, dict_labels), t)
-    labels, t = timed(lambda p: kernighan_lin(p, gaec(p)), problem)
-    rows["gaec+kl (numpy)"] = (join_cost(problem, labels), t)
+    numba_labels, t = timed(compiled.gaec, problem, repeat=repeat)
+    assert np.array_equal(numba_labels, labels), "numba and numpy GAEC disagree"
+    rows["gaec (numba)"] = (join_cost(problem, numba_labels), t)
+    labels, t = timed(numpy_solver, problem, repeat=repeat)
+    rows[REFERENCE] = (join_cost(problem, labels), t)
+    numba_labels, t = timed(numba_solver, problem, repeat=repeat)
+    assert np.array_equal(numba_labels, labels), "numba and numpy GAEC+KL disagree"
+    rows["gaec+kl (numba)"] = (join_cost(problem, numba_labels), t)
     if bioimage_available():
-        labels, t = timed(solve, problem, solver="bioimage")
+        labels, t = timed(bioimage_solver, problem, repeat=repeat)
         rows["gaec+klj (bioimage-cpp)"] = (join_cost(problem, labels), t)
     return rows
 
 
-def report_window(title: str, problem: MulticutProblem, ilp_time: float) -> dict:
-    rows = heuristics(problem)
+def report_window(title: str, problem: MulticutProblem, ilp_time: float, repeat: int) -> dict:
+    rows = heuristics(problem, repeat)
     offset = float(problem.weights.sum())
     ilp = solve_ilp(problem, time_limit=ilp_time)
     bound = ilp.bound - offset
-    ref_t = rows["gaec (numpy)"][1]
+    ref_t = rows[REFERENCE][1]
     print(f"\n{title}: {problem.num_nodes} nodes, {problem.edges.shape[0]} edges")
     status = "optimal" if ilp.optimal else f"not finished in {ilp_time:g} s"
-    print(f"  ILP: {status}, {ilp.seconds:.2f} s ({ilp.seconds / ref_t:,.0f}x gaec), bound {bound:.4f}, "
+    print(f"  ILP: {status}, {ilp.seconds:.2f} s ({ilp.seconds / ref_t:,.0f}x numpy gaec+kl), bound {bound:.4f}, "
           f"best {ilp.energy - offset:.4f}, {ilp.num_cycle_constraints} cycle rows, {ilp.rounds} rounds")
     gaps = {}
     for name, (obj, t) in rows.items():
         gap = (obj - bound) / abs(bound) if np.isfinite(bound) and bound != 0 else float("nan")
         gaps[name] = gap
-        print(f"  {name:24s} {t * 1e3:8.1f} ms  ({t / ref_t:5.2f}x gaec)  objective {obj:.4f}  "
+        print(f"  {name:24s} {t * 1e3:8.1f} ms  ({t / ref_t:5.2f}x numpy gaec+kl)  objective {obj:.4f}  "
               f"gap to bound {100 * gap:7.3f} %")
     return {"optimal": ilp.optimal, "gaps": gaps, "times": {k: v[1] for k, v in rows.items()}}
 
 
-def ljpa_boxes(benchmark: Path, split: str, models, limit: int = 300):
-    """(xy, joint, score, box) of up to ``limit`` person boxes of the split."""
-    out = []
-    for name in split_sequences(benchmark, split):
-        evidence = read_evidence(evidence_path(benchmark, split, name))
-        starts = evidence.candidate_slices()
-        for f, boxes in enumerate(frame_boxes(evidence)):
-            lo, hi = starts[f], starts[f + 1]
-            for b in boxes:
-                out.append((evidence.cand_xy[lo:hi], evidence.cand_joint[lo:hi], evidence.cand_score[lo:hi],
-                            evidence.box_xyxy[b]))
-                if len(out) >= limit:
-                    return out
-    return out
+def all_windows(windows, repeat: int) -> None:
+    """Every window against the 0.2 s target, the three solvers side by side."""
+    solvers = {"numpy gaec+kl": numpy_solver, "numba gaec+kl": numba_solver}
+    if bioimage_available():
+        solvers["bioimage-cpp gaec+klj"] = bioimage_solver
+    times = {name: [] for name in solvers}
+    print(f"\n== every 31-frame window ({len(windows)}), median of {repeat} runs each; "
+          f"ratio = numpy / numba")
+    print(f"  {'window':28s} {'nodes':>6s} {'edges':>8s}" + "".join(f" {name:>22s}" for name in solvers)
+          + "   ratio")
+    for name, start, window in windows:
+        problem = window.problem
+        labels = {}
+        for solver, func in solvers.items():
+            labels[solver], t = timed(func, problem, repeat=repeat)
+            times[solver].append(t)
+        assert np.array_equal(labels["numba gaec+kl"], labels["numpy gaec+kl"]), (
+            f"{name} frames {start}: numba and numpy labels differ")
+        cells = "".join(f" {times[s][-1] * 1e3:19.1f} ms" for s in solvers)
+        ratio = times["numpy gaec+kl"][-1] / times["numba gaec+kl"][-1]
+        print(f"  {name + ' @' + str(start):28s} {problem.num_nodes:6d} {problem.edges.shape[0]:8d}{cells} "
+              f"{ratio:6.1f}x")
+    nodes = np.array([w[2].problem.num_nodes for w in windows])
+    print("  labels of numba and numpy identical on every window")
+    for solver in solvers:
+        t = np.array(times[solver])
+        worst = int(np.argmax(t))
+        over = sorted(nodes[t > TARGET].tolist())
+        print(f"  {solver:22s} median {np.median(t) * 1e3:6.1f} ms, worst {t[worst] * 1e3:6.1f} ms "
+              f"({windows[worst][0]} @{windows[worst][1]}, {nodes[worst]} nodes); "
+              f"{int((t <= TARGET).sum())}/{len(t)} within {TARGET:g} s"
+              + (f"; over it: windows of {', '.join(map(str, over))} nodes" if over else ""))
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--benchmark", type=Path, default=None)
     parser.add_argument("--split", default="test")
-    parser.add_argument("--windows", type=int, default=4, help="largest full windows to report")
+    parser.add_argument("--windows", type=int, default=4, help="full windows closest to the thesis size with ILP")
     parser.add_argument("--ilp-time", type=float, default=60.0, help="ILP time limit per full window (s)")
     parser.add_argument("--sub-windows", type=int, default=6, help="3-frame sub-windows solved exactly")
     parser.add_argument("--sub-time", type=float, default=120.0, help="ILP time limit per sub-window (s)")
-    parser.add_argument("--boxes", type=int, default=300, help="person boxes for L-JPA (first N of the split)")
+    parser.add_argument("--repeat", type=int, default=5, help="runs per solver and window (median reported)")
+    parser.add_argument("--warm-cache", action="store_true",
+                        help="use numba's normal on-disk cache (first call = cache load, not compilation)")
     args = parser.parse_args()
+    if not compiled.available():
+        sys.exit("numba is not importable: the compiled solver cannot be timed")
+    print(f"load average at start: {' '.join(f'{x:.2f}' for x in os.getloadavg())}; "
+          f"OMP_NUM_THREADS={os.environ['OMP_NUM_THREADS']}; numba cache "
+          f"{'warm (normal cache)' if args.warm_cache else 'fresh: ' + os.environ.get('NUMBA_CACHE_DIR', '?')}")
 
     with tempfile.TemporaryDirectory() as tmp:
         benchmark = args.benchmark
@@ -147,26 +199,27 @@ def main() -> None:
             benchmark = generate_benchmark("small", 0, Path(tmp) / "small")
             print(f"generated the 'small' benchmark (seed 0) in {benchmark}")
         models = train_from_benchmark(benchmark)
+        full = list(windows_of(benchmark, args.split, models, 31))
+
+        # First call: compiles every kernel (or loads the cache); excluded from all times below.
+        first = full[0][2].problem
+        start = time.perf_counter()
+        numba_solver(first)
+        first_call = time.perf_counter() - start
+        print(f"numba first call ({'cache load' if args.warm_cache else 'compilation'} of all kernels, "
+              f"{first.num_nodes}-node window): {first_call:.2f} s")
 
         # Windows closest in size to the thesis's (2,090 nodes); the synthetic crowds make larger ones too.
-        full = sorted(windows_of(benchmark, args.split, models, 31),
-                      key=lambda w: abs(w[2].problem.num_nodes - THESIS_NODES))
+        closest = sorted(full, key=lambda w: abs(w[2].problem.num_nodes - THESIS_NODES))
         sizes = sorted(w[2].problem.num_nodes for w in full)
-        print(f"== multicut on the {args.windows} 31-frame windows of {args.split} closest to {THESIS_NODES} nodes "
-              f"(of {len(full)}, {sizes[0]}-{sizes[-1]} nodes, median {int(np.median(sizes))}; "
+        print(f"\n== multicut on the {args.windows} 31-frame windows of {args.split} closest to {THESIS_NODES} "
+              f"nodes (of {len(full)}, {sizes[0]}-{sizes[-1]} nodes, median {int(np.median(sizes))}; "
               f"bioimage-cpp {'available' if bioimage_available() else 'not installed'})")
         summary = []
-        for name, start, window in full[: args.windows]:
+        for name, start, window in closest[: args.windows]:
             summary.append(report_window(f"{name} frames {start}-{start + 30} "
                                          f"({window.num_spatial} spatial, {window.num_temporal} temporal edges)",
-                                         window.problem, args.ilp_time))
-        # Every window of the split against the 0.2 s target (GAEC + KL, median of 3 runs each).
-        totals = np.array([timed(lambda p: kernighan_lin(p, gaec(p)), w[2].problem)[1] for w in full])
-        nodes = np.array([w[2].problem.num_nodes for w in full])
-        print(f"\n== gaec+kl (numpy) on all {len(full)} windows: median {np.median(totals) * 1e3:.0f} ms, "
-              f"max {totals.max() * 1e3:.0f} ms ({nodes[np.argmax(totals)]} nodes); "
-              f"{int((totals <= 0.2).sum())}/{len(full)} within 0.2 s; "
-              f"windows over 0.2 s have {', '.join(str(k) for k in sorted(nodes[totals > 0.2])) or 'none'} nodes")
+                                         window.problem, args.ilp_time, args.repeat))
         small = sorted(windows_of(benchmark, args.split, models, 3), key=lambda w: -w[2].problem.num_nodes)
         # Sub-windows of about 200 nodes: the size the exact ILP proves within its time limit.
         small = [w for w in small if w[2].problem.num_nodes <= SUB_WINDOW_NODES]
@@ -174,7 +227,8 @@ def main() -> None:
               f"(exact ILP, {args.sub_time:g} s limit)")
         sub = []
         for name, start, window in small[: args.sub_windows]:
-            sub.append(report_window(f"{name} frames {start}-{start + 2}", window.problem, args.sub_time))
+            sub.append(report_window(f"{name} frames {start}-{start + 2}", window.problem, args.sub_time,
+                                     args.repeat))
 
         print("\n== summary")
         for label, rows in (("31-frame windows", summary), ("3-frame sub-windows", sub)):
@@ -188,49 +242,8 @@ def main() -> None:
                 print(f"  {label:20s} {solver:24s} median {np.median(times) * 1e3:7.1f} ms/window, "
                       f"max {max(times) * 1e3:7.1f} ms; {gap_text}")
 
-        boxes = ljpa_boxes(benchmark, args.split, models, limit=args.boxes)
-        print(f"\n== L-JPA on {len(boxes)} person boxes of {args.split}")
-        start = time.perf_counter()
-        for xy, joint, score, box in boxes:
-            argmax_pose(xy, joint, score, select_in_box(xy, joint, score, box))
-        t_argmax = (time.perf_counter() - start) / max(len(boxes), 1)
-        per_box = {"bnb": [], "highs": []}
-        sizes, agree_solvers = [], 0
-        for xy, joint, score, box in boxes:
-            kept = {}
-            for solver in ("highs", "bnb"):  # HiGHS: the pre-branch-and-bound solver, same run
-                start = time.perf_counter()
-                result = associate_box(xy, joint, score, box, models, solver=solver)
-                per_box[solver].append(time.perf_counter() - start)
-                kept[solver] = result.kept
-            sizes.append(result.candidates.size)
-            agree_solvers += np.array_equal(kept["bnb"], kept["highs"])
-        print(f"  argmax-only (reference)  {t_argmax * 1e3:7.3f} ms/box")
-        for solver, label in (("highs", "L-JPA, HiGHS MILP     "), ("bnb", "L-JPA, branch & bound ")):
-            t = np.array(per_box[solver])
-            print(f"  {label}   median {np.median(t) * 1e3:6.2f} ms/box ({np.median(t) / t_argmax:,.0f}x argmax), "
-                  f"p90 {np.percentile(t, 90) * 1e3:.2f} ms, p99 {np.percentile(t, 99) * 1e3:.2f} ms, "
-                  f"max {t.max() * 1e3:.2f} ms, {int((t > 0.02).sum())} boxes over 20 ms")
-        print(f"  same kept candidates with both solvers on {agree_solvers}/{len(boxes)} boxes; "
-              f"candidates per box median {np.median(sizes):.0f}, max {max(sizes)}")
-        agree, t_full, t_red = 0, [], []
-        checked = 0
-        for xy, joint, score, box in boxes:
-            sel = select_in_box(xy, joint, score, box)
-            if not 3 <= sel.size <= 12 or checked >= 10:
-                continue
-            checked += 1
-            j = joint[sel].astype(np.intp)
-            problem = box_problem(xy[sel], j, models.unary_probability(j, score[sel]), box, models)
-            v_red, tr = timed(solve_reduced, problem, repeat=1)
-            (v_full, _), tf = timed(solve_full, problem, repeat=1)
-            agree += abs(objective(problem, v_red) - objective(problem, v_full)) < 1e-7
-            t_red.append(tr)
-            t_full.append(tf)
-        if checked:
-            print(f"  full formulation on {checked} boxes with 3-12 candidates: optima agree on {agree}/{checked}; "
-                  f"median {np.median(t_full) * 1e3:.1f} ms vs reduced {np.median(t_red) * 1e3:.1f} ms "
-                  f"({np.median(t_full) / np.median(t_red):.1f}x)")
+        all_windows(full, args.repeat)
+    print(f"\nload average at end: {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
 
 
 if __name__ == "__main__":

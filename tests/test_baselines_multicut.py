@@ -120,7 +120,7 @@ def test_connected_relabel_splits_a_disconnected_label():
 def test_bioimage_solver_agrees_with_numpy_on_easy_graph():
     pytest.importorskip("bioimage_cpp")
     problem = _random_problem(5)
-    numpy_labels = solve(problem)
+    numpy_labels = solve(problem, solver="numpy")
     bio_labels = solve(problem, solver="bioimage")
     assert energy(problem, bio_labels) == pytest.approx(energy(problem, numpy_labels), abs=1e-9)
 
@@ -144,7 +144,7 @@ def test_heuristic_reaches_the_ilp_optimum_on_planted_clusters():
 
 
 def test_dense_and_dict_gaec_contract_identically(monkeypatch):
-    import baselines.multicut as multicut_module
+    import baselines.multicut.gaec_numpy as multicut_module
 
     problems = [_random_problem(seed, n=40, density=0.5) for seed in range(4)]
     rng = np.random.default_rng(7)
@@ -159,7 +159,7 @@ def test_dense_and_dict_gaec_contract_identically(monkeypatch):
 
 
 def test_from_pairs_binned_and_sorted_paths_agree(monkeypatch):
-    import baselines.multicut as multicut_module
+    import baselines.multicut.problem as multicut_module
 
     rng = np.random.default_rng(3)
     u, v, w = rng.integers(0, 20, 300), rng.integers(0, 20, 300), rng.normal(size=300)

@@ -9,7 +9,7 @@ import click
 
 from evaluator.errors import InvalidInput
 
-from ..multicut import SOLVERS
+from ..multicut import DEFAULT_SOLVER, SOLVERS
 
 
 @click.command("reference")
@@ -21,7 +21,7 @@ from ..multicut import SOLVERS
 @click.option("--protocol", type=click.Choice(["posetrack", "poseval"]), default="posetrack", show_default=True)
 @click.option("--predictions", "predictions_dir", type=click.Path(path_type=Path, file_okay=False), default=None,
               help="Keep each baseline's predictions under this folder (default: a temporary one).")
-@click.option("--solver", type=click.Choice(SOLVERS), default="numpy", show_default=True)
+@click.option("--solver", type=click.Choice(SOLVERS), default=DEFAULT_SOLVER, show_default=True)
 @click.option("--progress/--no-progress", default=None, help="Progress bars (default: when stderr is a terminal).")
 def reference_command(benchmark_dir: Path, out_file: Path, split: str, protocol: str,
                       predictions_dir: Path | None, solver: str, progress: bool | None) -> None:

@@ -10,7 +10,7 @@ import click
 from evaluator.errors import InvalidInput
 
 from ..runner import BASELINE_NAMES
-from ..multicut import SOLVERS
+from ..multicut import DEFAULT_SOLVER, SOLVERS
 
 
 @click.command("run")
@@ -20,8 +20,9 @@ from ..multicut import SOLVERS
 @click.option("--split", type=click.Choice(["val", "test", "train"]), default="val", show_default=True)
 @click.option("--out", "out_dir", required=True, type=click.Path(path_type=Path, file_okay=False),
               help="Folder for one PoseTrack 2018 prediction file per sequence.")
-@click.option("--solver", type=click.Choice(SOLVERS), default="numpy", show_default=True,
-              help="Multicut heuristic of 'stgraph' (numpy GAEC+KL, or bioimage-cpp GAEC+KLj).")
+@click.option("--solver", type=click.Choice(SOLVERS), default=DEFAULT_SOLVER, show_default=True,
+              help="Multicut heuristic of 'stgraph': GAEC+KL compiled with numba (numpy when numba is "
+                   "missing), the same GAEC+KL in numpy (identical labels), or bioimage-cpp GAEC+KLj.")
 @click.option("--progress/--no-progress", default=None, help="Progress bars (default: when stderr is a terminal).")
 def run_command(name: str, benchmark_dir: Path, split: str, out_dir: Path, solver: str, progress: bool | None) -> None:
     """Run baseline NAME on a split of the synthetic benchmark (reads evidence only)."""
