@@ -35,7 +35,10 @@ services:
 
   api:
     build: .
-    environment: *posetrack-env
+    environment:
+      <<: *posetrack-env
+      # Validate uploads in 2 spawned processes, off the API process's GIL (docs/reliability.md, Load).
+      POSETRACK_VALIDATION_PROCESSES: "2"
     command: ["sh", "-c", "posetrack-server migrate && posetrack-server serve --host 0.0.0.0 --port 8000"]
     ports:
       - "8000:8000"

@@ -169,7 +169,8 @@ def run(args) -> dict:
     work = Path(tempfile.mkdtemp(prefix="posetrack-load-"))
     with fresh_postgres_database() as database_url, fresh_redis_db() as broker:
         token = prepare(work, database_url, broker, gt / "gt")
-        env = server_env(work, database_url, broker, write_rate_per_minute=0, sweep_interval_seconds=2)
+        env = server_env(work, database_url, broker, write_rate_per_minute=0, sweep_interval_seconds=2,
+                         validation_processes=args.validation_processes)
         with api_server(env, work / "api.log", embedded=False) as base, \
                 celery_worker(env, work / "worker.log", concurrency=2):
             board = Board(base)
@@ -225,6 +226,8 @@ def main() -> None:
     parser.add_argument("--duration", type=float, default=60.0)
     parser.add_argument("--drain-timeout", type=float, default=300.0)
     parser.add_argument("--short", action="store_true", help="CI variant: 20 s of load")
+    parser.add_argument("--validation-processes", type=int, default=0,
+                        help="POSETRACK_VALIDATION_PROCESSES of the API (0: validate in the request thread)")
     parser.add_argument("--json", type=Path, default=None, help="also write the figures here")
     args = parser.parse_args()
     if args.short:

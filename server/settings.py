@@ -54,6 +54,11 @@ class Settings(BaseSettings):
     # Duplicates are harmless (claims are idempotent); keep it above the usual queue wait.
     queued_republish_seconds: float = 3600.0
 
+    # Upload validation in this many spawned processes per API process (0: in the request's
+    # thread). Parsing holds the GIL, so in-thread validation makes concurrent reads of the same
+    # process wait; a pool removes that stall at the cost of the embedded worker re-parsing.
+    validation_processes: int = 0
+
     # Leaderboards changed by other processes show up within this many seconds.
     leaderboard_cache_seconds: float = 0.5
 

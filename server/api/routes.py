@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import asyncio
+
 from typing import Annotated
 
 from fastapi import APIRouter, Depends, File, Form, Query, UploadFile
@@ -93,18 +95,38 @@ def cancel_submission(submission_id: int, rt: Annotated[Runtime, Depends(runtime
     return json_response(submissions.cancel(rt.db, submission_id, caller))
 
 
+STALE_AFTER = 0.05  # seconds a reader waits for a refresh before it gets the previous body
+
+
+def _task_kinds(rt: Runtime, challenge: str) -> list[str]:
+    with rt.db.read_session() as session:
+        return sorted({kind for kind, _ in available_tasks(session, challenge)})
+
+
 @api.get("/challenges/{challenge}/leaderboard", summary="Ranked public results (JSON or CSV)")
 async def leaderboard(challenge: str, rt: Annotated[Runtime, Depends(runtime)],
                       task: str | None = None, split: str = "test", sort: str | None = None,
                       format: Annotated[str, Query(pattern="^(json|csv)$")] = "json"):
-    # async on purpose: a cache hit is one indexed lookup, cheaper than a thread-pool hop.
+    # Fresh cache hits never get here (LeaderboardFastPath). Anything that needs the database
+    # runs on the board pool, never on the event loop. A board whose TTL passed is re-checked
+    # there; if that takes longer than STALE_AFTER (a database busy with uploads), the previous
+    # body is served and the refresh finishes in the background.
+    loop = asyncio.get_running_loop()
     if task is None:
-        with rt.db.read_session() as session:
-            kinds = sorted({kind for kind, _ in available_tasks(session, challenge)})
+        kinds = await loop.run_in_executor(rt.board_pool, _task_kinds, rt, challenge)
         if not kinds:
             raise NotFound(f"no challenge {challenge!r} with tasks")
         task = kinds[0]
-    body = rt.leaderboards.render(rt.db, challenge, task, split, sort, format)
+    stale = rt.leaderboards.peek(challenge, task, split, sort, format, stale_ok=True)
+    refresh = asyncio.wrap_future(rt.leaderboards.refresh(rt.board_pool, rt.db, challenge, task, split, sort, format))
+    if stale is None:
+        body = await refresh
+    else:
+        try:
+            # shield: a time-out must not cancel the shared refresh
+            body = await asyncio.wait_for(asyncio.shield(refresh), STALE_AFTER)
+        except asyncio.TimeoutError:
+            body = stale
     if format == "csv":
         return Response(body, media_type="text/csv",
                         headers={"Content-Disposition": f'attachment; filename="{challenge}-{task}-{split}.csv"'})

@@ -5,6 +5,7 @@ from __future__ import annotations
 import threading
 import time
 from collections import defaultdict, deque
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 from ..db import Database
@@ -42,8 +43,13 @@ class Runtime:
     leaderboards: LeaderboardCache | None = None
     limiter: RateLimiter | None = None
     worker: object | None = None  # the embedded worker, when running in this process
+    # Leaderboard renders and refreshes run here, never on the event loop (they wait for the
+    # database) and not in the request thread pool (uploads may fill it).
+    board_pool: ThreadPoolExecutor | None = None
 
     def __post_init__(self):
+        if self.board_pool is None:
+            self.board_pool = ThreadPoolExecutor(max_workers=2, thread_name_prefix="leaderboard")
         if self.leaderboards is None:
             self.leaderboards = LeaderboardCache(self.settings.leaderboard_cache_seconds)
         if self.limiter is None:

@@ -3,11 +3,15 @@
 Rows carry the method card, team, baseline flag, headline metrics (joint "total") and per-joint
 metrics. Rendered responses are cached per process and keyed by the split's
 ``leaderboard_version``, which every change that can alter a row bumps. The version is re-read
-at most every ``ttl`` seconds (changes made by other processes, e.g. a Celery worker finishing,
-show up within that time); changes committed by this process invalidate at once.
+at most every ``ttl`` seconds, in the background while the previous body is still served (changes
+made by other processes, e.g. a Celery worker finishing, show up within that time plus one
+refresh); changes committed by this process invalidate at once.
 """
 
 from __future__ import annotations
+
+import logging
+from concurrent.futures import Future
 
 import csv
 import io
@@ -27,6 +31,8 @@ from ..models import Challenge, ResultRow, Split, Submission, Task, Team, as_utc
 from . import tasks3d
 from .catalog import find_split
 from .errors import InvalidUpload
+
+log = logging.getLogger(__name__)
 
 # Headline metric -> stored metric name, per task. The 3D names are the evaluator's keys
 # (evaluator/pose3d/evaluate.py); hand-3d headlines are root-relative unless named otherwise.
@@ -191,20 +197,50 @@ class LeaderboardCache:
         self._splits: dict[tuple[str, str, str], int] = {}  # splits are never deleted
         self._bodies: dict[tuple, tuple[int, bytes, float, int]] = {}  # version, body, checked, generation
         self._lock = threading.Lock()
+        self._refreshing: dict[tuple, Future] = {}  # board -> its running refresh
 
-    def peek(self, challenge: str, task: str, split: str, sort: str | None, fmt: str) -> bytes | None:
-        """A cached body still within its TTL, without touching the database (fast path)."""
+    def _key(self, challenge: str, task: str, split: str, sort: str | None, fmt: str) -> tuple | None:
         split_id = self._splits.get((challenge, task, split))
         if split_id is None or fmt not in ("json", "csv"):
             return None
         try:
-            key = (split_id, SortKey.parse(task, sort), fmt)
+            return (split_id, SortKey.parse(task, sort), fmt)
         except InvalidUpload:
             return None
-        cached = self._bodies.get(key)
-        if cached is None or cached[3] != _local_generation[0] or time.monotonic() - cached[2] > self.ttl:
+
+    def peek(self, challenge: str, task: str, split: str, sort: str | None, fmt: str, *,
+             stale_ok: bool = False) -> bytes | None:
+        """A cached body, without touching the database: within its TTL (the fast path), or with
+        ``stale_ok`` also after it, as long as this process committed no change since (a local
+        change always re-renders, so a writer reads its own writes)."""
+        key = self._key(challenge, task, split, sort, fmt)
+        cached = self._bodies.get(key) if key is not None else None
+        if cached is None or cached[3] != _local_generation[0]:
+            return None
+        if not stale_ok and time.monotonic() - cached[2] > self.ttl:
             return None
         return cached[1]
+
+    def refresh(self, executor, db: Database, challenge: str, task: str, split: str, sort: str | None,
+                fmt: str) -> Future:
+        """Re-render a board on ``executor``; the future's result is the body. At most one refresh
+        per board runs at a time: a second caller gets the same future."""
+        key = self._key(challenge, task, split, sort, fmt)
+        with self._lock:
+            running = self._refreshing.get(key)
+            if running is not None:
+                return running
+
+            def refresh() -> bytes:
+                try:
+                    return self.render(db, challenge, task, split, sort, fmt)
+                finally:
+                    with self._lock:
+                        self._refreshing.pop(key, None)
+
+            future = executor.submit(refresh)
+            self._refreshing[key] = future
+            return future
 
     def render(self, db: Database, challenge: str, task: str, split: str, sort: str | None, fmt: str) -> bytes:
         if fmt not in ("json", "csv"):

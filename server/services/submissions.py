@@ -25,7 +25,7 @@ from .. import storage
 from ..db import Database, is_sqlite
 from ..models import ACTIVE_STATUSES, Evaluation, Submission, Team, as_utc, utcnow
 from ..settings import Settings
-from . import audit, evaluation, outbox, quotas, tasks3d
+from . import audit, evaluation, outbox, quotas, validation_pool
 from .accounts import Principal
 from .catalog import SplitRef, current_gt, split_ref
 from .errors import Conflict, Forbidden, InvalidUpload, NotFound
@@ -127,12 +127,13 @@ def create_submission(db: Database, settings: Settings, dispatcher, principal: P
         gt = current_gt(session, ref.split_id)
     stored = storage.store_upload(upload, filename, settings.data_dir, _limits(settings))
     try:
-        if tasks3d.is_3d(ref.task):
-            num_sequences = tasks3d.validate_upload(ref.task, settings.data_dir / gt.storage_dir, stored.files_dir)
+        gt_dir = settings.data_dir / gt.storage_dir
+        if settings.validation_processes > 0:
+            num_sequences = validation_pool.check(settings.validation_processes, ref.task, gt_dir,
+                                                  stored.files_dir, gt.protocol)
         else:
-            pred = validate_upload(settings.data_dir / gt.storage_dir, stored.files_dir, gt.protocol, ref.task)
-            num_sequences = len(pred)
-            if getattr(dispatcher, "name", "") == "embedded":
+            num_sequences, pred = validation_pool.check_here(ref.task, gt_dir, stored.files_dir, gt.protocol)
+            if pred is not None and getattr(dispatcher, "name", "") == "embedded":
                 # Hand the parsed predictions to the in-process worker, which then skips re-parsing.
                 evaluation.COLLECTIONS.put(stored.files_dir, "pred", pred)
         lock = _SQLITE_QUOTA_LOCK if is_sqlite(db.engine) else None
