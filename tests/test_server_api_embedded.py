@@ -246,3 +246,37 @@ def test_write_rate_limit_is_429(tmp_path, basic):
         codes = [submit(limited.client, "", limited.user_token, "r", "pose-estimation", "test", b"{}", filename="x.json").status_code
                  for _ in range(3)]
     assert codes == [422, 422, 429]
+
+
+def test_a_slow_leaderboard_recheck_serves_the_previous_body_and_refreshes_in_the_background(env, monkeypatch):
+    """After the TTL a board is re-checked on the board pool, never on the event loop; a reader
+    waits at most STALE_AFTER for it and then gets the previous body."""
+    import threading
+    import time
+
+    from server.api import routes
+    from server.services import leaderboard
+
+    url = "/api/v1/challenges/synth/leaderboard?task=pose-tracking&split=val"
+    first = env.client.get(url)
+    assert first.status_code == 200
+    cache = env.client.app.state.runtime.leaderboards
+    release = threading.Event()
+    original = leaderboard.LeaderboardCache.render
+
+    def slow_render(self, *args, **kwargs):
+        release.wait(10)
+        return original(self, *args, **kwargs)
+
+    monkeypatch.setattr(leaderboard.LeaderboardCache, "render", slow_render)
+    monkeypatch.setattr(cache, "ttl", 0.0)  # every request is past the TTL
+    start = time.monotonic()
+    stale = env.client.get(url)
+    waited = time.monotonic() - start
+    assert stale.status_code == 200 and stale.content == first.content
+    assert routes.STALE_AFTER <= waited < 2.0, waited  # waited for the refresh, not for the render
+    release.set()
+    deadline = time.monotonic() + 5
+    while cache._refreshing and time.monotonic() < deadline:  # the background refresh completes
+        time.sleep(0.01)
+    assert not cache._refreshing
