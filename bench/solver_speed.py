@@ -25,7 +25,9 @@ Targets (issue 7): heuristic <= 0.2 s per window, within 0.5 % of the ILP optimu
 from __future__ import annotations
 
 import argparse
+import atexit
 import os
+import shutil
 import sys
 import tempfile
 import time
@@ -36,6 +38,7 @@ os.environ.setdefault("NUMBA_NUM_THREADS", "1")
 if "--warm-cache" not in sys.argv and "NUMBA_CACHE_DIR" not in os.environ:
     # Before numba is imported: a fresh cache makes the first call a real compilation.
     os.environ["NUMBA_CACHE_DIR"] = tempfile.mkdtemp(prefix="solver_speed_numba_")
+    atexit.register(shutil.rmtree, os.environ["NUMBA_CACHE_DIR"], True)
 
 import numpy as np  # noqa: E402
 

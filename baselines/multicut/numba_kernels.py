@@ -266,7 +266,9 @@ def _gaec(n, eu, ev, ew, pool):
             e = ledge[p]
             if not alive[e]:
                 continue
-            x = end_a[e] + end_b[e] - gone
+            x = lnbr[p]
+            if parent[x] != x:  # the cached neighbour died into another node: read the edge
+                x = end_a[e] + end_b[e] - gone
             kp = pos[x]
             if kp >= 0:
                 merged = weight[kp] + weight[e]
@@ -611,31 +613,28 @@ def _move_pass(indptr, indices, data, labels_in, patience, gains, dirty0, dirty1
 def _join_pass(eu, ev, ew, labels):
     """GAEC on the cluster graph (parallel edges summed in edge order, as ``from_pairs``)."""
     k = labels.max() + 1
-    m = 0
-    for e in range(eu.shape[0]):
-        if labels[eu[e]] != labels[ev[e]]:
-            m += 1
-    lo = np.empty(m, np.int64)
-    hi = np.empty(m, np.int64)
-    w = np.empty(m, np.float64)
-    m = 0
+    # Counting sort of the between-cluster edges by their smaller cluster, stable (edge order
+    # within a bucket), writing (larger cluster, weight) straight into bucket order.
+    head = np.zeros(k + 1, np.int64)
     for e in range(eu.shape[0]):
         lu, lv = labels[eu[e]], labels[ev[e]]
         if lu != lv:
-            lo[m], hi[m], w[m] = min(lu, lv), max(lu, lv), ew[e]
-            m += 1
-    # Counting sort by the smaller cluster (stable), then one accumulator row per smaller
-    # cluster: each pair's sum starts at 0.0 and adds its edges in edge order, as np.bincount.
-    head = np.zeros(k + 1, np.int64)
-    for t in range(m):
-        head[lo[t] + 1] += 1
+            head[min(lu, lv) + 1] += 1
     for c in range(k):
         head[c + 1] += head[c]
+    m = head[k]
     slot = head[:-1].copy()
-    order = np.empty(m, np.int64)
-    for t in range(m):
-        order[slot[lo[t]]] = t
-        slot[lo[t]] += 1
+    bucket_hi = np.empty(m, np.int64)
+    bucket_w = np.empty(m, np.float64)
+    for e in range(eu.shape[0]):
+        lu, lv = labels[eu[e]], labels[ev[e]]
+        if lu != lv:
+            lo = min(lu, lv)
+            t = slot[lo]
+            bucket_hi[t], bucket_w[t] = max(lu, lv), ew[e]
+            slot[lo] += 1
+    # One accumulator row per smaller cluster: each pair's sum starts at 0.0 and adds its edges
+    # in edge order, as np.bincount does.
     acc = np.zeros(k)
     seen = np.full(k, -1, np.int64)
     touched = np.empty(k, np.int64)
@@ -645,15 +644,14 @@ def _join_pass(eu, ev, ew, labels):
     num = 0
     for c in range(k):
         nt = 0
-        for s in range(head[c], head[c + 1]):
-            t = order[s]
-            h = hi[t]
+        for t in range(head[c], head[c + 1]):
+            h = bucket_hi[t]
             if seen[h] != c:
                 seen[h] = c
                 acc[h] = 0.0
                 touched[nt] = h
                 nt += 1
-            acc[h] += w[t]
+            acc[h] += bucket_w[t]
         for j in range(nt):
             cu[num], cv[num], cw[num] = c, touched[j], acc[touched[j]]
             num += 1
