@@ -7,6 +7,9 @@ x-posetrack-env: &posetrack-env
   POSETRACK_DATABASE_URL: postgresql+psycopg://posetrack:posetrack@postgres:5432/posetrack
   POSETRACK_BROKER_URL: redis://redis:6379/0
   POSETRACK_DATA_DIR: /data
+  # The API validates uploads in 2 spawned processes, off its GIL (docs/reliability.md, Load);
+  # workers ignore it.
+  POSETRACK_VALIDATION_PROCESSES: "2"
 
 services:
   postgres:
@@ -35,10 +38,7 @@ services:
 
   api:
     build: .
-    environment:
-      <<: *posetrack-env
-      # Validate uploads in 2 spawned processes, off the API process's GIL (docs/reliability.md, Load).
-      POSETRACK_VALIDATION_PROCESSES: "2"
+    environment: *posetrack-env
     command: ["sh", "-c", "posetrack-server migrate && posetrack-server serve --host 0.0.0.0 --port 8000"]
     ports:
       - "8000:8000"
