@@ -29,6 +29,15 @@ def _move_pass(adj: sp.csr_matrix, labels: np.ndarray, patience: int) -> tuple[n
     ``G[i, b] - G[i, a]``; moving it to a new cluster by ``-G[i, a]``. Each node moves at most once
     per pass; the best move is taken even when it is negative, and the pass keeps the best prefix
     (it stops after ``patience`` moves without a new best).
+
+    "Best" is each row's cached best move: after a move, the rows of the moved node's neighbours
+    (and of the two clusters' members when a cluster's singleton status changes) are refreshed;
+    the other rows keep their cached choice until they are next refreshed, so a change of the
+    offered "new cluster" column or of the alone-in-its-cluster rule reaches them late. Measured
+    against a reference that re-evaluates every row before each move: a different move sequence
+    on 25 of 1,500 random problems (7 ending better, 4 worse, 14 equal) and on none of 82 real
+    3-frame windows; the reported decrease is always the true one. The compiled port keeps this
+    behaviour, so both give the same labels (and the reference scores stay fixed).
     """
     n = labels.size
     k = int(labels.max()) + 1 if n else 0
