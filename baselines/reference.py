@@ -22,6 +22,7 @@ from evaluator.formats import load_collection
 from evaluator.validation import validate_submission
 
 from .pairwise import train_from_benchmark
+from .multicut import DEFAULT_SOLVER
 from .runner import BASELINE_NAMES, run_baseline
 
 
@@ -45,7 +46,7 @@ def reference_scores(
     protocol: str = "posetrack",
     names: tuple[str, ...] = BASELINE_NAMES,
     predictions_dir: Path | None = None,
-    solver: str = "numpy",
+    solver: str = DEFAULT_SOLVER,
     progress: bool = False,
 ) -> dict:
     """Run ``names`` on ``split``, evaluate each against the split's GT, return the document.
