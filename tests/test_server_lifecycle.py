@@ -257,3 +257,18 @@ def test_hidden_submission_leaves_the_leaderboard(env, board):
     assert [row["method_name"] for row in env.client.get(url).json()["rows"]] == ["good"]
     env.client.post(f"/api/v1/admin/submissions/{board['worse']}/hide", headers=auth(env.admin_token), json={"hidden": False})
     assert [row["method_name"] for row in env.client.get(url).json()["rows"]] == ["good", "worse"]
+
+
+def test_a_soft_time_limit_raised_inside_an_import_is_reported_as_the_time_limit():
+    from celery.exceptions import SoftTimeLimitExceeded
+
+    from server.services.evaluation import failure_message
+
+    try:
+        try:
+            raise SoftTimeLimitExceeded()
+        except SoftTimeLimitExceeded as inner:
+            raise ImportError("initialization failed") from inner
+    except ImportError as exc:
+        assert failure_message(exc) == "evaluation exceeded the soft time limit"
+    assert failure_message(ValueError("x")) == "evaluation error: ValueError: x"

@@ -317,8 +317,13 @@ def finish_chunks(plan: Plan, blobs: list[bytes]) -> dict:
 
 
 def failure_message(exc: BaseException) -> str:
-    if type(exc).__name__ == "SoftTimeLimitExceeded":  # celery's; not imported here (embedded has none)
-        return "evaluation exceeded the soft time limit"
+    # celery's SoftTimeLimitExceeded, not imported here (embedded has none). It may arrive wrapped:
+    # raised inside a module's import, it surfaces as "ImportError: initialization failed".
+    cause: BaseException | None = exc
+    while cause is not None:
+        if type(cause).__name__ == "SoftTimeLimitExceeded":
+            return "evaluation exceeded the soft time limit"
+        cause = cause.__cause__ or cause.__context__
     if isinstance(exc, InvalidInput):
         return f"invalid input: {exc}"
     return f"evaluation error: {type(exc).__name__}: {exc}"

@@ -67,6 +67,20 @@ def _fresh_connections(**_kwargs) -> None:
     _db = None
 
 
+@worker_process_init.connect
+def _import_the_evaluator(**_kwargs) -> None:
+    # Import what tasks use before the first task starts: otherwise its time limits include the
+    # imports (slow in a fresh checkout without bytecode caches), and a soft limit landing inside
+    # one is reported as an ImportError.
+    import evaluator.evaluate  # noqa: F401
+    import evaluator.formats  # noqa: F401
+    import evaluator.metrics.bootstrap  # noqa: F401
+    import evaluator.pose3d.evaluate  # noqa: F401
+    import evaluator.results  # noqa: F401
+    import evaluator.validation  # noqa: F401
+    import scipy.sparse  # noqa: F401
+
+
 def database() -> Database:
     global _db
     if _db is None:
