@@ -306,6 +306,11 @@ def test_no_route_serves_test_split_gt_to_anyone(env, walk):
     test_gt = shared_path("conformance", "poseval", TEST_GT, "gt")
     prints = coordinate_fingerprints(test_gt, [shared_path("conformance", "poseval", PRED, "pred"),
                                                shared_path("conformance", "poseval", VAL_GT, "gt")])
+    assert_no_leaks(walk, prints)
+
+
+def assert_no_leaks(walk, prints) -> None:
+    """No response of the walk carries more than 2 of the withheld GT's coordinate prints."""
     assert len(prints) > 500
     leaks = [(caller, method, url, leaked(r.content, prints)) for caller, method, url, r in walk]
     assert [leak for leak in leaks if leak[3] > 2] == []
@@ -314,10 +319,7 @@ def test_no_route_serves_test_split_gt_to_anyone(env, walk):
 @pytest.mark.parametrize("task", TASKS_3D)
 def test_no_route_serves_the_3d_test_gt_to_anyone(env, walk, task):
     others = [env.splits_3d[key] for key in env.splits_3d if key != (task, "test")]
-    prints = coordinate_fingerprints(env.splits_3d[(task, "test")], others)
-    assert len(prints) > 500
-    leaks = [(caller, method, url, leaked(r.content, prints)) for caller, method, url, r in walk]
-    assert [leak for leak in leaks if leak[3] > 2] == []
+    assert_no_leaks(walk, coordinate_fingerprints(env.splits_3d[(task, "test")], others))
 
 
 @pytest.mark.parametrize("task", TASKS_3D)
