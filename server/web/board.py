@@ -23,8 +23,8 @@ from evaluator.report import COLUMNS, column_values
 from ..services.errors import InvalidUpload, NotFound
 from ..services.leaderboard import DEFAULT_SORT, HEADLINES, PER_JOINT, lower_is_better
 from . import plots
-from .readmodel import split_versions
-from .summaries import SUMMARIES, ResultSummary
+from ..services.readmodel import split_versions
+from ..services.summaries import SUMMARIES, ResultSummary
 
 DEFAULT_ROWS = 100
 PARTNER = {"pose-estimation": "pose-tracking", "pose-tracking": "pose-estimation"}

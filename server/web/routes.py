@@ -27,8 +27,8 @@ from ..services.leaderboard import HEADLINES, PER_JOINT, available_tasks
 from . import plots
 from .auth import COOKIE, check_token, page_principal
 from .board import BOARDS, TASK_TITLES, board_query
-from .readmodel import team_submissions
-from .summaries import summarize
+from ..services.readmodel import team_submissions
+from ..services.summaries import summarize
 
 HERE = Path(__file__).resolve().parent
 STATIC = {"style.css": "text/css; charset=utf-8", "app.js": "text/javascript; charset=utf-8"}

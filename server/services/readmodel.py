@@ -1,6 +1,5 @@
-"""Read-only queries the pages need that the service layer does not offer yet: a team's own
-submissions and a sequence-free list of a challenge's boards. Kept here, small and ORM-only,
-until they move into ``server/services`` (see docs/web.md)."""
+"""Read-only queries of the web pages beyond the leaderboard service: a team's own submissions
+(private and cancelled ones included) and the leaderboard versions of a challenge's boards."""
 
 from __future__ import annotations
 
