@@ -7,9 +7,8 @@ from pathlib import Path
 
 import click
 
-from evaluator.errors import InvalidInput
-
 from ..multicut import DEFAULT_SOLVER, SOLVERS
+from . import bad_input_exits_2
 
 
 @click.command("reference")
@@ -23,6 +22,7 @@ from ..multicut import DEFAULT_SOLVER, SOLVERS
               help="Keep each baseline's predictions under this folder (default: a temporary one).")
 @click.option("--solver", type=click.Choice(SOLVERS), default=DEFAULT_SOLVER, show_default=True)
 @click.option("--progress/--no-progress", default=None, help="Progress bars (default: when stderr is a terminal).")
+@bad_input_exits_2
 def reference_command(benchmark_dir: Path, out_file: Path, split: str, protocol: str,
                       predictions_dir: Path | None, solver: str, progress: bool | None) -> None:
     """Run every baseline on the split, evaluate it, write baseline name -> metrics."""
@@ -34,16 +34,8 @@ def reference_command(benchmark_dir: Path, out_file: Path, split: str, protocol:
 
     if progress is None:
         progress = sys.stderr.isatty()
-    try:
-        doc = reference_scores(benchmark_dir, split=split, protocol=protocol, predictions_dir=predictions_dir,
-                               solver=solver, progress=progress)
-    except InvalidInput as exc:
-        for problem in exc.report.errors:
-            click.echo(str(problem), err=True)
-        sys.exit(2)
-    except (ValueError, FileNotFoundError) as exc:
-        click.echo(f"error: {exc}", err=True)
-        sys.exit(2)
+    doc = reference_scores(benchmark_dir, split=split, protocol=protocol, predictions_dir=predictions_dir,
+                           solver=solver, progress=progress)
     # Indented, sorted keys: the stored reference file is reviewed in diffs.
     write_atomic(out_file, orjson.dumps(doc, option=orjson.OPT_INDENT_2 | orjson.OPT_SORT_KEYS | orjson.OPT_SERIALIZE_NUMPY) + b"\n")
     for name, metrics in doc["baselines"].items():

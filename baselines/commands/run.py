@@ -7,10 +7,9 @@ from pathlib import Path
 
 import click
 
-from evaluator.errors import InvalidInput
-
 from ..runner import BASELINE_NAMES
 from ..multicut import DEFAULT_SOLVER, SOLVERS
+from . import bad_input_exits_2
 
 
 @click.command("run")
@@ -24,19 +23,12 @@ from ..multicut import DEFAULT_SOLVER, SOLVERS
               help="Multicut heuristic of 'stgraph': GAEC+KL compiled with numba (numpy when numba is "
                    "missing), the same GAEC+KL in numpy (identical labels), or bioimage-cpp GAEC+KLj.")
 @click.option("--progress/--no-progress", default=None, help="Progress bars (default: when stderr is a terminal).")
+@bad_input_exits_2
 def run_command(name: str, benchmark_dir: Path, split: str, out_dir: Path, solver: str, progress: bool | None) -> None:
     """Run baseline NAME on a split of the synthetic benchmark (reads evidence only)."""
     from ..runner import run_baseline
 
     if progress is None:
         progress = sys.stderr.isatty()
-    try:
-        out = run_baseline(name, benchmark_dir, split, out_dir, progress=progress, solver=solver)
-    except InvalidInput as exc:
-        for problem in exc.report.errors:
-            click.echo(str(problem), err=True)
-        sys.exit(2)
-    except (ValueError, FileNotFoundError) as exc:
-        click.echo(f"error: {exc}", err=True)
-        sys.exit(2)
+    out = run_baseline(name, benchmark_dir, split, out_dir, progress=progress, solver=solver)
     click.echo(f"{name}: predictions for split {split} written to {out}")
