@@ -77,26 +77,21 @@ def static(name: str):
 
 @router.get("/", response_class=HTMLResponse)
 def index(request: Request):
-    rt = _runtime(request)
-    with rt.db.read_session() as session:
-        challenges = catalog.list_challenges(session)
     # Whoever opens a board next finds it built: start (not wait for) the default boards.
-    for c in challenges:
-        for t in c["tasks"]:
-            for split in t["splits"]:
-                BOARDS.prefetch(rt, c["slug"], t["task"], split, _render_board)
-    return _page(request, "index.html", {"challenges": challenges})
+    return _page(request, "index.html", {"challenges": warm_boards(_runtime(request))})
 
 
-def warm_boards(runtime) -> None:
-    """Build every challenge's default boards in the background (e.g. at start-up), so that even
-    the first visitor of a board gets it without waiting for the build."""
+def warm_boards(runtime) -> list[dict]:
+    """Build every challenge's default boards in the background (at start-up and on the index
+    page), so that even the first visitor of a board gets it without waiting for the build;
+    returns the challenges."""
     with runtime.db.read_session() as session:
         challenges = catalog.list_challenges(session)
     for c in challenges:
         for t in c["tasks"]:
             for split in t["splits"]:
                 BOARDS.prefetch(runtime, c["slug"], t["task"], split, _render_board)
+    return challenges
 
 
 @router.get("/challenges/{challenge}", response_class=HTMLResponse)
