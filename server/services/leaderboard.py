@@ -87,18 +87,24 @@ class SortKey:
     @staticmethod
     def parse(task: str, sort: str | None) -> "SortKey":
         """``sort=mota`` (descending, the default direction), ``sort=mota:asc``, ``sort=submitted_at``."""
-        text = (sort or DEFAULT_SORT.get(task, "submitted_at")).strip()
-        name, _, direction = text.partition(":")
         allowed = set(HEADLINES.get(task, {})) | {"submitted_at", "method_name"}
-        problems = []
-        if name not in allowed:
-            problems.append(Problem("query", "sort", repr(name), f"one of {', '.join(sorted(allowed))}"))
-        if direction not in ("", "asc", "desc"):
-            problems.append(Problem("query", "sort", repr(direction), "'asc' or 'desc' after ':'"))
-        if problems:
-            raise InvalidUpload("invalid sort", problems)
+        name, direction = split_sort(sort, DEFAULT_SORT.get(task, "submitted_at"), sorted(allowed))
         default_desc = name in HEADLINES.get(task, {}) and not lower_is_better(task, name)
         return SortKey(name, default_desc if not direction else direction == "desc")
+
+
+def split_sort(sort: str | None, default: str, allowed: list[str]) -> tuple[str, str]:
+    """``KEY`` or ``KEY:asc`` / ``KEY:desc`` -> (KEY, "" | "asc" | "desc"); InvalidUpload naming
+    an unknown key (listing ``allowed`` in the given order) and a bad direction together."""
+    name, _, direction = (sort or default).strip().partition(":")
+    problems = []
+    if name not in allowed:
+        problems.append(Problem("query", "sort", repr(name), f"one of {', '.join(allowed)}"))
+    if direction not in ("", "asc", "desc"):
+        problems.append(Problem("query", "sort", repr(direction), "'asc' or 'desc' after ':'"))
+    if problems:
+        raise InvalidUpload("invalid sort", problems)
+    return name, direction
 
 
 def build_rows(session: Session, split_id: int, task: str) -> list[dict]:

@@ -21,7 +21,7 @@ from evaluator.joints import JOINT_NAMES
 from evaluator.report import COLUMNS, column_values
 
 from ..services.errors import InvalidUpload, NotFound
-from ..services.leaderboard import DEFAULT_SORT, HEADLINES, PER_JOINT, lower_is_better
+from ..services.leaderboard import DEFAULT_SORT, HEADLINES, PER_JOINT, lower_is_better, split_sort
 from . import plots
 from ..services.readmodel import split_versions
 from ..services.summaries import SUMMARIES, ResultSummary
@@ -137,15 +137,7 @@ def parse_sort(task: str, sort: str | None, columns: list[Column]) -> tuple[str,
     """``sort=KEY`` or ``KEY:asc`` / ``KEY:desc`` over any column; scores default to descending,
     errors (lower is better) and text to ascending."""
     keys = {c.key: c for c in columns}
-    default = DEFAULT_SORT.get(task, "submitted_at")
-    name, _, direction = (sort or default).strip().partition(":")
-    problems = []
-    if name not in keys:
-        problems.append(Problem("query", "sort", repr(name), f"one of {', '.join(keys)}"))
-    if direction not in ("", "asc", "desc"):
-        problems.append(Problem("query", "sort", repr(direction), "'asc' or 'desc' after ':'"))
-    if problems:
-        raise InvalidUpload("invalid sort", problems)
+    name, direction = split_sort(sort, DEFAULT_SORT.get(task, "submitted_at"), list(keys))
     descending = keys[name].default_descending if not direction else direction == "desc"
     return name, descending
 
