@@ -374,11 +374,22 @@ def test_leaderboard_headlines_and_per_joint_columns(env, boards):
     assert float(table[1][header.index("mpjpe.pelvis")]) == row["per_joint"]["mpjpe"]["pelvis"]
 
 
+def fresh_board_page(env, task, timeout: float = 10.0):
+    """The board page once its rebuild is done: right after the submissions finished, the page may
+    still serve the previous board marked ``data-fresh="false"`` (docs/web.md)."""
+    deadline = time.monotonic() + timeout
+    while True:
+        page = env.client.get(f"/challenges/{CHALLENGE}", params={"task": task, "split": "test"})
+        if 'data-fresh="false"' not in page.text or time.monotonic() > deadline:
+            return page
+        time.sleep(0.05)
+
+
 def test_board_page_renders_a_3d_board_in_ascending_error_order(env, boards):
     from tests.test_web_pages import check_html
 
     for task, label in (("body-3d", "PA-MPJPE"), ("hand-3d", "EPE3D median")):
-        page = env.client.get(f"/challenges/{CHALLENGE}", params={"task": task, "split": "test"})
+        page = fresh_board_page(env, task)
         assert page.status_code == 200
         assert check_html(page.text).verdict() == []
         assert label in page.text and "lower is better" in page.text
