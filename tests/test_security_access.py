@@ -14,7 +14,7 @@ import zipfile
 import orjson
 import pytest
 from conftest import shared_path
-from server_helpers import REPO_ROOT, embedded_env, run_cli, server_env, submit, synth3d_split, wait_status, zip_folder
+from server_helpers import embedded_env, run_cli, server_env, submit, synth3d_split, wait_status, zip_folder
 from sqlalchemy import inspect, select, text
 
 from server.models import ApiToken

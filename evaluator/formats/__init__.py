@@ -13,7 +13,7 @@ from typing import Any, Callable, Iterator
 
 from ..errors import Report
 from ..model import Collection, Sequence
-from .jsonio import FAILED, dumps, read_json, read_json_scanned, write_atomic
+from .jsonio import FAILED, dumps, read_json_scanned, write_atomic
 from .posetrack17 import read_posetrack17, sequence_to_posetrack17
 from .posetrack18 import read_posetrack18, sequence_to_posetrack18
 

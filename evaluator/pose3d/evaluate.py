@@ -25,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
-from evaluator.errors import InvalidInput, Report
+from evaluator.errors import Report
 
 from .formats import (
     BodySequence,
