@@ -14,6 +14,7 @@ chord ``server.evaluate_chunk`` x N -> ``server.merge_chunks``; ``server.sweep``
 from __future__ import annotations
 
 import base64
+import importlib
 import logging
 
 from celery import Celery, chord
@@ -67,18 +68,18 @@ def _fresh_connections(**_kwargs) -> None:
     _db = None
 
 
+# What evaluation tasks import lazily (the evaluator's entry points and their deferred imports).
+_TASK_MODULES = ("evaluator.evaluate", "evaluator.formats", "evaluator.metrics.bootstrap", "evaluator.pose3d.evaluate",
+                 "evaluator.results", "evaluator.validation", "scipy.sparse")
+
+
 @worker_process_init.connect
 def _import_the_evaluator(**_kwargs) -> None:
     # Import what tasks use before the first task starts: otherwise its time limits include the
     # imports (slow in a fresh checkout without bytecode caches), and a soft limit landing inside
     # one is reported as an ImportError.
-    import evaluator.evaluate  # noqa: F401
-    import evaluator.formats  # noqa: F401
-    import evaluator.metrics.bootstrap  # noqa: F401
-    import evaluator.pose3d.evaluate  # noqa: F401
-    import evaluator.results  # noqa: F401
-    import evaluator.validation  # noqa: F401
-    import scipy.sparse  # noqa: F401
+    for name in _TASK_MODULES:
+        importlib.import_module(name)
 
 
 def database() -> Database:
