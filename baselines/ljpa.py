@@ -95,9 +95,7 @@ def fix_persistent(problem: LjpaProblem) -> np.ndarray:
     """
     n = problem.size
     state = np.full(n, -1, dtype=np.int8)
-    cost = np.zeros((n, n))
-    cost[problem.pair_i, problem.pair_j] = problem.pair_cost
-    cost += cost.T
+    cost = _cost_matrix(problem)
     while True:
         open_ = state == -1
         if not open_.any():
@@ -291,8 +289,7 @@ def solve_full(problem: LjpaProblem) -> tuple[np.ndarray, np.ndarray]:
     Intended for small instances only: it has 3 * C(n, 3) transitivity rows.
     """
     n = problem.size
-    cost = np.zeros((n, n))
-    cost[problem.pair_i, problem.pair_j] = problem.pair_cost
+    cost = _cost_matrix(problem)
     iu, ju = np.triu_indices(n, k=1)
     p = iu.size
     pair_id = np.full((n, n), -1, dtype=np.intp)
