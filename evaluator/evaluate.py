@@ -18,7 +18,7 @@ from typing import Callable, Iterable, Iterator, Sequence as Seq
 import numpy as np
 
 from . import __version__
-from .joints import JOINT_NAMES, NUM_JOINTS
+from .joints import NUM_JOINTS
 from .matching import (
     THRESHOLD, assign_persons, detection_input, frame_pairs, restrict, tracking_input,
 )

@@ -12,7 +12,7 @@ import numpy as np
 
 from . import __version__
 from .evaluate import DEFAULT_BOOTSTRAP, MOT_FIELDS, THRESHOLDS, SequenceStats, _detection_of, _mot_of
-from .joints import JOINT_NAMES, NUM_JOINTS
+from .joints import JOINT_NAMES
 from .metrics.average_precision import average_precision, merge_detections, nanmean_total
 from .metrics.clear_mot import MotCounts, mot_metrics
 from .metrics.hota import HotaStats, hota_result

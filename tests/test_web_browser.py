@@ -107,7 +107,6 @@ class Site:
 @pytest.fixture(scope="module")
 def site(tmp_path_factory, request):
     from baselines.synth import generate_benchmark
-    from server.db import Database
     from tests.server_helpers import make_settings
 
     root = tmp_path_factory.mktemp("web-browser")
