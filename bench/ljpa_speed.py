@@ -32,7 +32,7 @@ import numpy as np  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from baselines import ljpa_search  # noqa: E402
+from baselines import ljpa_flow, ljpa_search  # noqa: E402
 from baselines.bbox_tracking import frame_boxes  # noqa: E402
 from baselines.evidence import evidence_path, read_evidence  # noqa: E402
 from baselines.ljpa import (  # noqa: E402
@@ -95,6 +95,8 @@ def main() -> None:
 
     start = time.perf_counter()
     associate_box(*boxes[0], models)  # numba compiles (or loads its cache) on the first call
+    frustrated = np.full((3, 3), 5.0) - np.diag(np.full(3, 5.0))
+    ljpa_flow.search(frustrated, np.full(3, -2.0), 100)  # and the roof-dual stage on its first use
     print(f"  first call, incl. numba compile or cache load: {time.perf_counter() - start:.2f} s")
 
     solvers = ["bnb"] if args.fast else ["bnb", "bnb-numpy", "highs"]

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 import baselines.ljpa as ljpa_module
+from baselines import ljpa_flow
 from baselines.ljpa import (
     LjpaProblem,
     argmax_pose,
@@ -294,3 +295,106 @@ def test_without_numba_the_default_solver_is_the_numpy_search(monkeypatch):
 def test_unknown_ljpa_solver_is_rejected():
     with pytest.raises(ValueError, match="solver: found 'cplex'"):
         solve_reduced(_random_problem(4, 0), solver="cplex")
+
+
+# --------------------------------------------------------------------------- roof-dual search
+
+
+def _lp_relaxation(problem: LjpaProblem) -> float:
+    """The reduced formulation's LP relaxation by HiGHS (the roof dual, computed independently)."""
+    from scipy.optimize import linprog
+    import scipy.sparse as sp
+
+    n, pairs = problem.size, problem.pair_cost.shape[0]
+    rows, cols, vals, rhs = [], [], [], []
+    for k, (i, j, c) in enumerate(zip(problem.pair_i, problem.pair_j, problem.pair_cost)):
+        if c < 0:  # y <= v_i, y <= v_j
+            for end in (i, j):
+                r = len(rhs)
+                rows += [r, r]; cols += [n + k, end]; vals += [1.0, -1.0]; rhs.append(0.0)
+        elif c > 0:  # y >= v_i + v_j - 1
+            r = len(rhs)
+            rows += [r, r, r]; cols += [i, j, n + k]; vals += [1.0, 1.0, -1.0]; rhs.append(1.0)
+    a = sp.csr_matrix((vals, (rows, cols)), shape=(len(rhs), n + pairs))
+    res = linprog(np.concatenate([problem.unary, problem.pair_cost]), A_ub=a, b_ub=rhs, bounds=(0, 1),
+                  method="highs")
+    assert res.status == 0
+    return float(res.fun)
+
+
+def test_roof_dual_equals_the_lp_relaxation():
+    # The max-flow bound is the LP optimum (the frustrated problems: half-integral, below the optimum).
+    for seed in range(12):
+        problem = _random_problem(18, 400 + seed) if seed % 3 == 0 else _crowd_problem(20, 400 + seed)
+        cost = ljpa_module._cost_matrix(problem)
+        bound = ljpa_flow.root_bound(cost, problem.unary)
+        assert bound == pytest.approx(_lp_relaxation(problem), abs=1e-7)
+        assert bound <= objective(problem, solve_reduced(problem, solver="highs")) + 1e-9
+
+
+def test_roof_dual_on_a_hand_checked_problem():
+    # f = -1 v0 - 1 v1 + 3 v0 v1 : optimum -1 (either alone); LP: v = 1/2, y = 0 -> -1 as well.
+    # With a third candidate attracted to both, -1 v2 - 2 v0 v2 - 2 v1 v2: optimum -4 (v0, v2 or
+    # v1, v2); LP v = (1/2, 1/2, 1), y01 = 0, y02 = y12 = 1/2 -> -1/2 - 1/2 - 1 - 1 - 1 = -4.
+    cost = np.array([[0.0, 3.0, -2.0], [3.0, 0.0, -2.0], [-2.0, -2.0, 0.0]])
+    unary = np.array([-1.0, -1.0, -1.0])
+    assert ljpa_flow.root_bound(cost[:2, :2], unary[:2]) == pytest.approx(-1.0)
+    assert ljpa_flow.root_bound(cost, unary) == pytest.approx(-4.0)
+    # A frustrated triangle: three candidates, each pair repels; each alone worth -2 -> optimum -2,
+    # LP v = 1/2 each with y = 0 -> -3 (the gap the search closes by branching).
+    frustrated = np.full((3, 3), 5.0) - np.diag(np.full(3, 5.0))
+    assert ljpa_flow.root_bound(frustrated, np.full(3, -2.0)) == pytest.approx(-3.0)
+    chosen, nodes = ljpa_flow.search(frustrated, np.full(3, -2.0), 100)
+    assert chosen.sum() == 1 and nodes > 1
+
+
+@pytest.mark.parametrize("start", ["none", "optimum", "worst single"])
+def test_roof_dual_search_finds_the_enumerated_optimum(start):
+    branched = 0
+    for seed in range(60):
+        problem = _random_problem(13, 500 + seed) if seed % 4 == 0 else _crowd_problem(14, 500 + seed)
+        cost = ljpa_module._cost_matrix(problem)
+        best = _enumerated_optimum(problem)
+        incumbent = {"none": None, "optimum": best,
+                     "worst single": np.eye(problem.size, dtype=bool)[int(np.argmax(problem.unary))]}[start]
+        chosen, nodes = ljpa_flow.search(cost, problem.unary, 10**6, incumbent)
+        assert objective(problem, chosen) == pytest.approx(objective(problem, best), abs=1e-9), (start, seed)
+        if start == "optimum":  # never replaced by an equal solution
+            assert chosen.tolist() == best.tolist()
+        branched += nodes > 1
+    assert branched >= 10  # not all decided by the root bound and persistency
+
+
+def test_roof_dual_search_on_a_crowded_box_agrees_with_highs():
+    for seed in range(3):
+        problem = _crowd_problem(40, 600 + seed, people=4)
+        cost = ljpa_module._cost_matrix(problem)
+        chosen, _ = ljpa_flow.search(cost, problem.unary, 10**6)
+        assert objective(problem, chosen) == pytest.approx(objective(problem, solve_reduced(problem, solver="highs")),
+                                                           abs=1e-6)
+
+
+def test_roof_dual_search_gives_up_beyond_its_node_limit():
+    problem = _crowd_problem(30, 719, people=4)  # 33 nodes
+    assert ljpa_flow.search(ljpa_module._cost_matrix(problem), problem.unary, 1)[0] is None
+
+
+def test_the_tree_search_hands_over_to_the_roof_dual_search(monkeypatch):
+    # With the first stage cut to one node every problem is proved by the second, from whatever
+    # the first found; the optimum must not change.
+    monkeypatch.setattr(ljpa_module.ljpa_search, "TREE_NODES", 1)
+    calls = []
+    original = ljpa_flow.search
+
+    def spy(*args, **kwargs):
+        calls.append(args)
+        return original(*args, **kwargs)
+
+    monkeypatch.setattr(ljpa_module.ljpa_search.ljpa_flow, "search", spy)
+    for seed in range(20):
+        problem = _crowd_problem(14, 800 + seed)
+        group = GROUPINGS["joint types of <= 5"](problem.size, np.random.default_rng(seed))
+        chosen, nodes = ljpa_module.ljpa_search.search(ljpa_module._cost_matrix(problem), problem.unary, group, 10**6)
+        best = _enumerated_optimum(problem)
+        assert objective(problem, chosen) == pytest.approx(objective(problem, best), abs=1e-9), seed
+    assert calls, "the second stage never ran"
