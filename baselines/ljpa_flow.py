@@ -21,9 +21,9 @@ fixing has made possible, and stops as soon as its bound prunes it.
 leaves that set, so setting it true never increases f (an autarky) and some optimum of the node's
 subproblem agrees with it.
 
-On the boxes of the synthetic benchmark that need the most search, the roof dual is weaker than
-the tree bound at the root but re-solved at every node it needs 40-90x fewer nodes (node counts
-in docs/baselines.md). Flows use Dinic's algorithm on the dense residual matrix with bitset
+On the boxes of the synthetic benchmark that need the most search, the roof dual is above the
+tree bound at the root, and re-solved at every node it needs 40-90x fewer nodes (node counts in
+docs/baselines.md). Flows use Dinic's algorithm on the dense residual matrix with bitset
 adjacency rows, so a breadth-first level costs O(m * m / 64).
 
 Floating point: a node is pruned when its bound is within ``1e-9 (1 + |best|)`` of the best

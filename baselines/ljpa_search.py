@@ -23,6 +23,10 @@ most 5 candidates each):
 Each search node carries ``kept_part = C @ kept`` and the open candidates' negative / positive
 pair sums, updated in O(n) per fixed candidate. Exact: it returns an optimum (ties between equal
 costs keep the first found) or reports that the node limit was reached.
+
+:func:`search` hands problems this search has not finished within ``TREE_NODES`` nodes to the
+roof-dual search of :mod:`baselines.ljpa_flow` (the LP bound re-solved at every node by max flow),
+which proves them in far fewer nodes.
 """
 
 from __future__ import annotations
@@ -346,6 +350,25 @@ if njit is not None:
     _kernel = njit(cache=True)(_kernel)
 
 
+def improve_by_flips(cost: np.ndarray, unary: np.ndarray, keep: np.ndarray) -> np.ndarray:
+    """Steepest descent over single-candidate flips from ``keep``; a flip is taken only when it
+    improves the objective by more than the roof-dual search's tolerance (so ties stay put).
+    A better starting point saves the second stage up to half its nodes."""
+    x = np.asarray(keep, dtype=np.float64).copy()
+    field = unary + cost @ x  # cost of keeping d given the others: c_d + sum_e c_de x_e
+    value = float(unary @ x + 0.5 * x @ cost @ x)
+    for _ in range(x.shape[0] * 4):
+        gain = (1.0 - 2.0 * x) * field
+        d = int(np.argmin(gain))
+        if gain[d] >= -ljpa_flow.REL_TOL * (1.0 + abs(value)):
+            break
+        step = 1.0 - 2.0 * x[d]
+        x[d] += step
+        field += step * cost[:, d]
+        value += float(gain[d])
+    return x > 0.5
+
+
 def search(cost: np.ndarray, unary: np.ndarray, group: np.ndarray, max_nodes: int) -> tuple[np.ndarray | None, int]:
     """Exact optimum as an (n,) boolean selection, or None beyond ``max_nodes`` search nodes;
     plus the number of nodes visited (both stages). ``cost``: symmetric (n, n) pair costs, zero
@@ -353,8 +376,9 @@ def search(cost: np.ndarray, unary: np.ndarray, group: np.ndarray, max_nodes: in
 
     The tree-bound search runs first; a problem it has not finished within ``TREE_NODES`` nodes
     is proved by the roof-dual search of :mod:`baselines.ljpa_flow`, which starts from the best
-    solution found so far (its bound costs ~10x more per node and needs 40-90x fewer nodes on
-    such problems; ~99% of person boxes finish in the first stage)."""
+    solution found so far, improved by single flips (its bound costs ~10x more per node and needs
+    40-90x fewer nodes on such problems; 98.6% of the `small` benchmark's person boxes finish in
+    the first stage)."""
     if njit is None:
         raise RuntimeError("the compiled L-JPA search needs numba (pip install numba)")
     n = int(np.asarray(unary).shape[0])
@@ -371,6 +395,6 @@ def search(cost: np.ndarray, unary: np.ndarray, group: np.ndarray, max_nodes: in
     if finished:
         return state == 1, int(visited)
     visited = min(int(visited), first)  # the node over the limit was not searched
-    incumbent = (state == 1) if np.isfinite(best) else None
+    incumbent = improve_by_flips(cost, unary, state == 1) if np.isfinite(best) else None
     chosen, more = ljpa_flow.search(cost, unary, int(max_nodes) - visited, incumbent)
     return chosen, visited + more

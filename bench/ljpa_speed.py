@@ -11,7 +11,8 @@ times the whole per-box step (candidate selection, costs, exact solve, decoding)
 
 Prints median / p90 / p99 / max per box, the boxes over the 20 ms target (issue 7), the total,
 how often the solvers agree (same objective within 1e-6), the hardest boxes with their search
-nodes, and the full formulation against the reduced one on small boxes.
+nodes in each stage of the compiled search, and the full formulation against the reduced one on
+small boxes.
 
     python bench/ljpa_speed.py [--benchmark DIR] [--split test|val] [--boxes N] [--fast]
 """
@@ -154,10 +155,11 @@ def main() -> None:
     for k in hardest:
         problem = problem_of(boxes[k], models)
         _, nodes = ljpa_search.search(_cost_matrix(problem), problem.unary, problem.group, 10**7)
-        _, singleton_nodes = ljpa_search.search(_cost_matrix(problem), problem.unary, np.arange(problem.size), 10**7)
+        stage = ("tree-bound search" if nodes <= ljpa_search.TREE_NODES else
+                 f"{ljpa_search.TREE_NODES} tree-bound + {nodes - ljpa_search.TREE_NODES} roof-dual")
         others = ", ".join(f"{labels[name].split(', ')[1]} {times[name][k] * 1e3:.1f} ms" for name in solvers[1:])
-        print(f"    box {k:5d}: {problem.size:2d} candidates, {nodes:6d} nodes ({singleton_nodes} with singleton "
-              f"groups), {times['bnb'][k] * 1e3:7.1f} ms" + (f"; {others}" if others else ""))
+        print(f"    box {k:5d}: {problem.size:2d} candidates, {nodes:6d} nodes ({stage}), "
+              f"{times['bnb'][k] * 1e3:7.1f} ms" + (f"; {others}" if others else ""))
 
     agree, t_full, t_red, checked = 0, [], [], 0
     for box in boxes:

@@ -398,3 +398,21 @@ def test_the_tree_search_hands_over_to_the_roof_dual_search(monkeypatch):
         best = _enumerated_optimum(problem)
         assert objective(problem, chosen) == pytest.approx(objective(problem, best), abs=1e-9), seed
     assert calls, "the second stage never ran"
+
+
+def test_single_flips_only_improve_and_end_in_a_local_optimum():
+    for seed in range(20):
+        problem = _crowd_problem(16, 900 + seed)
+        cost = ljpa_module._cost_matrix(problem)
+        start = np.random.default_rng(seed).random(problem.size) < 0.5
+        better = ljpa_module.ljpa_search.improve_by_flips(cost, problem.unary, start)
+        assert objective(problem, better) <= objective(problem, start) + 1e-12
+        for d in range(problem.size):  # no single flip improves any more
+            flipped = better.copy()
+            flipped[d] = ~flipped[d]
+            assert objective(problem, flipped) >= objective(problem, better) - 1e-9
+    # An optimum is left as it is.
+    problem = _crowd_problem(14, 950)
+    best = _enumerated_optimum(problem)
+    kept = ljpa_module.ljpa_search.improve_by_flips(ljpa_module._cost_matrix(problem), problem.unary, best)
+    assert kept.tolist() == best.tolist()
