@@ -41,6 +41,7 @@ except ImportError:  # pragma: no cover - numba is a declared dependency; the nu
 
 EPS = 1e-12  # residual capacities at or below this count as saturated
 REL_TOL = 1e-9
+TRAIL_SIZE = 1 << 22  # undo-trail entries (allocated lazily); a search that needs more gives up
 
 
 def available() -> bool:
@@ -95,14 +96,94 @@ def _set_bits(R, m, A):  # pragma: no cover - compiled
                 A[p, q >> 6] |= np.uint64(1) << np.uint64(q & 63)
 
 
-def _max_flow(R, m, need, A, L, level, path, seen, front, nxt):  # pragma: no cover - compiled
+def _record(R, m, p, q, trail_at, trail_old, trail):  # pragma: no cover - compiled
+    """Put R[p, q]'s value on the undo trail before it changes."""
+    t = trail[0]
+    if t < trail_at.shape[0]:
+        trail_at[t] = p * m + q
+        trail_old[t] = R[p, q]
+        trail[0] = t + 1
+    else:
+        trail[1] = 1
+
+
+def _undo(R, A, m, mark, trail_at, trail_old, trail):  # pragma: no cover - compiled
+    """Restore R (and A's bits of the restored entries) to the trail position ``mark``."""
+    one = np.uint64(1)
+    for t in range(trail[0] - 1, mark - 1, -1):
+        idx = trail_at[t]
+        p = idx // m
+        q = idx - p * m
+        R[p, q] = trail_old[t]
+        if R[p, q] > EPS:
+            A[p, q >> 6] |= one << np.uint64(q & 63)
+        else:
+            A[p, q >> 6] &= ~(one << np.uint64(q & 63))
+    trail[0] = mark
+
+
+def _merge(R, A, m, k, value, trail_at, trail_old, trail):  # pragma: no cover - compiled
+    """Fix pair k: its true literal joins S, its false one T (rows, then columns), in place and on
+    the trail; the two literals are left as zero rows and columns."""
+    S = m - 2
+    T = m - 1
+    W = A.shape[1]
+    one = np.uint64(1)
+    lt = 2 * k if value == 1 else 2 * k + 1
+    lf = lt ^ 1
+    for src, dst in ((lt, S), (lf, T)):
+        for q in range(m):
+            r = R[src, q]
+            if r != 0.0:
+                _record(R, m, dst, q, trail_at, trail_old, trail)
+                _record(R, m, src, q, trail_at, trail_old, trail)
+                R[dst, q] += r
+                R[src, q] = 0.0
+    for src, dst in ((lt, S), (lf, T)):
+        for p in range(m):
+            r = R[p, src]
+            if r != 0.0:
+                _record(R, m, p, dst, trail_at, trail_old, trail)
+                _record(R, m, p, src, trail_at, trail_old, trail)
+                R[p, dst] += r
+                R[p, src] = 0.0
+    for d in (S, T):
+        if R[d, d] != 0.0:
+            _record(R, m, d, d, trail_at, trail_old, trail)
+            R[d, d] = 0.0
+    # Bits: rows S, T anew; rows lt, lf empty; columns S, T anew; columns lt, lf empty.
+    for d in (S, T):
+        for w in range(W):
+            A[d, w] = np.uint64(0)
+        for q in range(m):
+            if R[d, q] > EPS:
+                A[d, q >> 6] |= one << np.uint64(q & 63)
+    for w in range(W):
+        A[lt, w] = np.uint64(0)
+        A[lf, w] = np.uint64(0)
+    for p in range(m):
+        for c in (lt, lf):
+            A[p, c >> 6] &= ~(one << np.uint64(c & 63))
+        for c in (S, T):
+            if R[p, c] > EPS:
+                A[p, c >> 6] |= one << np.uint64(c & 63)
+            else:
+                A[p, c >> 6] &= ~(one << np.uint64(c & 63))
+
+
+def _max_flow(R, m, need, A, L, level, path, seen, front, nxt, trail_at, trail_old,
+              trail):  # pragma: no cover - compiled
     """Augment S -> T (S = m - 2, T = m - 1) in the residual R until no path is left or ``need``
-    has been pushed (the caller prunes then); A holds R > EPS as bitset rows and is kept in step."""
+    has been pushed (the caller prunes then); A holds R > EPS as bitset rows and is kept in step.
+    Every entry of R it changes is first recorded on the undo trail (``trail[0]`` entries used;
+    ``trail[1]`` set when it is full: the caller must give up)."""
     S = m - 2
     T = m - 1
     W = A.shape[1]
     one = np.uint64(1)
     total = R[S, T]
+    _record(R, m, S, T, trail_at, trail_old, trail)
+    _record(R, m, T, S, trail_at, trail_old, trail)
     R[T, S] += R[S, T]
     R[S, T] = 0.0
     A[S, T >> 6] &= ~(one << np.uint64(T & 63))
@@ -160,10 +241,10 @@ def _max_flow(R, m, need, A, L, level, path, seen, front, nxt):  # pragma: no co
                     level[(w << 6) + _lowbit(x)] = d
                     x &= x - one
         # Blocking flow: depth-first along admissible arcs A[p] & L[level p + 1]; dead ends leave
-        # their level set.
+        # their level set; after an augmentation the search resumes at the first saturated arc.
+        k = 0
+        path[0] = S
         while total < need:
-            k = 0
-            path[0] = S
             reached = False
             while True:
                 p = path[k]
@@ -190,22 +271,29 @@ def _max_flow(R, m, need, A, L, level, path, seen, front, nxt):  # pragma: no co
             push = np.inf
             for j in range(k):
                 push = min(push, R[path[j], path[j + 1]])
+            first = k
             for j in range(k):
                 p = path[j]
                 q = path[j + 1]
+                _record(R, m, p, q, trail_at, trail_old, trail)
+                _record(R, m, q, p, trail_at, trail_old, trail)
                 R[p, q] -= push
                 R[q, p] += push
                 if R[p, q] <= EPS:
                     A[p, q >> 6] &= ~(one << np.uint64(q & 63))
+                    if j < first:
+                        first = j
                 if R[q, p] > EPS:
                     A[q, p >> 6] |= one << np.uint64(p & 63)
+            k = first
             total += push
     return total
 
 
-def _persistent(R, m, setval, queue, mark):  # pragma: no cover - compiled
-    """setval[k] = 1 / 0 where literal 2k / 2k + 1 is reachable from S in the symmetrised
-    residual (and its negation is not), -1 elsewhere; returns how many pairs are open."""
+def _persistent(R, m, state, setval, queue, mark):  # pragma: no cover - compiled
+    """setval[k] = 1 / 0 for each open pair k (state[k] == -1) whose literal 2k / 2k + 1 is
+    reachable from S in the symmetrised residual (and its negation is not), -1 elsewhere; returns
+    how many open pairs are left."""
     S = m - 2
     for q in range(m):
         mark[q] = False
@@ -224,97 +312,25 @@ def _persistent(R, m, setval, queue, mark):  # pragma: no cover - compiled
                 tail += 1
     open_pairs = 0
     for k in range(m // 2 - 1):
+        setval[k] = -1
+        if state[k] != -1:
+            continue
         if mark[2 * k] and not mark[2 * k + 1]:
             setval[k] = 1
         elif mark[2 * k + 1] and not mark[2 * k]:
             setval[k] = 0
         else:
-            setval[k] = -1
             open_pairs += 1
     return open_pairs
 
 
-def _contract(R, m, setval, Rd, Ad, keep):  # pragma: no cover - compiled
-    """Rd = R with the literals of every pair k with setval[k] >= 0 merged into S (true) or T
-    (false) and the open pairs renumbered in order; Ad its bitset rows. Returns the new size."""
-    npairs = m // 2 - 1
-    S = m - 2
-    T = m - 1
-    W = Ad.shape[1]
-    one = np.uint64(1)
-    md = 0
-    for k in range(npairs):
-        if setval[k] < 0:
-            keep[md] = 2 * k
-            keep[md + 1] = 2 * k + 1
-            md += 2
-    sd = md
-    td = md + 1
-    # The open block is a gather copy (no merging inside it), its bitset rows built on the way.
-    for a in range(md):
-        row = R[keep[a]]
-        for w in range(W):
-            Ad[a, w] = np.uint64(0)
-        for b in range(md):
-            r = row[keep[b]]
-            Rd[a, b] = r
-            if r > EPS:
-                Ad[a, b >> 6] |= one << np.uint64(b & 63)
-        Rd[a, sd] = row[S]
-        Rd[a, td] = row[T]
-    for b in range(md):
-        Rd[sd, b] = R[S, keep[b]]
-        Rd[td, b] = R[T, keep[b]]
-    Rd[sd, sd] = 0.0
-    Rd[td, td] = 0.0
-    Rd[sd, td] = R[S, T]
-    Rd[td, sd] = R[T, S]
-    # Merged literals: a true one joins S, a false one joins T (rows and columns).
-    for k in range(npairs):
-        if setval[k] < 0:
-            continue
-        for lit in (2 * k, 2 * k + 1):
-            to = sd if (lit == 2 * k) == (setval[k] == 1) else td
-            for b in range(md):
-                Rd[to, b] += R[lit, keep[b]]
-                Rd[b, to] += R[keep[b], lit]
-            Rd[to, sd] += R[lit, S]
-            Rd[to, td] += R[lit, T]
-            Rd[sd, to] += R[S, lit]
-            Rd[td, to] += R[T, lit]
-    for k in range(npairs):  # arcs between two merged literals
-        if setval[k] < 0:
-            continue
-        for lit in (2 * k, 2 * k + 1):
-            to = sd if (lit == 2 * k) == (setval[k] == 1) else td
-            for h in range(npairs):
-                if setval[h] < 0:
-                    continue
-                for other in (2 * h, 2 * h + 1):
-                    into = sd if (other == 2 * h) == (setval[h] == 1) else td
-                    Rd[to, into] += R[lit, other]
-    Rd[sd, sd] = 0.0
-    Rd[td, td] = 0.0
-    for a in range(md):  # the bits of the S and T columns
-        for c in (sd, td):
-            if Rd[a, c] > EPS:
-                Ad[a, c >> 6] |= one << np.uint64(c & 63)
-    for c in (sd, td):
-        for w in range(W):
-            Ad[c, w] = np.uint64(0)
-        for b in range(md + 2):
-            if Rd[c, b] > EPS:
-                Ad[c, b >> 6] |= one << np.uint64(b & 63)
-    return md + 2
-
-
-def _choose(R, m, setval):  # pragma: no cover - compiled
+def _choose(R, m, state):  # pragma: no cover - compiled
     """The open pair with the most residual capacity leaving its two literals (the mirror image
     of a flow is a flow, so this also measures the capacity entering them)."""
     pick = -1
     best = -1.0
     for k in range(m // 2 - 1):
-        if setval[k] < 0:
+        if state[k] == -1:
             v = 0.0
             for q in range(m):
                 v += R[2 * k, q] + R[2 * k + 1, q]
@@ -345,30 +361,38 @@ def _root_bound(unary, cost):  # pragma: no cover - compiled
     a0 = _network(unary, cost, R)
     _set_bits(R, V, A)
     L = np.empty((V + 1, W), dtype=np.uint64)
+    trail = np.zeros(2, dtype=np.int64)  # nothing is undone here: a one-entry trail that overflows
     flow = _max_flow(R, V, np.inf, A, L, np.empty(V, dtype=np.intp), np.empty(V + 1, dtype=np.intp),
-                     np.empty(W, dtype=np.uint64), np.empty(W, dtype=np.uint64), np.empty(W, dtype=np.uint64))
+                     np.empty(W, dtype=np.uint64), np.empty(W, dtype=np.uint64), np.empty(W, dtype=np.uint64),
+                     np.empty(1, dtype=np.int64), np.empty(1), trail)
     return a0 + flow
 
 
-def _kernel(unary, cost, incumbent, incumbent_value, max_nodes):  # pragma: no cover - compiled
+def _kernel(unary, cost, incumbent, incumbent_value, max_nodes, trail_size):  # pragma: no cover - compiled
     n = unary.shape[0]
     V = 2 * n + 2
     W = (V + 63) // 64
-    cap = n + 2  # each branching adds one open node to the stack; depth <= n
-    Rb = np.empty((cap + 1, V, V))  # one matrix per stack slot plus a spare
-    Ab = np.empty((cap + 1, V, W), dtype=np.uint64)
-    buf = np.arange(cap + 1)
-    spare = cap
-    size = np.empty(cap, dtype=np.intp)
-    var = np.empty((cap, n), dtype=np.intp)  # var[f, k]: the candidate of pair k in slot f
-    st = np.empty((cap, n), dtype=np.int8)  # -1 open, 0 dropped, 1 kept
-    lb = np.empty(cap)
-    lb[0] = _network(unary, cost, Rb[buf[0]])
-    _set_bits(Rb[buf[0]], V, Ab[buf[0]])
-    size[0] = V
-    st[0, :] = -1
-    for i in range(n):
-        var[0, i] = i
+    # One residual matrix, changed in place; every change is on the undo trail, and a stack entry
+    # holds the trail position of its parent's state plus the one fix that makes it the child.
+    R = np.empty((V, V))
+    A = np.empty((V, W), dtype=np.uint64)
+    root = _network(unary, cost, R)
+    _set_bits(R, V, A)
+    trail_at = np.empty(trail_size, dtype=np.int64)
+    trail_old = np.empty(trail_size)
+    trail = np.zeros(2, dtype=np.int64)  # entries used, overflow flag
+    cap = n + 2  # each branching adds one entry to the stack; depth <= n
+    at = np.empty(cap, dtype=np.int64)
+    lbs = np.empty(cap)
+    fix_k = np.empty(cap, dtype=np.intp)
+    fix_v = np.empty(cap, dtype=np.int8)
+    states = np.empty((cap, n), dtype=np.int8)  # -1 open, 0 dropped, 1 kept
+    at[0] = 0
+    lbs[0] = root
+    fix_k[0] = -1
+    fix_v[0] = 0
+    states[0, :] = -1
+    state = np.empty(n, dtype=np.int8)
     L = np.empty((V + 1, W), dtype=np.uint64)
     level = np.empty(V, dtype=np.intp)
     path = np.empty(V + 1, dtype=np.intp)
@@ -378,7 +402,6 @@ def _kernel(unary, cost, incumbent, incumbent_value, max_nodes):  # pragma: no c
     queue = np.empty(V, dtype=np.intp)
     mark = np.empty(V, dtype=np.bool_)
     setval = np.empty(n, dtype=np.int8)
-    keep = np.empty(V, dtype=np.intp)
     best = incumbent_value
     best_state = incumbent.copy()
     top = 1
@@ -389,54 +412,51 @@ def _kernel(unary, cost, incumbent, incumbent_value, max_nodes):  # pragma: no c
         visited += 1
         if visited > max_nodes:
             return best_state, best, False, visited
-        b = buf[f]
-        m = size[f]
+        _undo(R, A, V, at[f], trail_at, trail_old, trail)
+        state[:] = states[f]
+        lb = lbs[f]
+        if fix_k[f] >= 0:
+            _merge(R, A, V, fix_k[f], fix_v[f], trail_at, trail_old, trail)
+            state[fix_k[f]] = fix_v[f]
         tol = REL_TOL * (1.0 + abs(best)) if best < np.inf else 0.0
-        lb[f] += _max_flow(Rb[b], m, best - tol - lb[f], Ab[b], L, level, path, seen, front, nxt)
-        if lb[f] >= best - tol:
+        lb += _max_flow(R, V, best - tol - lb, A, L, level, path, seen, front, nxt, trail_at, trail_old, trail)
+        if trail[1]:
+            return best_state, best, False, visited  # out of trail: give up (the caller falls back)
+        if lb >= best - tol:
             continue
-        open_pairs = _persistent(Rb[b], m, setval, queue, mark)
-        for k in range(m // 2 - 1):
+        open_pairs = _persistent(R, V, state, setval, queue, mark)
+        for k in range(n):
             if setval[k] >= 0:
-                st[f, var[f, k]] = setval[k]
+                _merge(R, A, V, k, setval[k], trail_at, trail_old, trail)
+                state[k] = setval[k]
         if open_pairs == 0:
-            value = _value(unary, cost, st[f])
+            value = _value(unary, cost, state)
             if value < best - tol:
                 best = value
                 for d in range(n):
-                    best_state[d] = st[f, d] == 1
+                    best_state[d] = state[d] == 1
             continue
-        pick = _choose(Rb[b], m, setval)
-        i = var[f, pick]
-        # Keep child at f + 1 (explored first), drop child at f; both read the parent's matrix.
-        setval[pick] = 1
-        c = buf[f + 1]
-        size[f + 1] = _contract(Rb[b], m, setval, Rb[c], Ab[c], keep)
-        setval[pick] = 0
-        size[f] = _contract(Rb[b], m, setval, Rb[spare], Ab[spare], keep)
-        buf[f] = spare
-        spare = b
-        j = 0
-        for k in range(m // 2 - 1):
-            if setval[k] < 0:
-                var[f, j] = var[f, k]
-                j += 1
-        var[f + 1, :j] = var[f, :j]
-        st[f, i] = 0
-        st[f + 1, :] = st[f, :]
-        st[f + 1, i] = 1
-        lb[f + 1] = lb[f]
+        pick = _choose(R, V, state)
+        # Drop child below, keep child on top (explored first); both start from this state.
+        for slot, v in ((f, 0), (f + 1, 1)):
+            at[slot] = trail[0]
+            lbs[slot] = lb
+            fix_k[slot] = pick
+            fix_v[slot] = v
+            states[slot, :] = state
         top = f + 2
     return best_state, best, True, visited
 
 
 if njit is not None:
     _network = njit(cache=True)(_network)
+    _record = njit(cache=True, inline="always")(_record)
+    _undo = njit(cache=True)(_undo)
+    _merge = njit(cache=True)(_merge)
     _lowbit = njit(cache=True, inline="always")(_lowbit)
     _set_bits = njit(cache=True)(_set_bits)
     _max_flow = njit(cache=True)(_max_flow)
     _persistent = njit(cache=True)(_persistent)
-    _contract = njit(cache=True)(_contract)
     _choose = njit(cache=True)(_choose)
     _value = njit(cache=True)(_value)
     _root_bound = njit(cache=True)(_root_bound)
@@ -470,7 +490,7 @@ def search(cost: np.ndarray, unary: np.ndarray, max_nodes: int, incumbent: np.nd
     else:
         start = np.asarray(incumbent, dtype=bool).astype(np.int8)
         value = float(unary @ start + 0.5 * start @ cost @ start)
-    state, _best, finished, visited = _kernel(unary, cost, start, value, int(max_nodes))
+    state, _best, finished, visited = _kernel(unary, cost, start, value, int(max_nodes), TRAIL_SIZE)
     if not finished:
         return None, int(visited)
     return state.astype(bool), int(visited)
