@@ -416,3 +416,13 @@ def test_single_flips_only_improve_and_end_in_a_local_optimum():
     best = _enumerated_optimum(problem)
     kept = ljpa_module.ljpa_search.improve_by_flips(ljpa_module._cost_matrix(problem), problem.unary, best)
     assert kept.tolist() == best.tolist()
+
+
+def test_roof_dual_search_gives_up_when_its_undo_trail_is_full_and_highs_takes_over(monkeypatch):
+    problem = _crowd_problem(30, 719, people=4)  # 33 nodes with the full trail
+    cost = ljpa_module._cost_matrix(problem)
+    monkeypatch.setattr(ljpa_flow, "TRAIL_SIZE", 50)
+    assert ljpa_flow.search(cost, problem.unary, 10**6)[0] is None
+    monkeypatch.setattr(ljpa_module.ljpa_search, "TREE_NODES", 1)
+    expected = solve_reduced(problem, solver="highs")
+    assert objective(problem, solve_reduced(problem)) == pytest.approx(objective(problem, expected), abs=1e-9)
