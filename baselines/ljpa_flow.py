@@ -1,7 +1,8 @@
 """Compiled roof-dual branch and bound for ``f(v) = c.v + sum_{d<d'} c_dd' v_d v_d'`` (min, v binary).
 
 The second stage of :func:`baselines.ljpa_search.search`: boxes whose tree-bound search has not
-finished within a few hundred nodes are proved here, starting from that search's best solution.
+finished within ``TREE_NODES`` (100) nodes are proved here, starting from that search's best
+solution.
 
 **Bound.** The roof dual of f: the LP relaxation of the reduced formulation (``y >= v_d + v_d' - 1``
 where c_dd' > 0, ``y <= v_d, y <= v_d'`` where c_dd' < 0), computed as a maximum flow in the
@@ -14,7 +15,10 @@ its negation; each term ``a l l'`` of a posiform of f gives the arcs ``l -> not 
 
 so ``a0 + F`` bounds every completion from below. Fixing a variable merges its literals into S and
 T and keeps that identity, so a child resumes from its parent's flow and augments only what the
-fixing has made possible, and stops as soon as its bound prunes it.
+fixing has made possible, and stops as soon as its bound prunes it. There is one residual matrix:
+merges and augmentations change it in place and record the old values on an undo trail, and a
+child waiting on the stack holds the trail position of its parent's state (copying the matrix
+for each child cost more than everything else at a node).
 
 **Persistency.** At a maximum flow, every literal reachable from S in the symmetrised residual
 (``r_pq + r_{not q, not p}``; a flow's mirror image is a flow too) is set true: no residual arc
