@@ -426,3 +426,33 @@ def test_roof_dual_search_gives_up_when_its_undo_trail_is_full_and_highs_takes_o
     monkeypatch.setattr(ljpa_module.ljpa_search, "TREE_NODES", 1)
     expected = solve_reduced(problem, solver="highs")
     assert objective(problem, solve_reduced(problem)) == pytest.approx(objective(problem, expected), abs=1e-9)
+
+
+def test_roof_dual_undo_trail_restores_the_residual_and_its_bitsets():
+    # A flow and two merges, undone: the matrix and its bitset rows must be the network again.
+    problem = _crowd_problem(20, 960, people=3)
+    cost = ljpa_module._cost_matrix(problem)
+    n = problem.size
+    V, W = 2 * n + 2, (2 * n + 2 + 63) // 64
+    R = np.empty((V, V))
+    A = np.empty((V, W), dtype=np.uint64)
+    ljpa_flow._network(problem.unary, cost, R)
+    ljpa_flow._set_bits(R, V, A)
+    R0, A0 = R.copy(), A.copy()
+    trail_at, trail_old, trail = np.empty(1 << 16, dtype=np.int64), np.empty(1 << 16), np.zeros(2, dtype=np.int64)
+    work = [np.empty((V + 1, W), dtype=np.uint64), np.empty(V, dtype=np.intp), np.empty(V + 1, dtype=np.intp)] + [
+        np.empty(W, dtype=np.uint64) for _ in range(3)]
+    flow = ljpa_flow._max_flow(R, V, np.inf, A, *work, trail_at, trail_old, trail)
+    assert flow > 0
+    middle = int(trail[0])
+    ljpa_flow._merge(R, A, V, 3, 1, trail_at, trail_old, trail)
+    ljpa_flow._merge(R, A, V, 7, 0, trail_at, trail_old, trail)
+    ljpa_flow._max_flow(R, V, np.inf, A, *work, trail_at, trail_old, trail)
+    assert not R[6:8].any() and not R[:, 14:16].any()  # merged literals are empty rows and columns
+    ljpa_flow._undo(R, A, V, middle, trail_at, trail_old, trail)
+    expected_bits = np.empty_like(A)
+    ljpa_flow._set_bits(R, V, expected_bits)
+    assert np.array_equal(A, expected_bits)
+    ljpa_flow._undo(R, A, V, 0, trail_at, trail_old, trail)
+    assert trail[1] == 0 and trail[0] == 0
+    assert np.array_equal(R, R0) and np.array_equal(A, A0)
