@@ -193,10 +193,6 @@ def _gaec(n, eu, ev, ew, pool):
         length[b] += 1
     end = total
 
-    hsize = 0
-    for e in range(m):
-        if ew[e] > 0:
-            hsize += 1
     hcap = 2 * m + 16
     hw = np.empty(hcap, np.float64)
     hk = np.empty(hcap, np.int64)
