@@ -243,13 +243,14 @@ def _propagate(unary: np.ndarray, cost: np.ndarray, neg: np.ndarray, pos: np.nda
         state[keep] = 1
 
 
-def _solve_milp(problem: LjpaProblem) -> np.ndarray:
+def reduced_linearisation(problem: LjpaProblem) -> tuple[np.ndarray, sp.csr_matrix, np.ndarray]:
+    """``(c, A, ub)`` of the reduced formulation ``min c.[v, y]  s.t.  A [v, y] <= ub``, 0 <= v, y <= 1,
+    over v (n) and one y per pair with non-zero cost: ``y >= v_i + v_j - 1`` where c_ij > 0,
+    ``y <= v_i, y <= v_j`` where c_ij < 0. Its LP relaxation is the roof dual."""
     n = problem.size
     nonzero = problem.pair_cost != 0
     pi, pj, pc = problem.pair_i[nonzero], problem.pair_j[nonzero], problem.pair_cost[nonzero]
     p = pc.size
-    if p == 0:
-        return problem.unary < 0
     y = n + np.arange(p)
     rep = np.flatnonzero(pc > 0)  # y >= v_i + v_j - 1   <=>  v_i + v_j - y <= 1
     att = np.flatnonzero(pc < 0)  # y <= v_i, y <= v_j   <=>  y - v_i <= 0, y - v_j <= 0
@@ -267,7 +268,15 @@ def _solve_milp(problem: LjpaProblem) -> np.ndarray:
         ],
     )
     ub = np.concatenate([np.ones(rep.size), np.zeros(2 * att.size)])
-    c = np.concatenate([problem.unary, pc])
+    return np.concatenate([problem.unary, pc]), a, ub
+
+
+def _solve_milp(problem: LjpaProblem) -> np.ndarray:
+    n = problem.size
+    if not (problem.pair_cost != 0).any():
+        return problem.unary < 0
+    c, a, ub = reduced_linearisation(problem)
+    p = c.size - n
     # y needs no integrality: given binary v, its rows and objective sign force y = v_i v_j.
     integrality = np.concatenate([np.ones(n), np.zeros(p)])
     res = milp(

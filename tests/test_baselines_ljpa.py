@@ -301,23 +301,11 @@ def test_unknown_ljpa_solver_is_rejected():
 
 
 def _lp_relaxation(problem: LjpaProblem) -> float:
-    """The reduced formulation's LP relaxation by HiGHS (the roof dual, computed independently)."""
+    """The reduced formulation's LP relaxation by HiGHS: the roof dual, without the max flow."""
     from scipy.optimize import linprog
-    import scipy.sparse as sp
 
-    n, pairs = problem.size, problem.pair_cost.shape[0]
-    rows, cols, vals, rhs = [], [], [], []
-    for k, (i, j, c) in enumerate(zip(problem.pair_i, problem.pair_j, problem.pair_cost)):
-        if c < 0:  # y <= v_i, y <= v_j
-            for end in (i, j):
-                r = len(rhs)
-                rows += [r, r]; cols += [n + k, end]; vals += [1.0, -1.0]; rhs.append(0.0)
-        elif c > 0:  # y >= v_i + v_j - 1
-            r = len(rhs)
-            rows += [r, r, r]; cols += [i, j, n + k]; vals += [1.0, 1.0, -1.0]; rhs.append(1.0)
-    a = sp.csr_matrix((vals, (rows, cols)), shape=(len(rhs), n + pairs))
-    res = linprog(np.concatenate([problem.unary, problem.pair_cost]), A_ub=a, b_ub=rhs, bounds=(0, 1),
-                  method="highs")
+    c, a, ub = ljpa_module.reduced_linearisation(problem)
+    res = linprog(c, A_ub=a, b_ub=ub, bounds=(0, 1), method="highs")
     assert res.status == 0
     return float(res.fun)
 
