@@ -415,7 +415,7 @@ def _kernel(unary, cost, incumbent, incumbent_value, max_nodes, trail_size):  # 
         f = top
         visited += 1
         if visited > max_nodes:
-            return best_state, best, False, visited
+            return best_state, False, visited
         _undo(R, A, V, at[f], trail_at, trail_old, trail)
         state[:] = states[f]
         lb = lbs[f]
@@ -425,7 +425,7 @@ def _kernel(unary, cost, incumbent, incumbent_value, max_nodes, trail_size):  # 
         tol = REL_TOL * (1.0 + abs(best)) if best < np.inf else 0.0
         lb += _max_flow(R, V, best - tol - lb, A, L, level, path, seen, front, nxt, trail_at, trail_old, trail)
         if trail[1]:
-            return best_state, best, False, visited  # out of trail: give up (the caller falls back)
+            return best_state, False, visited  # out of trail: give up (the caller falls back)
         if lb >= best - tol:
             continue
         open_pairs = _persistent(R, V, state, setval, queue, mark)
@@ -449,7 +449,7 @@ def _kernel(unary, cost, incumbent, incumbent_value, max_nodes, trail_size):  # 
             fix_v[slot] = v
             states[slot, :] = state
         top = f + 2
-    return best_state, best, True, visited
+    return best_state, True, visited
 
 
 if njit is not None:
@@ -493,8 +493,8 @@ def search(cost: np.ndarray, unary: np.ndarray, max_nodes: int, incumbent: np.nd
         start, value = np.zeros(n, dtype=np.int8), np.inf
     else:
         start = np.asarray(incumbent, dtype=bool).astype(np.int8)
-        value = float(unary @ start + 0.5 * start @ cost @ start)
-    state, _best, finished, visited = _kernel(unary, cost, start, value, int(max_nodes), TRAIL_SIZE)
+        value = float(_value(unary, cost, start))
+    state, finished, visited = _kernel(unary, cost, start, value, int(max_nodes), TRAIL_SIZE)
     if not finished:
         return None, int(visited)
     return state.astype(bool), int(visited)
