@@ -26,8 +26,9 @@ leaves that set, so setting it true never increases f (an autarky) and some opti
 subproblem agrees with it.
 
 On the boxes of the synthetic benchmark that need the most search, the roof dual is above the
-tree bound at the root, and re-solved at every node it needs 40-90x fewer nodes (node counts in
-docs/baselines.md). Flows use Dinic's algorithm on the dense residual matrix with bitset
+tree bound at the root, and re-solved at every node it needs far fewer nodes (``bench/ljpa_speed.py``
+prints both counts for the hardest boxes: box 1010 of the ``small`` test split 153 after the
+first stage's 100, against 13,711 for the tree-bound search alone). Flows use Dinic's algorithm on the dense residual matrix with bitset
 adjacency rows, so a breadth-first level costs O(m * m / 64).
 
 Floating point: a node is pruned when its bound is within ``1e-9 (1 + |best|)`` of the best

@@ -369,16 +369,17 @@ def improve_by_flips(cost: np.ndarray, unary: np.ndarray, keep: np.ndarray) -> n
     return x > 0.5
 
 
-def search(cost: np.ndarray, unary: np.ndarray, group: np.ndarray, max_nodes: int) -> tuple[np.ndarray | None, int]:
+def search(cost: np.ndarray, unary: np.ndarray, group: np.ndarray, max_nodes: int, *,
+           tree_nodes: int | None = None) -> tuple[np.ndarray | None, int]:
     """Exact optimum as an (n,) boolean selection, or None beyond ``max_nodes`` search nodes;
     plus the number of nodes visited (both stages). ``cost``: symmetric (n, n) pair costs, zero
     diagonal; ``group``: (n,) group labels (any integers; candidates bounded together).
 
-    The tree-bound search runs first; a problem it has not finished within ``TREE_NODES`` nodes
-    is proved by the roof-dual search of :mod:`baselines.ljpa_flow`, which starts from the best
-    solution found so far, improved by single flips (its bound costs ~10x more per node and needs
-    40-90x fewer nodes on such problems; 98.6% of the `small` benchmark's person boxes finish in
-    the first stage)."""
+    The tree-bound search runs first; a problem it has not finished within ``tree_nodes``
+    (default ``TREE_NODES``; ``max_nodes``: the tree-bound search alone) nodes is proved by the roof-dual search of :mod:`baselines.ljpa_flow`, which starts from the best
+    solution found so far, improved by single flips (its bound costs several times more per node
+    and needs far fewer nodes on such problems: ``bench/ljpa_speed.py`` prints both searches'
+    node counts on the hardest boxes and how many boxes reach the second stage)."""
     if njit is None:
         raise RuntimeError("the compiled L-JPA search needs numba (pip install numba)")
     n = int(np.asarray(unary).shape[0])
@@ -390,7 +391,7 @@ def search(cost: np.ndarray, unary: np.ndarray, group: np.ndarray, max_nodes: in
     group_of = group_of.astype(np.intp).ravel()
     gorder = np.argsort(group_of, kind="stable").astype(np.intp)
     gstart = np.searchsorted(group_of[gorder], np.arange(group_of.max() + 2)).astype(np.intp)
-    first = min(int(max_nodes), TREE_NODES)
+    first = min(int(max_nodes), TREE_NODES if tree_nodes is None else int(tree_nodes))
     state, finished, visited, best = _kernel(unary, cost, group_of, gorder, gstart, first)
     if finished:
         return state == 1, int(visited)

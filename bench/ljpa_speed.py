@@ -97,7 +97,7 @@ def main() -> None:
     start = time.perf_counter()
     associate_box(*boxes[0], models)  # numba compiles (or loads its cache) on the first call
     frustrated = np.full((3, 3), 5.0) - np.diag(np.full(3, 5.0))
-    ljpa_flow.search(frustrated, np.full(3, -2.0), 100)  # and the roof-dual stage on its first use
+    ljpa_flow.search(frustrated, np.full(3, -2.0), 100, np.array([True, False, False]))  # and the roof-dual stage
     print(f"  first call, incl. numba compile or cache load: {time.perf_counter() - start:.2f} s")
 
     solvers = ["bnb"] if args.fast else ["bnb", "bnb-numpy", "highs"]
@@ -134,7 +134,12 @@ def main() -> None:
     for name in solvers:
         describe(labels[name], times[name], reference)
 
-    sizes = np.array([problem_of(box, models).size for box in boxes])
+    sizes, second_stage = np.empty(len(boxes), dtype=int), 0
+    for k, box in enumerate(boxes):
+        problem = problem_of(box, models)
+        sizes[k] = problem.size
+        _, nodes = ljpa_search.search(_cost_matrix(problem), problem.unary, problem.group, 10**7)
+        second_stage += nodes > ljpa_search.TREE_NODES
     if len(solvers) > 1:
         for other in solvers[1:]:
             same = 0
@@ -148,15 +153,21 @@ def main() -> None:
                 b = np.isin(sel, kept[other][k])
                 same += abs(objective(problem, a) - objective(problem, b)) < 1e-6
             print(f"  compiled B&B and {labels[other]}: same objective on {same}/{len(boxes)} boxes")
-    print(f"  candidates per box: median {np.median(sizes):.0f}, max {sizes.max()}")
+    print(f"  candidates per box: median {np.median(sizes):.0f}, max {sizes.max()}; "
+          f"{second_stage} boxes ({100 * second_stage / len(boxes):.1f} %) went on to the roof-dual stage "
+          f"after {ljpa_search.TREE_NODES} tree-bound nodes")
 
     hardest = np.argsort(-times["bnb"])[:8]
     print("  hardest boxes (compiled B&B):")
     for k in hardest:
         problem = problem_of(boxes[k], models)
-        _, nodes = ljpa_search.search(_cost_matrix(problem), problem.unary, problem.group, 10**7)
+        cost = _cost_matrix(problem)
+        _, nodes = ljpa_search.search(cost, problem.unary, problem.group, 10**7)
         stage = ("tree-bound search" if nodes <= ljpa_search.TREE_NODES else
                  f"{ljpa_search.TREE_NODES} tree-bound + {nodes - ljpa_search.TREE_NODES} roof-dual")
+        if nodes > ljpa_search.TREE_NODES:  # what the tree-bound search alone would need
+            alone, alone_nodes = ljpa_search.search(cost, problem.unary, problem.group, 10**6, tree_nodes=10**6)
+            stage += f"; tree-bound alone {alone_nodes:,}" if alone is not None else "; tree-bound alone > 1,000,000"
         others = ", ".join(f"{labels[name].split(', ')[1]} {times[name][k] * 1e3:.1f} ms" for name in solvers[1:])
         print(f"    box {k:5d}: {problem.size:2d} candidates, {nodes:6d} nodes ({stage}), "
               f"{times['bnb'][k] * 1e3:7.1f} ms" + (f"; {others}" if others else ""))
