@@ -444,3 +444,13 @@ def test_roof_dual_undo_trail_restores_the_residual_and_its_bitsets():
     ljpa_flow._undo(R, A, V, 0, trail_at, trail_old, trail)
     assert trail[1] == 0 and trail[0] == 0
     assert np.array_equal(R, R0) and np.array_equal(A, A0)
+
+
+def test_tree_nodes_equal_to_the_node_limit_keeps_the_tree_bound_search_alone(monkeypatch):
+    monkeypatch.setattr(ljpa_module.ljpa_search.ljpa_flow, "search", None)  # must not be called
+    for seed in range(10):
+        problem = _crowd_problem(14, 970 + seed)
+        cost = ljpa_module._cost_matrix(problem)
+        group = GROUPINGS["joint types of <= 5"](problem.size, np.random.default_rng(seed))
+        chosen, _ = ljpa_module.ljpa_search.search(cost, problem.unary, group, 10**6, tree_nodes=10**6)
+        assert objective(problem, chosen) == pytest.approx(objective(problem, _enumerated_optimum(problem)), abs=1e-9)
