@@ -6,6 +6,7 @@ import numpy as np
 
 from .problem import MulticutProblem
 
+
 def bioimage_available() -> bool:
     try:
         import bioimage_cpp.graph  # noqa: F401
