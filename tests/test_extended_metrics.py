@@ -6,7 +6,7 @@ import copy
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
 from evaluator.evaluate import THRESHOLDS, evaluate
@@ -188,14 +188,45 @@ def _headlines(result):
     }
 
 
+def _someone_passes_for_another(gt_frames) -> bool:
+    """Whether, in some frame, every joint of one GT person lies within PCKh@0.5 of another's
+    (the person assignment of AP, poseval's, then keeps the lower GT index for both copies)."""
+    for people in gt_frames:
+        for a in people:
+            ka = np.array(a["keypoints"], float).reshape(-1, 3)
+            head = 0.6 * np.hypot(*a["bbox_head"][2:])
+            for b in people:
+                if b is a:
+                    continue
+                kb = np.array(b["keypoints"], float).reshape(-1, 3)
+                both = (ka[:, 2] > 0) & (kb[:, 2] > 0)
+                if both.any() and np.all(np.hypot(*(ka[both, :2] - kb[both, :2]).T) <= 0.5 * head):
+                    return True
+    return False
+
+
 @settings(max_examples=15, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(scene_seeds)
 def test_perfect_predictions_give_100_everywhere(seed):
     gt_frames, _ = _scene(seed)
+    assume(not _someone_passes_for_another(gt_frames))  # see the next test
     pred_frames = [[{**copy.deepcopy(a), "track_id": a["track_id"] + 50, "score": 1.0} for a in people] for people in gt_frames]
     heads = _headlines(evaluate_docs({SEQ: sequence(gt_frames)}, {SEQ: sequence(pred_frames)}))
     for name, value in heads.items():
         assert value == pytest.approx(100.0), name
+
+
+def test_perfect_copies_of_two_people_within_half_a_head_lose_ap_under_the_poseval_assignment():
+    # Kept from poseval in both protocols (docs/protocols.md): each prediction keeps its best GT
+    # by PCKh with ties to the lowest GT index, so the copy of person 1 also picks person 0 and
+    # loses; tracking (motmetrics' minimum-distance assignment) is unaffected. Seed 1131 of the
+    # property above: people 0 and 1 are 5-17 px apart with 30 px heads.
+    gt_frames, _ = _scene(1131)
+    assert _someone_passes_for_another(gt_frames)
+    pred_frames = [[{**copy.deepcopy(a), "track_id": a["track_id"] + 50, "score": 1.0} for a in people] for people in gt_frames]
+    heads = _headlines(evaluate_docs({SEQ: sequence(gt_frames)}, {SEQ: sequence(pred_frames)}))
+    assert heads["ap"] < 100.0
+    assert heads["mota"] == pytest.approx(100.0) and heads["pckh"] == pytest.approx(100.0)
 
 
 @settings(max_examples=15, deadline=None, suppress_health_check=[HealthCheck.too_slow])
