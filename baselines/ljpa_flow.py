@@ -43,6 +43,10 @@ try:
     from numba import njit
 except ImportError:  # pragma: no cover - numba is a declared dependency; the numpy search remains
     njit = None
+try:  # LLVM's count-trailing-zeros instruction; a bit loop cost half of a search node's time
+    from numba.cpython.unsafe.numbers import trailing_zeros as _trailing_zeros
+except ImportError:  # pragma: no cover - an internal numba module; the multiply-and-look-up below
+    _trailing_zeros = None
 
 EPS = 1e-12  # residual capacities at or below this count as saturated
 REL_TOL = 1e-9
@@ -83,12 +87,19 @@ def _network(unary, cost, R):  # pragma: no cover - compiled
     return a0
 
 
-def _lowbit(x):  # pragma: no cover - compiled
-    k = 0
-    while (x & np.uint64(1)) == np.uint64(0):
-        x >>= np.uint64(1)
-        k += 1
-    return k
+# De Bruijn sequence B(2, 6): the top six bits of (x & -x) * B name the lowest set bit of x.
+_DE_BRUIJN = 0x03F79D71B4CB0A89
+_DE_BRUIJN_BIT = np.zeros(64, dtype=np.intp)
+_DE_BRUIJN_BIT[[((_DE_BRUIJN << i) & 0xFFFFFFFFFFFFFFFF) >> 58 for i in range(64)]] = np.arange(64)
+
+
+def _lowbit_de_bruijn(x):  # pragma: no cover - compiled
+    """Index of the lowest set bit of the uint64 x (x != 0)."""
+    return _DE_BRUIJN_BIT[((x & (~x + np.uint64(1))) * np.uint64(_DE_BRUIJN)) >> np.uint64(58)]
+
+
+def _lowbit_intrinsic(x):  # pragma: no cover - compiled
+    return _trailing_zeros(x)
 
 
 def _set_bits(R, m, A):  # pragma: no cover - compiled
@@ -105,7 +116,7 @@ def _record(R, m, p, q, trail_at, trail_old, trail):  # pragma: no cover - compi
     """Put R[p, q]'s value on the undo trail before it changes."""
     t = trail[0]
     if t < trail_at.shape[0]:
-        trail_at[t] = p * m + q
+        trail_at[t] = (p << 16) | q  # m < 2 ** 16 (search() checks)
         trail_old[t] = R[p, q]
         trail[0] = t + 1
     else:
@@ -117,8 +128,8 @@ def _undo(R, A, m, mark, trail_at, trail_old, trail):  # pragma: no cover - comp
     one = np.uint64(1)
     for t in range(trail[0] - 1, mark - 1, -1):
         idx = trail_at[t]
-        p = idx // m
-        q = idx - p * m
+        p = idx >> 16
+        q = idx & 0xFFFF
         R[p, q] = trail_old[t]
         if R[p, q] > EPS:
             A[p, q >> 6] |= one << np.uint64(q & 63)
@@ -329,20 +340,30 @@ def _persistent(R, m, state, setval, queue, mark):  # pragma: no cover - compile
     return open_pairs
 
 
-def _choose(R, m, state):  # pragma: no cover - compiled
-    """The open pair with the most residual capacity leaving its two literals (the mirror image
-    of a flow is a flow, so this also measures the capacity entering them)."""
-    pick = -1
-    best = -1.0
-    for k in range(m // 2 - 1):
+def _choose(order, state):  # pragma: no cover - compiled
+    """The first open pair of ``order`` (see :func:`_branching_order`)."""
+    for k in order:
         if state[k] == -1:
-            v = 0.0
-            for q in range(m):
-                v += R[2 * k, q] + R[2 * k + 1, q]
-            if v > best:
-                best = v
-                pick = k
-    return pick
+            return k
+    return -1
+
+
+def _branching_order(R, n):  # pragma: no cover - compiled
+    """Pairs by decreasing residual capacity leaving their two literals (the mirror image of a
+    flow is a flow, so this also measures the capacity entering them), ties by index.
+
+    The capacity leaving a literal never changes during the search: a flow takes from the arcs
+    leaving a vertex what it gives to the reverse arcs of those entering it (conservation), and a
+    merge moves entries within the literal's row (column src to column S or T). So the order of
+    the network, computed once, is the order at every node.
+    """
+    score = np.empty(n)
+    for k in range(n):
+        v = 0.0
+        for q in range(R.shape[1]):
+            v += R[2 * k, q] + R[2 * k + 1, q]
+        score[k] = v
+    return np.argsort(-score, kind="mergesort")
 
 
 def _value(unary, cost, state):  # pragma: no cover - compiled
@@ -383,6 +404,7 @@ def _kernel(unary, cost, incumbent, incumbent_value, max_nodes, trail_size):  # 
     A = np.empty((V, W), dtype=np.uint64)
     root = _network(unary, cost, R)
     _set_bits(R, V, A)
+    order = _branching_order(R, n)
     trail_at = np.empty(trail_size, dtype=np.int64)
     trail_old = np.empty(trail_size)
     trail = np.zeros(2, dtype=np.int64)  # entries used, overflow flag
@@ -441,7 +463,7 @@ def _kernel(unary, cost, incumbent, incumbent_value, max_nodes, trail_size):  # 
                 for d in range(n):
                     best_state[d] = state[d] == 1
             continue
-        pick = _choose(R, V, state)
+        pick = _choose(order, state)
         # Drop child below, keep child on top (explored first); both start from this state.
         for slot, v in ((f, 0), (f + 1, 1)):
             at[slot] = trail[0]
@@ -458,11 +480,13 @@ if njit is not None:
     _record = njit(cache=True, inline="always")(_record)
     _undo = njit(cache=True)(_undo)
     _merge = njit(cache=True)(_merge)
-    _lowbit = njit(cache=True, inline="always")(_lowbit)
+    _lowbit = njit(cache=True, inline="always")(_lowbit_intrinsic if _trailing_zeros is not None
+                                                 else _lowbit_de_bruijn)
     _set_bits = njit(cache=True)(_set_bits)
     _max_flow = njit(cache=True)(_max_flow)
     _persistent = njit(cache=True)(_persistent)
     _choose = njit(cache=True)(_choose)
+    _branching_order = njit(cache=True)(_branching_order)
     _value = njit(cache=True)(_value)
     _root_bound = njit(cache=True)(_root_bound)
     _kernel = njit(cache=True)(_kernel)
@@ -490,6 +514,8 @@ def search(cost: np.ndarray, unary: np.ndarray, max_nodes: int, incumbent: np.nd
     n = unary.shape[0]
     if n == 0:
         return np.zeros(0, dtype=bool), 0
+    if 2 * n + 2 > 1 << 16:  # the undo trail packs a matrix entry's row and column in 16 bits each
+        raise ValueError(f"unary: found {n} variables; the roof-dual search takes at most {(1 << 15) - 1}")
     if incumbent is None:
         start, value = np.zeros(n, dtype=np.int8), np.inf
     else:

@@ -446,6 +446,47 @@ def test_roof_dual_undo_trail_restores_the_residual_and_its_bitsets():
     assert np.array_equal(R, R0) and np.array_equal(A, A0)
 
 
+def test_lowest_set_bit_by_intrinsic_and_by_de_bruijn_look_up():
+    numba = pytest.importorskip("numba")
+    de_bruijn = numba.njit(ljpa_flow._lowbit_de_bruijn)  # the fallback when the intrinsic is missing
+    rng = np.random.default_rng(5)
+    words = [np.uint64(1) << np.uint64(b) for b in range(64)]
+    words += [np.uint64(w) | np.uint64(1 << 63) for w in rng.integers(1, 2**62, 200)]
+    for x in words:
+        expected = (int(x) & -int(x)).bit_length() - 1
+        assert de_bruijn(x) == expected
+        assert ljpa_flow._lowbit(x) == expected  # whichever the compiled search uses
+
+
+def test_branching_order_is_the_residual_capacity_order_at_every_node():
+    # The capacity leaving each literal is invariant under flows and merges, so the order computed
+    # once on the network is the dynamic rule "most residual capacity leaving the two literals".
+    problem = _crowd_problem(20, 961, people=3)
+    cost = ljpa_module._cost_matrix(problem)
+    n = problem.size
+    V, W = 2 * n + 2, (2 * n + 2 + 63) // 64
+    R = np.empty((V, V))
+    A = np.empty((V, W), dtype=np.uint64)
+    ljpa_flow._network(problem.unary, cost, R)
+    ljpa_flow._set_bits(R, V, A)
+    order = ljpa_flow._branching_order(R, n)
+    leaving = R[:-2].sum(axis=1).reshape(n, 2).sum(axis=1)
+    assert np.array_equal(order, np.argsort(-leaving, kind="stable"))
+    trail_at, trail_old, trail = np.empty(1 << 16, dtype=np.int64), np.empty(1 << 16), np.zeros(2, dtype=np.int64)
+    work = [np.empty((V + 1, W), dtype=np.uint64), np.empty(V, dtype=np.intp), np.empty(V + 1, dtype=np.intp)] + [
+        np.empty(W, dtype=np.uint64) for _ in range(3)]
+    state = np.full(n, -1, dtype=np.int8)
+    assert ljpa_flow._max_flow(R, V, np.inf, A, *work, trail_at, trail_old, trail) > 0
+    for k, v in ((int(order[0]), 1), (int(order[3]), 0), (5, 1)):
+        ljpa_flow._merge(R, A, V, k, v, trail_at, trail_old, trail)
+        state[k] = v
+        ljpa_flow._max_flow(R, V, np.inf, A, *work, trail_at, trail_old, trail)
+        now = R[:-2].sum(axis=1).reshape(n, 2).sum(axis=1)
+        open_ = state == -1
+        np.testing.assert_allclose(now[open_], leaving[open_], rtol=1e-12, atol=1e-12)
+        assert ljpa_flow._choose(order, state) == order[np.flatnonzero(open_[order])[0]]
+
+
 def test_tree_nodes_equal_to_the_node_limit_keeps_the_tree_bound_search_alone(monkeypatch):
     monkeypatch.setattr(ljpa_module.ljpa_search.ljpa_flow, "search", None)  # must not be called
     for seed in range(10):
