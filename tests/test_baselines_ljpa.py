@@ -428,7 +428,7 @@ def test_roof_dual_undo_trail_restores_the_residual_and_its_bitsets():
     ljpa_flow._set_bits(R, V, A)
     R0, A0 = R.copy(), A.copy()
     trail_at, trail_old, trail = np.empty(1 << 16, dtype=np.int64), np.empty(1 << 16), np.zeros(2, dtype=np.int64)
-    work = [np.empty((V + 1, W), dtype=np.uint64), np.empty(V, dtype=np.intp), np.empty(V + 1, dtype=np.intp)] + [
+    work = [np.empty((V + 1, W), dtype=np.uint64), np.empty(V + 1, dtype=np.intp)] + [
         np.empty(W, dtype=np.uint64) for _ in range(3)]
     flow = ljpa_flow._max_flow(R, V, np.inf, A, *work, trail_at, trail_old, trail)
     assert flow > 0
@@ -436,7 +436,8 @@ def test_roof_dual_undo_trail_restores_the_residual_and_its_bitsets():
     ljpa_flow._merge(R, A, V, 3, 1, trail_at, trail_old, trail)
     ljpa_flow._merge(R, A, V, 7, 0, trail_at, trail_old, trail)
     ljpa_flow._max_flow(R, V, np.inf, A, *work, trail_at, trail_old, trail)
-    assert not R[6:8].any() and not R[:, 14:16].any()  # merged literals are empty rows and columns
+    # Pair 3 kept: row 6 (its true literal) and column 7 empty; pair 7 dropped: row 15, column 14.
+    assert not R[6].any() and not R[:, 7].any() and not R[15].any() and not R[:, 14].any()
     ljpa_flow._undo(R, A, V, middle, trail_at, trail_old, trail)
     expected_bits = np.empty_like(A)
     ljpa_flow._set_bits(R, V, expected_bits)
@@ -458,33 +459,23 @@ def test_lowest_set_bit_by_intrinsic_and_by_de_bruijn_look_up():
         assert ljpa_flow._lowbit(x) == expected  # whichever the compiled search uses
 
 
-def test_branching_order_is_the_residual_capacity_order_at_every_node():
-    # The capacity leaving each literal is invariant under flows and merges, so the order computed
-    # once on the network is the dynamic rule "most residual capacity leaving the two literals".
+def test_branching_takes_the_open_pair_most_pulled_and_pushed_by_the_open_ones():
     problem = _crowd_problem(20, 961, people=3)
     cost = ljpa_module._cost_matrix(problem)
     n = problem.size
-    V, W = 2 * n + 2, (2 * n + 2 + 63) // 64
-    R = np.empty((V, V))
-    A = np.empty((V, W), dtype=np.uint64)
-    ljpa_flow._network(problem.unary, cost, R)
-    ljpa_flow._set_bits(R, V, A)
-    order = ljpa_flow._branching_order(R, n)
-    leaving = R[:-2].sum(axis=1).reshape(n, 2).sum(axis=1)
-    assert np.array_equal(order, np.argsort(-leaving, kind="stable"))
-    trail_at, trail_old, trail = np.empty(1 << 16, dtype=np.int64), np.empty(1 << 16), np.zeros(2, dtype=np.int64)
-    work = [np.empty((V + 1, W), dtype=np.uint64), np.empty(V, dtype=np.intp), np.empty(V + 1, dtype=np.intp)] + [
-        np.empty(W, dtype=np.uint64) for _ in range(3)]
+    pull, push = -np.minimum(cost, 0.0).sum(axis=1), np.maximum(cost, 0.0).sum(axis=1)
     state = np.full(n, -1, dtype=np.int8)
-    assert ljpa_flow._max_flow(R, V, np.inf, A, *work, trail_at, trail_old, trail) > 0
-    for k, v in ((int(order[0]), 1), (int(order[3]), 0), (5, 1)):
-        ljpa_flow._merge(R, A, V, k, v, trail_at, trail_old, trail)
-        state[k] = v
-        ljpa_flow._max_flow(R, V, np.inf, A, *work, trail_at, trail_old, trail)
-        now = R[:-2].sum(axis=1).reshape(n, 2).sum(axis=1)
+    rng = np.random.default_rng(2)
+    for k in rng.permutation(n)[: n - 2]:
+        state[k] = rng.integers(0, 2)
+        ljpa_flow._unopen(cost, pull, push, k)
         open_ = state == -1
-        np.testing.assert_allclose(now[open_], leaving[open_], rtol=1e-12, atol=1e-12)
-        assert ljpa_flow._choose(order, state) == order[np.flatnonzero(open_[order])[0]]
+        # The sums over the pairs still open, whichever value the fixed ones took.
+        np.testing.assert_allclose(pull[open_], -np.minimum(cost[np.ix_(open_, open_)], 0.0).sum(axis=1), atol=1e-9)
+        np.testing.assert_allclose(push[open_], np.maximum(cost[np.ix_(open_, open_)], 0.0).sum(axis=1), atol=1e-9)
+        score = np.where(open_, pull * push, -np.inf)
+        assert ljpa_flow._choose(pull, push, state) == int(np.argmax(score))
+    assert ljpa_flow._choose(pull, push, np.zeros(n, dtype=np.int8)) == -1  # nothing open
 
 
 def test_tree_nodes_equal_to_the_node_limit_keeps_the_tree_bound_search_alone(monkeypatch):
