@@ -329,36 +329,42 @@ def _persistent(R, m, state, setval, queue, mark):  # pragma: no cover - compile
     return open_pairs
 
 
-def _choose(pull, push, state):  # pragma: no cover - compiled
-    """The open pair maximising ``pull_k * push_k`` (ties: the lowest index), where pull_k and
-    push_k are the sums of the negative (as magnitudes) and the positive pair costs between k and
-    the other open pairs: a candidate both attracted and repelled by what is still undecided, so
-    either value moves the bound.
+def _choose(pull, push, lin, state):  # pragma: no cover - compiled
+    """The open pair maximising ``max(0, pull_k - max(0, m_k)) * max(0, push_k + min(0, m_k))``
+    (ties: the lowest index). pull_k and push_k are the sums of the negative (as magnitudes) and
+    of the positive pair costs between k and the other open pairs; m_k = ``lin[k]``, k's cost
+    given the kept pairs. A candidate attracted by what is undecided more than its own cost
+    repels, and repelled more than its own gain attracts: either value moves the bound.
 
-    On the 2,681 ``val``-size boxes that reach this search it needs 25 % fewer nodes than the
-    residual capacity leaving a pair's literals, and a third fewer on the hardest box. (That
-    capacity is a static order: a flow takes from the arcs leaving a vertex what it gives to the
-    reverse arcs of those entering it, and a merge moves entries within a row.)
+    Nodes to prove the known optimum of the 2,681 ``val``-size boxes that reach this search:
+    41,547 in all and 949 on the hardest box, against 42,935 and 1,017 for ``pull_k * push_k``
+    and 57,153 and 1,567 for the residual capacity leaving k's literals (the rule before; it is
+    a static order: a flow takes from the arcs leaving a vertex what it gives to the reverse
+    arcs of those entering it, and a merge moves entries within a row).
     """
     pick = -1
     best = -1.0
     for k in range(state.shape[0]):
         if state[k] == -1:
-            v = pull[k] * push[k]
+            m = lin[k]
+            v = max(0.0, pull[k] - max(0.0, m)) * max(0.0, push[k] + min(0.0, m))
             if v > best:
                 best = v
                 pick = k
     return pick
 
 
-def _unopen(cost, pull, push, k):  # pragma: no cover - compiled
-    """Take pair k's costs out of the others' open sums (k has just been fixed)."""
+def _unopen(cost, pull, push, lin, k, value):  # pragma: no cover - compiled
+    """Take pair k's costs out of the others' open sums, and into their costs given the kept
+    pairs if k is kept (k has just been fixed to ``value``)."""
     for d in range(cost.shape[0]):
         c = cost[d, k]
         if c > 0.0:
             push[d] -= c
         else:
             pull[d] += c
+        if value == 1:
+            lin[d] += c
 
 
 def _value(unary, cost, state):  # pragma: no cover - compiled
@@ -413,8 +419,10 @@ def _kernel(unary, cost, incumbent, incumbent_value, max_nodes, trail_size):  # 
     fix_k[0] = -1
     fix_v[0] = 0
     states[0, :] = -1
-    pulls = np.empty((cap, n))  # the open sums of _choose at each stack entry's parent
+    pulls = np.empty((cap, n))  # the sums of _choose at each stack entry's parent
     pushes = np.empty((cap, n))
+    lins = np.empty((cap, n))
+    lins[0, :] = unary
     for d in range(n):
         pulls[0, d] = 0.0
         pushes[0, d] = 0.0
@@ -425,6 +433,7 @@ def _kernel(unary, cost, incumbent, incumbent_value, max_nodes, trail_size):  # 
                 pushes[0, d] += cost[d, e]
     pull = np.empty(n)
     push = np.empty(n)
+    lin = np.empty(n)
     state = np.empty(n, dtype=np.int8)
     L = np.empty((V + 1, W), dtype=np.uint64)
     path = np.empty(V + 1, dtype=np.intp)
@@ -448,6 +457,7 @@ def _kernel(unary, cost, incumbent, incumbent_value, max_nodes, trail_size):  # 
         state[:] = states[f]
         pull[:] = pulls[f]
         push[:] = pushes[f]
+        lin[:] = lins[f]
         lb = lbs[f]
         if fix_k[f] >= 0:
             _merge(R, A, V, fix_k[f], fix_v[f], trail_at, trail_old, trail)
@@ -459,13 +469,13 @@ def _kernel(unary, cost, incumbent, incumbent_value, max_nodes, trail_size):  # 
         if lb >= best - tol:
             continue
         if fix_k[f] >= 0:  # the open sums matter from here on only
-            _unopen(cost, pull, push, fix_k[f])
+            _unopen(cost, pull, push, lin, fix_k[f], fix_v[f])
         open_pairs = _persistent(R, V, state, setval, queue, mark)
         for k in range(n):
             if setval[k] >= 0:
                 _merge(R, A, V, k, setval[k], trail_at, trail_old, trail)
                 state[k] = setval[k]
-                _unopen(cost, pull, push, k)
+                _unopen(cost, pull, push, lin, k, setval[k])
         if open_pairs == 0:
             value = _value(unary, cost, state)
             if value < best - tol:
@@ -473,7 +483,7 @@ def _kernel(unary, cost, incumbent, incumbent_value, max_nodes, trail_size):  # 
                 for d in range(n):
                     best_state[d] = state[d] == 1
             continue
-        pick = _choose(pull, push, state)
+        pick = _choose(pull, push, lin, state)
         # Drop child below, keep child on top (explored first); both start from this state.
         for slot, v in ((f, 0), (f + 1, 1)):
             at[slot] = trail[0]
@@ -483,6 +493,7 @@ def _kernel(unary, cost, incumbent, incumbent_value, max_nodes, trail_size):  # 
             states[slot, :] = state
             pulls[slot, :] = pull
             pushes[slot, :] = push
+            lins[slot, :] = lin
         top = f + 2
     return best_state, True, visited
 

@@ -459,23 +459,27 @@ def test_lowest_set_bit_by_intrinsic_and_by_de_bruijn_look_up():
         assert ljpa_flow._lowbit(x) == expected  # whichever the compiled search uses
 
 
-def test_branching_takes_the_open_pair_most_pulled_and_pushed_by_the_open_ones():
+def test_branching_takes_the_open_pair_most_pulled_and_pushed_beyond_its_own_cost():
     problem = _crowd_problem(20, 961, people=3)
     cost = ljpa_module._cost_matrix(problem)
     n = problem.size
     pull, push = -np.minimum(cost, 0.0).sum(axis=1), np.maximum(cost, 0.0).sum(axis=1)
+    lin = problem.unary.copy()
     state = np.full(n, -1, dtype=np.int8)
     rng = np.random.default_rng(2)
     for k in rng.permutation(n)[: n - 2]:
         state[k] = rng.integers(0, 2)
-        ljpa_flow._unopen(cost, pull, push, k)
+        ljpa_flow._unopen(cost, pull, push, lin, k, state[k])
         open_ = state == -1
-        # The sums over the pairs still open, whichever value the fixed ones took.
+        # The sums over the pairs still open, whichever value the fixed ones took, and the costs
+        # given the kept ones.
         np.testing.assert_allclose(pull[open_], -np.minimum(cost[np.ix_(open_, open_)], 0.0).sum(axis=1), atol=1e-9)
         np.testing.assert_allclose(push[open_], np.maximum(cost[np.ix_(open_, open_)], 0.0).sum(axis=1), atol=1e-9)
-        score = np.where(open_, pull * push, -np.inf)
-        assert ljpa_flow._choose(pull, push, state) == int(np.argmax(score))
-    assert ljpa_flow._choose(pull, push, np.zeros(n, dtype=np.int8)) == -1  # nothing open
+        np.testing.assert_allclose(lin, problem.unary + cost[:, state == 1].sum(axis=1), atol=1e-9)
+        m = lin
+        score = np.maximum(0, pull - np.maximum(0, m)) * np.maximum(0, push + np.minimum(0, m))
+        assert ljpa_flow._choose(pull, push, lin, state) == int(np.argmax(np.where(open_, score, -np.inf)))
+    assert ljpa_flow._choose(pull, push, lin, np.zeros(n, dtype=np.int8)) == -1  # nothing open
 
 
 def test_tree_nodes_equal_to_the_node_limit_keeps_the_tree_bound_search_alone(monkeypatch):
