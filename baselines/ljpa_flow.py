@@ -25,11 +25,15 @@ for each child cost more than everything else at a node).
 leaves that set, so setting it true never increases f (an autarky) and some optimum of the node's
 subproblem agrees with it.
 
+**Branching** on the open pair that the still undecided ones both attract and repel the most
+(:func:`_choose`), the keep child first.
+
 On the boxes of the synthetic benchmark that need the most search, the roof dual is above the
-tree bound at the root, and re-solved at every node it needs far fewer nodes (``bench/ljpa_speed.py``
-prints both counts for the hardest boxes: box 1010 of the ``small`` test split 153 after the
-first stage's 100, against 13,711 for the tree-bound search alone). Flows use Dinic's algorithm on the dense residual matrix with bitset
-adjacency rows, so a breadth-first level costs O(m * m / 64).
+tree bound at the root, and re-solved at every node it needs far fewer nodes
+(``bench/ljpa_speed.py`` prints both counts for the hardest boxes: box 1010 of the ``small`` test
+split 115 after the first stage's 100, against 13,711 for the tree-bound search alone). Flows use
+Dinic's algorithm on the dense residual matrix with bitset adjacency rows, so a breadth-first
+level costs O(m * m / 64).
 
 Floating point: a node is pruned when its bound is within ``1e-9 (1 + |best|)`` of the best
 solution, and a solution replaces the incumbent only when it is better by more than that.
