@@ -148,8 +148,9 @@ def _merge(R, A, m, k, value, trail_at, trail_old, trail):  # pragma: no cover -
 
     The true literal's column (arcs into it) and the false literal's row (arcs out of it) stay
     as they are, off the trail: the true literal is left with no arc out and the false one with
-    none in, so no augmenting path passes either of them, and the persistency search skips fixed
-    pairs. (Moving those two as well doubled a merge and its undo.)
+    none in, so no augmenting path passes either of them, and through them the persistency
+    search reaches only the true literal, whose pair it does not set. (Moving those two as well
+    made a merge and its undo twice the work.)
     """
     S = m - 2
     T = m - 1
@@ -537,12 +538,12 @@ def search(cost: np.ndarray, unary: np.ndarray, max_nodes: int, incumbent: np.nd
     if njit is None:
         raise RuntimeError("the roof-dual search needs numba (pip install numba)")
     unary = np.ascontiguousarray(unary, dtype=np.float64)
-    cost = np.ascontiguousarray(cost, dtype=np.float64)
     n = unary.shape[0]
-    if n == 0:
-        return np.zeros(0, dtype=bool), 0
     if 2 * n + 2 > 1 << 16:  # the undo trail packs a matrix entry's row and column in 16 bits each
         raise ValueError(f"unary: found {n} variables; the roof-dual search takes at most {(1 << 15) - 1}")
+    if n == 0:
+        return np.zeros(0, dtype=bool), 0
+    cost = np.ascontiguousarray(cost, dtype=np.float64)
     if incumbent is None:
         start, value = np.zeros(n, dtype=np.int8), np.inf
     else:

@@ -482,6 +482,11 @@ def test_branching_takes_the_open_pair_most_pulled_and_pushed_beyond_its_own_cos
     assert ljpa_flow._choose(pull, push, lin, np.zeros(n, dtype=np.int8)) == -1  # nothing open
 
 
+def test_roof_dual_search_rejects_more_variables_than_its_trail_can_name():
+    with pytest.raises(ValueError, match="found 32768 variables.*at most 32767"):
+        ljpa_flow.search(np.zeros((1, 1)), np.zeros(32768), 10)
+
+
 def test_tree_nodes_equal_to_the_node_limit_keeps_the_tree_bound_search_alone(monkeypatch):
     monkeypatch.setattr(ljpa_module.ljpa_search.ljpa_flow, "search", None)  # must not be called
     for seed in range(10):
