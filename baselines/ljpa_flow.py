@@ -43,6 +43,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from .ljpa_sums import fix_sums, init_sums
+
 try:
     from numba import njit
 except ImportError:  # pragma: no cover - numba is a declared dependency; the numpy search remains
@@ -334,12 +336,13 @@ def _persistent(R, m, state, setval, queue, mark):  # pragma: no cover - compile
     return open_pairs
 
 
-def _choose(pull, push, lin, state):  # pragma: no cover - compiled
+def _choose(unary, kp, on, op, state):  # pragma: no cover - compiled
     """The open pair maximising ``max(0, pull_k - max(0, m_k)) * max(0, push_k + min(0, m_k))``
-    (ties: the lowest index). pull_k and push_k are the sums of the negative (as magnitudes) and
-    of the positive pair costs between k and the other open pairs; m_k = ``lin[k]``, k's cost
-    given the kept pairs. A candidate attracted by what is undecided more than its own cost
-    repels, and repelled more than its own gain attracts: either value moves the bound.
+    (ties: the lowest index). pull_k = -on[k] and push_k = op[k] are the sums of the negative (as
+    magnitudes) and of the positive pair costs between k and the other open pairs; m_k =
+    ``unary[k] + kp[k]``, k's cost given the kept pairs (:mod:`baselines.ljpa_sums`). A candidate
+    attracted by what is undecided more than its own cost repels, and repelled more than its own
+    gain attracts: either value moves the bound.
 
     Nodes to prove the known optimum of the 2,681 ``val``-size boxes that reach this search:
     41,547 in all and 949 on the hardest box, against 42,935 and 1,017 for ``pull_k * push_k``
@@ -351,25 +354,12 @@ def _choose(pull, push, lin, state):  # pragma: no cover - compiled
     best = -1.0
     for k in range(state.shape[0]):
         if state[k] == -1:
-            m = lin[k]
-            v = max(0.0, pull[k] - max(0.0, m)) * max(0.0, push[k] + min(0.0, m))
+            m = unary[k] + kp[k]
+            v = max(0.0, -on[k] - max(0.0, m)) * max(0.0, op[k] + min(0.0, m))
             if v > best:
                 best = v
                 pick = k
     return pick
-
-
-def _unopen(cost, pull, push, lin, k, value):  # pragma: no cover - compiled
-    """Take pair k's costs out of the others' open sums, and into their costs given the kept
-    pairs if k is kept (k has just been fixed to ``value``)."""
-    for d in range(cost.shape[0]):
-        c = cost[d, k]
-        if c > 0.0:
-            push[d] -= c
-        else:
-            pull[d] += c
-        if value == 1:
-            lin[d] += c
 
 
 def _value(unary, cost, state):  # pragma: no cover - compiled
@@ -424,21 +414,15 @@ def _kernel(unary, cost, incumbent, incumbent_value, max_nodes, trail_size):  # 
     fix_k[0] = -1
     fix_v[0] = 0
     states[0, :] = -1
-    pulls = np.empty((cap, n))  # the sums of _choose at each stack entry's parent
-    pushes = np.empty((cap, n))
-    lins = np.empty((cap, n))
-    lins[0, :] = unary
-    for d in range(n):
-        pulls[0, d] = 0.0
-        pushes[0, d] = 0.0
-        for e in range(n):
-            if cost[d, e] < 0.0:
-                pulls[0, d] -= cost[d, e]
-            else:
-                pushes[0, d] += cost[d, e]
-    pull = np.empty(n)
-    push = np.empty(n)
-    lin = np.empty(n)
+    neg = np.minimum(cost, 0.0)
+    pos = np.maximum(cost, 0.0)
+    kps = np.empty((cap, n))  # the sums of _choose at each stack entry's parent
+    ons = np.empty((cap, n))
+    ops = np.empty((cap, n))
+    init_sums(neg, pos, kps[0], ons[0], ops[0])
+    kp = np.empty(n)
+    on = np.empty(n)
+    op = np.empty(n)
     state = np.empty(n, dtype=np.int8)
     L = np.empty((V + 1, W), dtype=np.uint64)
     path = np.empty(V + 1, dtype=np.intp)
@@ -460,9 +444,9 @@ def _kernel(unary, cost, incumbent, incumbent_value, max_nodes, trail_size):  # 
             return best_state, False, visited
         _undo(R, A, V, at[f], trail_at, trail_old, trail)
         state[:] = states[f]
-        pull[:] = pulls[f]
-        push[:] = pushes[f]
-        lin[:] = lins[f]
+        kp[:] = kps[f]
+        on[:] = ons[f]
+        op[:] = ops[f]
         lb = lbs[f]
         if fix_k[f] >= 0:
             _merge(R, A, V, fix_k[f], fix_v[f], trail_at, trail_old, trail)
@@ -474,13 +458,13 @@ def _kernel(unary, cost, incumbent, incumbent_value, max_nodes, trail_size):  # 
         if lb >= best - tol:
             continue
         if fix_k[f] >= 0:  # the open sums matter from here on only
-            _unopen(cost, pull, push, lin, fix_k[f], fix_v[f])
+            fix_sums(cost, neg, pos, kp, on, op, fix_k[f], fix_v[f])
         open_pairs = _persistent(R, V, state, setval, queue, mark)
         for k in range(n):
             if setval[k] >= 0:
                 _merge(R, A, V, k, setval[k], trail_at, trail_old, trail)
                 state[k] = setval[k]
-                _unopen(cost, pull, push, lin, k, setval[k])
+                fix_sums(cost, neg, pos, kp, on, op, k, setval[k])
         if open_pairs == 0:
             value = _value(unary, cost, state)
             if value < best - tol:
@@ -488,7 +472,7 @@ def _kernel(unary, cost, incumbent, incumbent_value, max_nodes, trail_size):  # 
                 for d in range(n):
                     best_state[d] = state[d] == 1
             continue
-        pick = _choose(pull, push, lin, state)
+        pick = _choose(unary, kp, on, op, state)
         # Drop child below, keep child on top (explored first); both start from this state.
         for slot, v in ((f, 0), (f + 1, 1)):
             at[slot] = trail[0]
@@ -496,9 +480,9 @@ def _kernel(unary, cost, incumbent, incumbent_value, max_nodes, trail_size):  # 
             fix_k[slot] = pick
             fix_v[slot] = v
             states[slot, :] = state
-            pulls[slot, :] = pull
-            pushes[slot, :] = push
-            lins[slot, :] = lin
+            kps[slot, :] = kp
+            ons[slot, :] = on
+            ops[slot, :] = op
         top = f + 2
     return best_state, True, visited
 
@@ -514,7 +498,6 @@ if njit is not None:
     _max_flow = njit(cache=True)(_max_flow)
     _persistent = njit(cache=True)(_persistent)
     _choose = njit(cache=True)(_choose)
-    _unopen = njit(cache=True)(_unopen)
     _value = njit(cache=True)(_value)
     _root_bound = njit(cache=True)(_root_bound)
     _kernel = njit(cache=True)(_kernel)

@@ -21,7 +21,7 @@ most 5 candidates each):
   another's head stays in the bound when neck and head are tree neighbours.
 
 Each search node carries ``kept_part = C @ kept`` and the open candidates' negative / positive
-pair sums, updated in O(n) per fixed candidate. Exact: it returns an optimum (ties between equal
+pair sums (:mod:`baselines.ljpa_sums`), updated in O(n) per fixed candidate. Exact: it returns an optimum (ties between equal
 costs keep the first found) or reports that the node limit was reached.
 
 :func:`search` hands problems this search has not finished within ``TREE_NODES`` nodes to the
@@ -34,6 +34,7 @@ from __future__ import annotations
 import numpy as np
 
 from . import ljpa_flow
+from .ljpa_sums import fix_sums, init_sums
 
 try:
     from numba import njit
@@ -53,15 +54,10 @@ def available() -> bool:
 
 
 def _fix(unary, cost, neg, pos, state, kp, on, op, kc, f, d, value):  # pragma: no cover - compiled
-    n = unary.shape[0]
     state[d] = value
     if value == 1:
         kc[f] += unary[d] + kp[d]
-        for e in range(n):
-            kp[e] += cost[e, d]
-    for e in range(n):
-        on[e] -= neg[e, d]
-        op[e] -= pos[e, d]
+    fix_sums(cost, neg, pos, kp, on, op, d, value)
 
 
 def _propagate(unary, cost, neg, pos, state, kp, on, op, kc, f):  # pragma: no cover - compiled
@@ -248,11 +244,8 @@ def _kernel(unary, cost, group_of, gorder, gstart, max_nodes):  # pragma: no cov
     on = np.empty((cap, n))  # sum of negative pair costs to open candidates
     op = np.empty((cap, n))  # sum of positive pair costs to open candidates
     kc = np.empty(cap)  # cost of the kept set
-    for d in range(n):
-        st[0, d] = -1
-        kp[0, d] = 0.0
-        on[0, d] = neg[d].sum()
-        op[0, d] = pos[d].sum()
+    st[0, :] = -1
+    init_sums(neg, pos, kp[0], on[0], op[0])
     kc[0] = 0.0
     _propagate(unary, cost, neg, pos, st[0], kp[0], on[0], op[0], kc, 0)
     best_state = st[0].copy()

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import baselines.ljpa as ljpa_module
-from baselines import ljpa_flow
+from baselines import ljpa_flow, ljpa_sums
 from baselines.ljpa import (
     LjpaProblem,
     argmax_pose,
@@ -463,23 +463,24 @@ def test_branching_takes_the_open_pair_most_pulled_and_pushed_beyond_its_own_cos
     problem = _crowd_problem(20, 961, people=3)
     cost = ljpa_module._cost_matrix(problem)
     n = problem.size
-    pull, push = -np.minimum(cost, 0.0).sum(axis=1), np.maximum(cost, 0.0).sum(axis=1)
-    lin = problem.unary.copy()
+    neg, pos = np.minimum(cost, 0.0), np.maximum(cost, 0.0)
+    kp, on, op = np.empty(n), np.empty(n), np.empty(n)
+    ljpa_sums.init_sums(neg, pos, kp, on, op)
     state = np.full(n, -1, dtype=np.int8)
     rng = np.random.default_rng(2)
     for k in rng.permutation(n)[: n - 2]:
         state[k] = rng.integers(0, 2)
-        ljpa_flow._unopen(cost, pull, push, lin, k, state[k])
+        ljpa_sums.fix_sums(cost, neg, pos, kp, on, op, k, state[k])
         open_ = state == -1
         # The sums over the pairs still open, whichever value the fixed ones took, and the costs
-        # given the kept ones.
-        np.testing.assert_allclose(pull[open_], -np.minimum(cost[np.ix_(open_, open_)], 0.0).sum(axis=1), atol=1e-9)
-        np.testing.assert_allclose(push[open_], np.maximum(cost[np.ix_(open_, open_)], 0.0).sum(axis=1), atol=1e-9)
-        np.testing.assert_allclose(lin, problem.unary + cost[:, state == 1].sum(axis=1), atol=1e-9)
-        m = lin
-        score = np.maximum(0, pull - np.maximum(0, m)) * np.maximum(0, push + np.minimum(0, m))
-        assert ljpa_flow._choose(pull, push, lin, state) == int(np.argmax(np.where(open_, score, -np.inf)))
-    assert ljpa_flow._choose(pull, push, lin, np.zeros(n, dtype=np.int8)) == -1  # nothing open
+        # to the kept ones.
+        np.testing.assert_allclose(-on[open_], -neg[np.ix_(open_, open_)].sum(axis=1), atol=1e-9)
+        np.testing.assert_allclose(op[open_], pos[np.ix_(open_, open_)].sum(axis=1), atol=1e-9)
+        np.testing.assert_allclose(kp, cost[:, state == 1].sum(axis=1), atol=1e-9)
+        m = problem.unary + kp
+        score = np.maximum(0, -on - np.maximum(0, m)) * np.maximum(0, op + np.minimum(0, m))
+        assert ljpa_flow._choose(problem.unary, kp, on, op, state) == int(np.argmax(np.where(open_, score, -np.inf)))
+    assert ljpa_flow._choose(problem.unary, kp, on, op, np.zeros(n, dtype=np.int8)) == -1  # nothing open
 
 
 def test_roof_dual_search_rejects_more_variables_than_its_trail_can_name():
