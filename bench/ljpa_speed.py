@@ -139,8 +139,9 @@ def main() -> None:
     for k, box in enumerate(boxes):
         problem = problem_of(box, models)
         sizes[k] = problem.size
-        _, nodes = ljpa_search.search(_cost_matrix(problem), problem.unary, problem.group, 10**7)
-        second_stage += nodes > ljpa_search.TREE_NODES
+        # The box goes on when the tree-bound search has not finished within its TREE_NODES nodes.
+        first, _ = ljpa_search.search(_cost_matrix(problem), problem.unary, problem.group, ljpa_search.TREE_NODES)
+        second_stage += first is None
     if len(solvers) > 1:
         for other in solvers[1:]:
             same = 0
