@@ -2,7 +2,7 @@
 
     python bench/lift3d_speed.py [--bvh PATH] [--synthetic] [--poses 240] [--skip-accuracy]
 
-Library: the CMU clip (``--bvh``; default ``../shared/data/cmu_mocap/01_01.bvh`` next to the
+Library: the CMU clip (``--bvh``; default ``tests/data/cmu_mocap/01_01.bvh`` in the
 repository when present) at 30 fps, or the synthetic motion library. Speed, each against a
 reference measured in the same run: kd-tree K = 256 with eps = 0.1 vs exact (eps = 0); the
 batched camera fit vs scipy ``least_squares(method="trf")`` pose by pose on the same objective
@@ -32,7 +32,7 @@ from evaluator.pose3d.evaluate import body_errors
 from evaluator.pose3d.skeletons import SKELETONS
 
 SKELETON = "h36m17"
-DEFAULT_BVH = Path(__file__).resolve().parents[2] / "shared" / "data" / "cmu_mocap" / "01_01.bvh"
+DEFAULT_BVH = Path(__file__).resolve().parents[1] / "tests" / "data" / "cmu_mocap" / "01_01.bvh"
 
 
 def timed(fn, *args, **kwargs):

@@ -161,7 +161,7 @@ def wait_finished(base: str, token: str, ids: list[int], timeout: float) -> dict
 
 
 def run(args) -> dict:
-    gt = REPO.parent / "shared" / "conformance" / "poseval" / "basic"
+    gt = REPO / "tests" / "data" / "poseval" / "basic"
     if not gt.exists():
         sys.exit(f"needs {gt}")
     payload = zip_folder(gt / "pred")

@@ -1,17 +1,16 @@
-"""Shared fixtures. ``../shared`` (read-only reference material) is reached only via ``shared_path``."""
+"""Shared fixtures. Test data (conformance cases, the CMU clip) lives in ``tests/data`` (see its README)."""
 
 from __future__ import annotations
 
 from pathlib import Path
 
-import pytest
-
 REPO_ROOT = Path(__file__).resolve().parent.parent
+DATA_ROOT = REPO_ROOT / "tests" / "data"
 
 
-def shared_path(*parts: str) -> Path:
-    """Path inside ``../shared`` next to the repository; tests skip when it is absent."""
-    path = REPO_ROOT.parent.joinpath("shared", *parts)
+def data_path(*parts: str) -> Path:
+    """Path inside ``tests/data``. The data is part of the repository, so a missing path is an error."""
+    path = DATA_ROOT.joinpath(*parts)
     if not path.exists():
-        pytest.skip(f"shared material not available: {path}")
+        raise FileNotFoundError(f"test data missing from the repository: {path}")
     return path

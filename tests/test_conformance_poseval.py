@@ -11,7 +11,7 @@ import pytest
 from evaluator.evaluate import evaluate
 from evaluator.formats import load_collection
 from evaluator.joints import COLUMN_GROUPS, JOINT_NAMES
-from conftest import REPO_ROOT, shared_path
+from conftest import DATA_ROOT, data_path
 
 METRICS = {
     "ap": ("pose_estimation", "ap"),
@@ -26,9 +26,9 @@ TOLERANCE = 1e-6
 
 
 def _cases() -> list[str]:
-    root = REPO_ROOT.parent / "shared" / "conformance" / "poseval"
+    root = DATA_ROOT / "poseval"
     if not root.is_dir():
-        return ["(shared conformance cases absent)"]
+        raise FileNotFoundError(f"conformance cases missing: {root}")
     return sorted(d for d in os.listdir(root) if (root / d / "expected.json").is_file())
 
 
@@ -46,7 +46,7 @@ def _mismatches(expected: dict, result: dict, order: list[str]) -> list[str]:
 
 
 def _evaluate_case(case: str) -> tuple[dict, dict]:
-    folder = shared_path("conformance", "poseval", case)
+    folder = data_path("poseval", case)
     expected = json.loads((folder / "expected.json").read_text())
     gt, gt_report = load_collection(folder / "gt", "gt")
     pred, pred_report = load_collection(folder / "pred", "pred")
@@ -72,7 +72,7 @@ def _column(values: dict, column: str) -> float:
 
 
 def test_handcrafted_tiny_hand_derived_numbers():
-    # Computed by hand (shared/conformance/README.md): AP 60.4 on every column; MOTA Head 0,
+    # Computed by hand (tests/data/README.md): AP 60.4 on every column; MOTA Head 0,
     # Shou 0, Elb 10, Wri 10, Hip 20, Knee 20, Ankl 20, Total 10.7; MOTP 92.9 (2017).
     _, result = _evaluate_case("handcrafted_tiny")
     ap = result["pose_estimation"]["ap"]

@@ -6,7 +6,7 @@ import pytest
 from baselines.lift3d.bvh import forward_kinematics, read_bvh
 from baselines.lift3d.motions import CMU_UNIT_MM, cmu_points, load_bvh_poses
 from evaluator.errors import InvalidInput
-from tests.conftest import shared_path
+from tests.conftest import data_path
 
 CHAIN = """HIERARCHY
 ROOT Hips
@@ -60,13 +60,13 @@ def test_short_motion_section_is_reported(tmp_path):
 
 
 def test_cmu_clip_has_its_documented_size():
-    motion = read_bvh(shared_path("data", "cmu_mocap", "01_01.bvh"))
+    motion = read_bvh(data_path("cmu_mocap", "01_01.bvh"))
     assert motion.num_frames == 2752 and motion.frame_time == pytest.approx(1 / 120, abs=1e-6)
     assert sum(not n.endswith("_end") for n in motion.names) == 31
 
 
 def test_cmu_forward_kinematics_keeps_bone_lengths_rigid():
-    motion = read_bvh(shared_path("data", "cmu_mocap", "01_01.bvh"))
+    motion = read_bvh(data_path("cmu_mocap", "01_01.bvh"))
     points = cmu_points(motion, slice(0, None, 50))
     thigh = np.linalg.norm(points["left_knee"] - points["left_hip"], axis=1)
     forearm = np.linalg.norm(points["right_wrist"] - points["right_elbow"], axis=1)
@@ -76,7 +76,7 @@ def test_cmu_forward_kinematics_keeps_bone_lengths_rigid():
 
 
 def test_cmu_poses_on_the_benchmark_skeleton_are_mostly_upright():
-    poses = load_bvh_poses(shared_path("data", "cmu_mocap", "01_01.bvh"), "posetrack15", step=100)
+    poses = load_bvh_poses(data_path("cmu_mocap", "01_01.bvh"), "posetrack15", step=100)
     assert poses.shape == (28, 15, 3)
     # y is up: the head top is well over a metre above the ankles in a typical frame (the clip
     # also climbs, so not in every one).

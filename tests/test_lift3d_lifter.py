@@ -15,7 +15,7 @@ from evaluator.pose3d.evaluate import body_errors
 from evaluator.pose3d.formats import read_body3d
 from evaluator.pose3d.metrics import joint_errors, similarity_procrustes
 from evaluator.pose3d.skeletons import SKELETONS
-from tests.conftest import shared_path
+from tests.conftest import data_path
 
 SK = "posetrack15"
 
@@ -96,7 +96,7 @@ def test_body_split_gt_projects_to_its_2d_and_evidence_has_no_3d(tmp_path):
 def test_lift3d_command_with_the_cmu_library(tmp_path):
     from baselines.lift3d.motions import load_bvh_poses
 
-    bvh = shared_path("data", "cmu_mocap", "01_01.bvh")
+    bvh = data_path("cmu_mocap", "01_01.bvh")
     poses = load_bvh_poses(bvh, SK, step=40)
     views = random_views(poses[::10], SK, np.random.default_rng(2))
     _input_file(tmp_path / "in.json", views)

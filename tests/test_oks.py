@@ -15,7 +15,7 @@ from hypothesis import strategies as st
 from pycocotools.coco import COCO
 from pycocotools.cocoeval import COCOeval
 
-from conftest import shared_path
+from conftest import data_path
 from evaluator.cli import cli
 from evaluator.errors import Report
 from evaluator.formats.coco import read_coco_ground_truth, read_coco_results
@@ -96,7 +96,7 @@ def _result(rng, image_id, xy, boxes, category):
 
 
 def test_conformance_case_matches_expected_and_live_pycocotools():
-    folder = shared_path("conformance", "coco")
+    folder = data_path("coco")
     expected = json.loads((folder / "expected.json").read_text())["stats"]
     report = Report()
     gt = read_coco_ground_truth(folder / "example_coco_val.json", report)
@@ -194,7 +194,7 @@ def test_bad_gt_file_names_file_path_and_expectation(tmp_path):
 
 
 def test_results_must_be_a_list(tmp_path):
-    folder = shared_path("conformance", "coco")
+    folder = data_path("coco")
     report = Report()
     gt = read_coco_ground_truth(folder / "example_coco_val.json", report)
     (tmp_path / "res.json").write_text(json.dumps({"annotations": []}))
@@ -203,7 +203,7 @@ def test_results_must_be_a_list(tmp_path):
 
 
 def test_cli_prints_summary_and_writes_json(tmp_path):
-    folder = shared_path("conformance", "coco")
+    folder = data_path("coco")
     out = tmp_path / "out.json"
     result = CliRunner().invoke(cli, ["coco", str(folder / "example_coco_val.json"),
                                       str(folder / "example_coco_preds.json"), "--output-json", str(out)])
@@ -213,7 +213,7 @@ def test_cli_prints_summary_and_writes_json(tmp_path):
 
 
 def test_cli_exits_2_with_every_problem(tmp_path):
-    folder = shared_path("conformance", "coco")
+    folder = data_path("coco")
     (tmp_path / "res.json").write_text(json.dumps([{"image_id": -5, "category_id": 1, "keypoints": [0] * 51},
                                                     {"image_id": 785, "category_id": 1, "keypoints": [0] * 50, "score": 1}]))
     result = CliRunner().invoke(cli, ["coco", str(folder / "example_coco_val.json"), str(tmp_path / "res.json")])

@@ -11,7 +11,7 @@ import time
 
 import httpx
 import pytest
-from conftest import shared_path
+from conftest import data_path
 from server_helpers import (api_server, celery_worker, fresh_postgres_database, fresh_redis_db, prepare_database,
                             server_env, submit, wait_status, zip_folder)
 from sqlalchemy import func, select, update
@@ -51,7 +51,7 @@ def redis_stack(tmp_path_factory):
     from server.api.app import create_app
     from server.settings import Settings
 
-    basic = shared_path("conformance", "poseval", "basic")
+    basic = data_path("poseval", "basic")
     data_dir = tmp_path_factory.mktemp("reliability")
     broker = OwnRedis(tmp_path_factory.mktemp("redis"))
     broker.start()
@@ -243,7 +243,7 @@ def test_worker_killed_mid_evaluation_finishes_after_a_worker_returns_with_one_e
 def postgres_stack(tmp_path_factory):
     from server.settings import Settings
 
-    basic = shared_path("conformance", "poseval", "basic")
+    basic = data_path("poseval", "basic")
     postgres = OwnPostgres()
     postgres.start()
     data_dir = tmp_path_factory.mktemp("pg-api")

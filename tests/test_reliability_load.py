@@ -21,8 +21,6 @@ def test_every_upload_under_load_is_evaluated_without_errors(tmp_path):
     for reason in (postgres_reachable(), redis_reachable()):
         if reason:
             pytest.skip(reason)
-    if not (REPO_ROOT.parent / "shared" / "conformance" / "poseval" / "basic").exists():
-        pytest.skip("shared conformance material not available")
     out = tmp_path / "load.json"
     variant = [] if os.environ.get("POSETRACK_SOAK") == "1" else ["--short"]
     done = subprocess.run([sys.executable, "bench/load.py", *variant, "--json", str(out)], cwd=REPO_ROOT,

@@ -13,7 +13,7 @@ import zipfile
 
 import orjson
 import pytest
-from conftest import shared_path
+from conftest import data_path
 from server_helpers import embedded_env, run_cli, server_env, submit, synth3d_split, wait_status, zip_folder
 from sqlalchemy import inspect, select, text
 
@@ -91,8 +91,8 @@ def predictions_3d(task: str, gt_dir, out):
 
 @pytest.fixture(scope="module")
 def env(tmp_path_factory):
-    test_gt = shared_path("conformance", "poseval", TEST_GT, "gt")
-    val_gt = shared_path("conformance", "poseval", VAL_GT, "gt")
+    test_gt = data_path("poseval", TEST_GT, "gt")
+    val_gt = data_path("poseval", VAL_GT, "gt")
     gts = [("s", "pose-tracking", "test", test_gt, "posetrack"), ("s", "pose-tracking", "val", val_gt, "posetrack"),
            ("s", "pose-estimation", "test", test_gt, "posetrack")]
     root = tmp_path_factory.mktemp("access-3d")
@@ -111,7 +111,7 @@ def env(tmp_path_factory):
 def submissions(env):
     """Alice's public and private, Bob's private submission on the test split, all finished; and
     Alice's public submission on each 3D test split."""
-    pred = shared_path("conformance", "poseval", PRED, "pred")
+    pred = data_path("poseval", PRED, "pred")
     ids = {}
     for key, token, public in (("alice_public", env.user_token, "true"), ("alice_private", env.user_token, "false"),
                                ("bob_private", env.other_token, "false")):
@@ -303,9 +303,9 @@ def test_the_walk_covers_every_route(env, walk):
 
 
 def test_no_route_serves_test_split_gt_to_anyone(env, walk):
-    test_gt = shared_path("conformance", "poseval", TEST_GT, "gt")
-    prints = coordinate_fingerprints(test_gt, [shared_path("conformance", "poseval", PRED, "pred"),
-                                               shared_path("conformance", "poseval", VAL_GT, "gt")])
+    test_gt = data_path("poseval", TEST_GT, "gt")
+    prints = coordinate_fingerprints(test_gt, [data_path("poseval", PRED, "pred"),
+                                               data_path("poseval", VAL_GT, "gt")])
     assert_no_leaks(walk, prints)
 
 
@@ -332,9 +332,9 @@ def test_the_leak_detector_sees_the_3d_val_gt_where_it_is_served(env, walk, task
 
 def test_the_leak_detector_sees_the_val_gt_where_it_is_served(env, walk):
     """Control: the same detector finds val GT in the val download (so it would find test GT)."""
-    prints = coordinate_fingerprints(shared_path("conformance", "poseval", VAL_GT, "gt"),
-                                     [shared_path("conformance", "poseval", PRED, "pred"),
-                                      shared_path("conformance", "poseval", TEST_GT, "gt")])
+    prints = coordinate_fingerprints(data_path("poseval", VAL_GT, "gt"),
+                                     [data_path("poseval", PRED, "pred"),
+                                      data_path("poseval", TEST_GT, "gt")])
     hits = {url for _, method, url, r in walk if leaked(r.content, prints) > len(prints) // 2}
     assert hits and all("/splits/val/gt" in url for url in hits)
 

@@ -8,7 +8,7 @@ import copy
 import json
 
 import pytest
-from conftest import shared_path
+from conftest import data_path
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -54,7 +54,7 @@ def test_reader_reports_instead_of_raising_on_arbitrary_json(doc, role):
 
 @pytest.fixture(scope="module")
 def valid_doc():
-    return json.loads((shared_path("conformance", "poseval", "basic", "pred") / "000100_mpii_test.json").read_text())
+    return json.loads((data_path("poseval", "basic", "pred") / "000100_mpii_test.json").read_text())
 
 
 def _paths(node, prefix=()):
@@ -116,7 +116,7 @@ schemathesis = pytest.importorskip("schemathesis", reason="schemathesis is not i
 def api(tmp_path_factory):
     from server_helpers import embedded_env
 
-    gt = shared_path("conformance", "poseval", "basic", "gt")
+    gt = data_path("poseval", "basic", "gt")
     with embedded_env(tmp_path_factory.mktemp("schemathesis"), [("s", "pose-tracking", "test", gt, "posetrack"),
                                                                ("s", "pose-tracking", "val", gt, "posetrack")],
                       start_worker=False) as env:

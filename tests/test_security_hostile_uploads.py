@@ -5,7 +5,7 @@ no outbox message, no stored or unpacked file."""
 from __future__ import annotations
 
 import pytest
-from conftest import shared_path
+from conftest import data_path
 from hostile.corpus import build_corpus
 from server_helpers import embedded_env, submit
 from sqlalchemy import func, select
@@ -19,7 +19,7 @@ _CORPUS: list = []
 def corpus():
     # Built once per session (the 10^6-people case takes a few seconds to write).
     if not _CORPUS:
-        _CORPUS.extend(build_corpus(shared_path("conformance", "poseval", BASIC, "pred")))
+        _CORPUS.extend(build_corpus(data_path("poseval", BASIC, "pred")))
     return _CORPUS
 
 
@@ -34,7 +34,7 @@ def pytest_generate_tests(metafunc):
 
 @pytest.fixture(scope="module")
 def env(tmp_path_factory):
-    gt = shared_path("conformance", "poseval", BASIC, "gt")
+    gt = data_path("poseval", BASIC, "gt")
     # Small limits so that size attacks are cheap to build; the queue is never drained, so any
     # accepted upload would stay visible as a queued submission.
     with embedded_env(tmp_path_factory.mktemp("hostile"), [("h", "pose-tracking", "test", gt, "posetrack")],
@@ -84,5 +84,5 @@ def test_a_valid_upload_is_accepted_by_the_same_setup(env):
     from server_helpers import zip_folder
 
     response = submit(env.client, "", env.user_token, "h", "pose-tracking", "test",
-                      zip_folder(shared_path("conformance", "poseval", BASIC, "pred")))
+                      zip_folder(data_path("poseval", BASIC, "pred")))
     assert response.status_code == 202, response.text

@@ -9,7 +9,7 @@ import shutil
 
 import httpx
 import pytest
-from conftest import shared_path
+from conftest import data_path
 from server_helpers import (
     api_server,
     celery_worker,
@@ -28,7 +28,7 @@ pytestmark = pytest.mark.services
 
 @pytest.fixture(scope="module")
 def basic():
-    return shared_path("conformance", "poseval", "basic")
+    return data_path("poseval", "basic")
 
 
 @pytest.fixture(scope="module")

@@ -8,7 +8,7 @@ import json
 import zipfile
 
 import pytest
-from conftest import shared_path
+from conftest import data_path
 from server_helpers import embedded_env, offline_results, submit, wait_status, zip_folder
 
 from server.services import evaluation
@@ -19,7 +19,7 @@ from server.models import ResultRow, Submission
 
 @pytest.fixture(scope="module")
 def basic():
-    return shared_path("conformance", "poseval", "basic")
+    return data_path("poseval", "basic")
 
 
 @pytest.fixture(scope="module")
@@ -84,7 +84,7 @@ def test_poseval_conformance_case_returns_its_expected_numbers(env, basic, task,
 
 
 def test_single_json_upload_of_a_one_sequence_gt(env, tmp_path):
-    tiny = shared_path("conformance", "poseval", "handcrafted_tiny")
+    tiny = data_path("poseval", "handcrafted_tiny")
     with env.db.session() as session:
         from server.services import catalog
 

@@ -7,7 +7,7 @@ import sys
 
 import httpx
 import pytest
-from conftest import shared_path
+from conftest import data_path
 from server_helpers import api_server, offline_results, run_cli, server_env, submit, wait_status, zip_folder
 
 
@@ -64,7 +64,7 @@ def test_load_gt_with_broken_files_exits_2_and_names_each_problem(env, tmp_path)
 
 
 def test_load_gt_creates_the_split_and_is_idempotent_on_identical_files(env):
-    gt = shared_path("conformance", "poseval", "basic", "gt")
+    gt = data_path("poseval", "basic", "gt")
     args = ["load-gt", "--challenge", "c1", "--task", "pose-tracking", "--split", "val", "--protocol", "poseval", str(gt)]
     first = run_cli(args, env)
     second = run_cli(args, env)
@@ -74,7 +74,7 @@ def test_load_gt_creates_the_split_and_is_idempotent_on_identical_files(env):
 
 
 def test_serve_embedded_migrates_on_start_and_evaluates_uploads(env, tmp_path):
-    basic = shared_path("conformance", "poseval", "basic")
+    basic = data_path("poseval", "basic")
     with api_server(env, tmp_path / "api.log", embedded=True) as base:
         # The schema exists now: created by serve itself.
         token = run_cli(["create-user", "fay", "--team", "t"], env).stdout.strip().splitlines()[-1]
@@ -101,7 +101,7 @@ def test_standalone_embedded_worker_picks_up_queued_submissions(tmp_path):
 
     from server.api.app import create_app
 
-    basic = shared_path("conformance", "poseval", "basic")
+    basic = data_path("poseval", "basic")
     settings = make_settings(tmp_path / "data")
     db, _, user_token, _ = prepare_database(settings, [("w", "pose-estimation", "test", basic / "gt", "posetrack")])
     with TestClient(create_app(settings, start_worker=False)) as client:

@@ -6,7 +6,7 @@ from __future__ import annotations
 import json
 
 import pytest
-from conftest import shared_path
+from conftest import data_path
 from server_helpers import embedded_env, submit, wait_status, zip_folder
 
 CASES = ["all_pred_empty", "basic", "basic_pt17", "duplicates", "empty_pred_seq", "handcrafted_tiny", "id_switches",
@@ -18,7 +18,7 @@ METRICS = {"pose-estimation": ("pose_estimation", {"ap": "ap", "precision": "ap_
 
 @pytest.fixture(scope="module")
 def env(tmp_path_factory):
-    root = shared_path("conformance", "poseval")
+    root = data_path("poseval")
     gts = [(case.replace("_", "-"), task, "test", root / case / "gt", "poseval") for case in CASES for task in METRICS]
     with embedded_env(tmp_path_factory.mktemp("conformance"), gts, daily_quota=1000, total_quota=1000) as environment:
         yield environment
@@ -27,7 +27,7 @@ def env(tmp_path_factory):
 @pytest.mark.parametrize("task", list(METRICS))
 @pytest.mark.parametrize("case", CASES)
 def test_conformance_case_through_the_api(env, case, task):
-    folder = shared_path("conformance", "poseval", case)
+    folder = data_path("poseval", case)
     expected = json.loads((folder / "expected.json").read_text())
     response = submit(env.client, "", env.user_token, case.replace("_", "-"), task, "test", zip_folder(folder / "pred"))
     assert response.status_code == 202, response.text

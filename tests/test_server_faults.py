@@ -7,7 +7,7 @@ from __future__ import annotations
 import time
 
 import pytest
-from conftest import shared_path
+from conftest import data_path
 from server_helpers import celery_worker, fresh_postgres_database, prepare_database, fresh_redis_db, submit, wait_status, zip_folder
 from sqlalchemy import func, select
 
@@ -24,7 +24,7 @@ def stack(tmp_path_factory):
     from server.settings import Settings
     from server_helpers import server_env
 
-    basic = shared_path("conformance", "poseval", "basic")
+    basic = data_path("poseval", "basic")
     data_dir = tmp_path_factory.mktemp("faults")
     with fresh_postgres_database() as database_url, fresh_redis_db() as broker:
         limits = dict(task_soft_time_limit=3, task_hard_time_limit=4, broker_visibility_timeout=6,

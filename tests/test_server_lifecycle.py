@@ -9,7 +9,7 @@ import io
 from datetime import timedelta
 
 import pytest
-from conftest import shared_path
+from conftest import data_path
 from server_helpers import degraded_copy, drain, embedded_env, submit, zip_folder
 from sqlalchemy import func, select, update
 
@@ -19,7 +19,7 @@ from server.services import evaluation, outbox
 
 @pytest.fixture(scope="module")
 def basic():
-    return shared_path("conformance", "poseval", "basic")
+    return data_path("poseval", "basic")
 
 
 @pytest.fixture(scope="module")

@@ -9,7 +9,7 @@ import os
 import signal
 
 import pytest
-from conftest import shared_path
+from conftest import data_path
 from server_helpers import embedded_env, offline_results, submit, wait_status, zip_folder
 
 from server.services import validation_pool
@@ -17,7 +17,7 @@ from server.services import validation_pool
 
 @pytest.fixture(scope="module")
 def basic():
-    return shared_path("conformance", "poseval", "basic")
+    return data_path("poseval", "basic")
 
 
 @pytest.fixture(scope="module")
