@@ -152,6 +152,7 @@ def create_app(settings: Settings | None = None, *, runtime: Runtime | None = No
     app.include_router(routes.router)
     app.include_router(routes.api)
     app.include_router(admin.router)
+    app.include_router(importlib.import_module(".participant_routes", __package__).router)  # /me, split info: posetrack-submit
     web = _web_router()
     if web is not None:
         app.include_router(web)
