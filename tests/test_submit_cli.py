@@ -1,0 +1,322 @@
+"""``posetrack-submit`` end to end: the CLI as a subprocess against a live ``posetrack-server
+serve`` (embedded SQLite mode, and PostgreSQL + Redis + a real Celery worker), through login ->
+validate -> submit -> wait -> results -> leaderboard; invalid submissions (exit 2, every problem
+as the server sends it), a server that is down (exit 3), refusals (exit 4), the token file."""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import os
+import re
+import shutil
+import stat
+import subprocess
+import sys
+import zipfile
+from pathlib import Path
+
+import httpx
+import pytest
+from click.testing import CliRunner
+from conftest import data_path
+from server_helpers import (
+    REPO_ROOT,
+    api_server,
+    celery_worker,
+    free_port,
+    fresh_postgres_database,
+    fresh_redis_db,
+    offline_results,
+    run_cli,
+    server_env,
+    submit,
+    zip_folder,
+)
+
+from evaluator.errors import Problem
+from server.client.cli import cli as submit_cli
+
+
+class Participant:
+    """Runs ``posetrack-submit`` with its own config and cache folders (no POSETRACK_* from the
+    test environment leaks in)."""
+
+    def __init__(self, home: Path, url: str | None = None):
+        self.home = home
+        self.url = url
+        self.env = {k: v for k, v in os.environ.items() if not k.startswith(("POSETRACK_", "XDG_"))}
+        self.env.update(XDG_CONFIG_HOME=str(home / "config"), XDG_CACHE_HOME=str(home / "cache"),
+                        HOME=str(home), PYTHONUNBUFFERED="1")
+
+    @property
+    def credentials(self) -> Path:
+        return self.home / "config" / "posetrack-bench" / "credentials.json"
+
+    def run(self, *args: str, stdin: str | None = None, env: dict | None = None,
+            timeout: float = 180) -> subprocess.CompletedProcess:
+        return subprocess.run([sys.executable, "-m", "server.client.cli", *args], cwd=REPO_ROOT,
+                              env={**self.env, **(env or {})}, input=stdin, capture_output=True, text=True,
+                              timeout=timeout)
+
+
+def _ok(done: subprocess.CompletedProcess) -> subprocess.CompletedProcess:
+    assert done.returncode == 0, f"exit {done.returncode}\nstdout:\n{done.stdout}\nstderr:\n{done.stderr}"
+    return done
+
+
+def _setup_server(env: dict, basic: Path) -> str:
+    """A user and the conformance GT as val (downloadable) and test of challenge ``conf``,
+    protocol poseval (so ``validate`` has to learn the protocol from the server). The token."""
+    created = run_cli(["create-user", "alice", "--team", "team-a"], env)
+    assert created.returncode == 0, created.stderr
+    for split in ("val", "test"):
+        loaded = run_cli(["load-gt", "--challenge", "conf", "--task", "pose-tracking", "--split", split,
+                          "--protocol", "poseval", str(basic / "gt")], env)
+        assert loaded.returncode == 0, loaded.stderr
+    return created.stdout.strip().splitlines()[-1]
+
+
+def _invalid_predictions(basic: Path, target: Path) -> Path:
+    """Two of the three sequences, one with a wrong keypoints type and a wrong track id, plus a
+    README that is not part of a submission."""
+    target.mkdir()
+    names = sorted(p.name for p in (basic / "pred").glob("*.json"))
+    for name in names[:2]:
+        shutil.copyfile(basic / "pred" / name, target / name)
+    doc = json.loads((target / names[1]).read_text())
+    doc["annotations"][0]["keypoints"] = "oops"
+    doc["annotations"][1]["track_id"] = "x"
+    (target / names[1]).write_text(json.dumps(doc))
+    (target / "README.txt").write_text("not a prediction")
+    return target
+
+
+def _problem_lines(stderr: str) -> list[str]:
+    return sorted(line.strip() for line in stderr.splitlines() if line.startswith("  error: "))
+
+
+def _as_lines(errors: list[dict]) -> list[str]:
+    return sorted(str(Problem(e["file"], e["path"], e["found"], e["expected"])) for e in errors)
+
+
+def _submission_id(stderr: str) -> int:
+    return int(re.search(r"submission (\d+) accepted", stderr).group(1))
+
+
+@pytest.fixture(scope="module")
+def basic():
+    return data_path("poseval", "basic")
+
+
+# --- embedded server (SQLite + in-process worker) -----------------------------------------------
+
+@pytest.fixture(scope="module")
+def embedded(tmp_path_factory, basic):
+    data_dir = tmp_path_factory.mktemp("submit-embedded")
+    env = server_env(data_dir, embedded="true", write_rate_per_minute=0, daily_quota=20)
+    token = _setup_server(env, basic)
+    with api_server(env, data_dir / "api.log", embedded=True) as base:
+        yield {"base": base, "token": token}
+
+
+@pytest.fixture()
+def participant(tmp_path, embedded):
+    person = Participant(tmp_path / "home", embedded["base"])
+    _ok(person.run("login", embedded["base"], "--token-stdin", stdin=embedded["token"] + "\n"))
+    return person
+
+
+def test_login_stores_the_token_in_a_0600_file_and_checks_it(tmp_path, embedded):
+    person = Participant(tmp_path / "home")
+    person.credentials.parent.mkdir(parents=True)
+    person.credentials.write_text("{}")
+    person.credentials.chmod(0o644)  # an older, too open file is replaced by a private one
+    done = _ok(person.run("login", embedded["base"], "--token-stdin", stdin=embedded["token"] + "\n"))
+    assert "as alice (team team-a)" in done.stdout
+    assert stat.S_IMODE(person.credentials.stat().st_mode) == 0o600
+    stored = json.loads(person.credentials.read_text())
+    assert stored == {"tokens": {embedded["base"]: embedded["token"]}, "default_url": embedded["base"]}
+    assert "alice (team team-a)" in _ok(person.run("whoami")).stdout
+
+    wrong = person.run("login", embedded["base"], "--token-stdin", stdin="pt_not-a-token\n")
+    assert wrong.returncode == 4 and "HTTP 401" in wrong.stderr and "invalid or revoked token" in wrong.stderr
+    assert json.loads(person.credentials.read_text())["tokens"][embedded["base"]] == embedded["token"]  # kept
+
+    _ok(person.run("logout"))
+    assert json.loads(person.credentials.read_text()) == {"tokens": {}}
+    assert person.run("quota").returncode == 4
+
+
+def test_env_token_and_url_need_no_config_file(tmp_path, embedded):
+    person = Participant(tmp_path / "home")
+    done = _ok(person.run("quota", env={"POSETRACK_URL": embedded["base"], "POSETRACK_TOKEN": embedded["token"]}))
+    assert "conf" in done.stdout and "pose-tracking" in done.stdout
+    assert not person.credentials.exists()
+    refused = person.run("quota", env={"POSETRACK_URL": embedded["base"], "POSETRACK_TOKEN": "pt_revoked"})
+    assert refused.returncode == 4 and "invalid or revoked token" in refused.stderr
+
+
+def test_login_validate_submit_wait_results_leaderboard(participant, basic, tmp_path):
+    listing = _ok(participant.run("challenges")).stdout
+    assert re.search(r"conf\s+pose-tracking\s+test, val", listing)
+
+    valid = _ok(participant.run("validate", str(basic / "pred"), "--task", "pose-tracking", "--challenge", "conf"))
+    assert "valid: 3 sequence(s) of pose-tracking" in valid.stdout and "protocol poseval" in valid.stdout
+    cached = list((participant.home / "cache" / "posetrack-bench" / "gt").iterdir())
+    assert len(cached) == 1 and sorted(p.name for p in cached[0].iterdir()) == \
+        sorted(p.name for p in (basic / "gt").glob("*.json"))
+
+    before = json.loads(_ok(participant.run("quota", "--challenge", "conf", "--task", "pose-tracking",
+                                            "--split", "test", "--json")).stdout)[0]["used_total"]
+    done = _ok(participant.run("submit", str(basic / "pred"), "--challenge", "conf", "--task", "pose-tracking",
+                               "--split", "test", "--method", "cli method", "--progress"))
+    submission_id = _submission_id(done.stderr)
+    assert re.search(r"upload pred\.zip: 100%", done.stderr), done.stderr  # the progress bar reached the end
+    assert f"submission {submission_id}: finished" in done.stderr  # the live status line
+    assert "Pose tracking (poseval protocol)" in done.stdout and "MOTA" in done.stdout and "HOTA" in done.stdout
+    assert f"/challenges/conf?task=pose-tracking&split=test" in done.stdout
+
+    results = json.loads(_ok(participant.run("results", str(submission_id), "--json")).stdout)
+    assert results == offline_results(basic / "gt", basic / "pred", "poseval", "pose-tracking", tmp_path / "r.json")
+    tables = _ok(participant.run("results", str(submission_id))).stdout
+    assert tables.strip() in done.stdout  # the same tables as at the end of submit
+    assert "finished" in _ok(participant.run("status", str(submission_id))).stdout
+
+    board = _ok(participant.run("leaderboard", "conf", "--task", "pose-tracking", "--split", "test")).stdout
+    row = next(line for line in board.splitlines() if line.rstrip().endswith(f" {submission_id}"))
+    mota = results["pose_tracking"]["mota"]["total"]
+    assert "cli method" in row and "team-a" in row and "*" in row and f"{mota:.1f}" in row
+    exported = list(csv.DictReader(io.StringIO(_ok(participant.run(
+        "leaderboard", "conf", "--task", "pose-tracking", "--split", "test", "--csv")).stdout)))
+    mine = next(r for r in exported if r["submission_id"] == str(submission_id))
+    assert mine["method_name"] == "cli method" and float(mine["mota"]) == pytest.approx(mota)
+
+    after = json.loads(_ok(participant.run("quota", "--json")).stdout)
+    test_quota = next(q for q in after if (q["challenge"], q["task"], q["split"]) == ("conf", "pose-tracking", "test"))
+    assert test_quota["used_total"] == before + 1
+    own = json.loads(_ok(participant.run("submissions", "--json")).stdout)
+    assert own[0]["id"] == submission_id and own[0]["status"] == "finished"
+
+
+def test_no_wait_prints_the_id_and_wait_picks_it_up(participant, basic):
+    queued = _ok(participant.run("submit", str(basic / "pred"), "--challenge", "conf", "--task", "pose-tracking",
+                                 "--split", "val", "--method", "later", "--private", "--no-wait"))
+    submission_id = int(queued.stdout.strip())
+    waited = _ok(participant.run("wait", str(submission_id)))
+    assert "Pose tracking (poseval protocol)" in waited.stdout
+    assert "leaderboard:" not in waited.stdout  # private: not on the board
+    board = json.loads(_ok(participant.run("leaderboard", "conf", "--task", "pose-tracking", "--split", "val",
+                                           "--json")).stdout)
+    assert submission_id not in [r["submission_id"] for r in board["rows"]]
+
+
+def test_invalid_submission_exits_2_with_every_problem_as_the_server_sends_it(participant, embedded, basic, tmp_path):
+    bad = _invalid_predictions(basic, tmp_path / "bad")
+    quota_before = _ok(participant.run("quota", "--json")).stdout
+
+    offline = participant.run("validate", str(bad), "--task", "pose-tracking", "--challenge", "conf")
+    uploaded = participant.run("submit", str(bad), "--challenge", "conf", "--task", "pose-tracking",
+                               "--split", "test", "--method", "bad")
+    server = submit(httpx.Client(timeout=60), embedded["base"], embedded["token"], "conf", "pose-tracking", "test",
+                    zip_folder(bad))
+    assert server.status_code == 422
+    expected = _as_lines(server.json()["errors"])
+    assert len(expected) == 3  # two field errors and the missing third sequence
+    for done in (offline, uploaded):
+        assert done.returncode == 2, done.stderr
+        assert _problem_lines(done.stderr) == expected
+        assert "note: left out 1 file(s) that are not .json: README.txt" in done.stderr
+    assert "HTTP 422: 3 validation error(s) in the submission" in uploaded.stderr
+    assert _ok(participant.run("quota", "--json")).stdout == quota_before  # an invalid upload uses no quota
+
+
+def test_archive_rules_are_the_servers(participant, embedded, basic, tmp_path):
+    """A hand-made zip with a non-JSON member: the same archive problem offline and online."""
+    archive = tmp_path / "mine.zip"
+    with zipfile.ZipFile(archive, "w") as bundle:
+        for path in sorted((basic / "pred").glob("*.json")):
+            bundle.write(path, path.name)
+        bundle.writestr("notes.txt", "x")
+    offline = participant.run("validate", str(archive), "--task", "pose-tracking", "--challenge", "conf")
+    uploaded = participant.run("submit", str(archive), "--challenge", "conf", "--task", "pose-tracking",
+                               "--split", "test", "--method", "zip")
+    expected = ["error: mine.zip!notes.txt: found file type '.txt'; expected a .json file"]
+    for done in (offline, uploaded):
+        assert done.returncode == 2 and _problem_lines(done.stderr) == expected, done.stderr
+
+
+def test_validate_against_a_local_gt_folder(participant, basic, tmp_path):
+    """No server needed: the GT folder and protocol given on the command line."""
+    offline = Participant(tmp_path / "offline")
+    ok = _ok(offline.run("validate", str(basic / "pred"), "--task", "pose-tracking", "--gt", str(basic / "gt"),
+                         "--protocol", "poseval"))
+    assert "valid: 3 sequence(s)" in ok.stdout
+    bad = offline.run("validate", str(_invalid_predictions(basic, tmp_path / "bad")), "--task", "pose-tracking",
+                      "--gt", str(basic / "gt"))
+    assert bad.returncode == 2 and len(_problem_lines(bad.stderr)) == 3
+    neither = offline.run("validate", str(basic / "pred"), "--task", "pose-tracking")
+    assert neither.returncode == 2 and "--gt DIR" in neither.stderr
+
+
+def test_withheld_gt_unknown_split_and_unknown_submission_are_refused(participant, basic):
+    withheld = participant.run("validate", str(basic / "pred"), "--task", "pose-tracking", "--challenge", "conf",
+                               "--split", "test")
+    assert withheld.returncode == 4 and "withheld" in withheld.stderr
+    unknown = participant.run("submit", str(basic / "pred"), "--challenge", "nope", "--task", "pose-tracking",
+                              "--split", "test", "--method", "x")
+    assert unknown.returncode == 4 and "HTTP 404: no split nope/pose-tracking/test" in unknown.stderr
+    missing = participant.run("results", "999999")
+    assert missing.returncode == 4 and "no submission 999999" in missing.stderr
+    bad_sort = participant.run("leaderboard", "conf", "--task", "pose-tracking", "--sort", "nonsense")
+    assert bad_sort.returncode == 2 and "error: query: sort: found 'nonsense'" in bad_sort.stderr
+
+
+def test_server_down_exits_3_with_retry_advice(tmp_path, basic):
+    down = f"http://127.0.0.1:{free_port()}"  # nothing listens there
+    person = Participant(tmp_path / "home")
+    for args in (["challenges"], ["leaderboard", "conf", "--task", "pose-tracking"],
+                 ["validate", str(basic / "pred"), "--task", "pose-tracking", "--challenge", "conf"]):
+        done = person.run("--url", down, *args)
+        assert done.returncode == 3, done.stderr
+        assert f"cannot reach {down}" in done.stderr and "retry" in done.stderr
+    upload = person.run("--url", down, "submit", str(basic / "pred"), "--challenge", "conf", "--task",
+                        "pose-tracking", "--split", "test", "--method", "m", env={"POSETRACK_TOKEN": "pt_x"})
+    assert upload.returncode == 3 and f"cannot reach {down}" in upload.stderr
+
+
+def test_every_command_has_help():
+    runner = CliRunner()
+    assert runner.invoke(submit_cli, ["--help"]).exit_code == 0
+    for name in submit_cli.commands:
+        result = runner.invoke(submit_cli, [name, "--help"])
+        assert result.exit_code == 0 and "Usage:" in result.output, (name, result.output)
+        assert submit_cli.commands[name].help, name
+
+
+# --- PostgreSQL + Redis + Celery worker -----------------------------------------------------------
+
+@pytest.mark.services
+def test_celery_stack_submit_to_leaderboard(tmp_path_factory, basic, tmp_path):
+    data_dir = tmp_path_factory.mktemp("submit-celery")
+    with fresh_postgres_database() as database_url, fresh_redis_db() as broker:
+        env = server_env(data_dir, database_url, broker, write_rate_per_minute=0)
+        assert run_cli(["migrate"], env).returncode == 0
+        token = _setup_server(env, basic)
+        with celery_worker(env, data_dir / "worker.log"), api_server(env, data_dir / "api.log", embedded=False) as base:
+            person = Participant(tmp_path / "home")
+            _ok(person.run("login", base, "--token-stdin", stdin=token + "\n"))
+            assert stat.S_IMODE(person.credentials.stat().st_mode) == 0o600
+            _ok(person.run("validate", str(basic / "pred"), "--task", "pose-tracking", "--challenge", "conf"))
+            done = _ok(person.run("submit", str(basic / "pred"), "--challenge", "conf", "--task", "pose-tracking",
+                                  "--split", "test", "--method", "celery cli"))
+            submission_id = _submission_id(done.stderr)
+            assert f"submission {submission_id}: finished" in done.stderr
+            results = json.loads(_ok(person.run("results", str(submission_id), "--json")).stdout)
+            assert results == offline_results(basic / "gt", basic / "pred", "poseval", "pose-tracking",
+                                              tmp_path / "r.json")
+            board = json.loads(_ok(person.run("leaderboard", "conf", "--task", "pose-tracking", "--json")).stdout)
+            row = next(r for r in board["rows"] if r["submission_id"] == submission_id)
+            assert (row["method_name"], row["team"], row["rank"]) == ("celery cli", "team-a", 1)
+            assert row["metrics"]["mota"] == pytest.approx(results["pose_tracking"]["mota"]["total"])
