@@ -117,8 +117,13 @@ def embedded(tmp_path_factory, basic):
     data_dir = tmp_path_factory.mktemp("submit-embedded")
     env = server_env(data_dir, embedded="true", write_rate_per_minute=0, daily_quota=20)
     token = _setup_server(env, basic)
+    admin = run_cli(["create-user", "host", "--team", "hosts", "--admin"], env)
+    assert admin.returncode == 0, admin.stderr
+    loaded = run_cli(["load-gt", "--challenge", "tight", "--task", "pose-tracking", "--split", "test", str(basic / "gt")],
+                     env)
+    assert loaded.returncode == 0, loaded.stderr
     with api_server(env, data_dir / "api.log", embedded=True) as base:
-        yield {"base": base, "token": token}
+        yield {"base": base, "token": token, "admin_token": admin.stdout.strip().splitlines()[-1]}
 
 
 @pytest.fixture()
@@ -245,6 +250,25 @@ def test_archive_rules_are_the_servers(participant, embedded, basic, tmp_path):
     expected = ["error: mine.zip!notes.txt: found file type '.txt'; expected a .json file"]
     for done in (offline, uploaded):
         assert done.returncode == 2 and _problem_lines(done.stderr) == expected, done.stderr
+
+
+def test_used_up_quota_is_refused_before_uploading(participant, embedded, basic):
+    with httpx.Client(timeout=60) as client:
+        override = client.put(f"{embedded['base']}/api/v1/admin/teams/team-a/quota",
+                              headers={"Authorization": f"Bearer {embedded['admin_token']}"},
+                              json={"challenge": "tight", "task": "pose-tracking", "split": "test", "daily": 0,
+                                    "total": 10})
+        assert override.status_code == 200, override.text
+        server = submit(client, embedded["base"], embedded["token"], "tight", "pose-tracking", "test",
+                        zip_folder(basic / "pred"))
+    assert server.status_code == 429
+    done = participant.run("submit", str(basic / "pred"), "--challenge", "tight", "--task", "pose-tracking",
+                           "--split", "test", "--method", "m")
+    assert done.returncode == 4
+    assert f"error: tight/pose-tracking/test: {server.json()['detail']}; nothing was uploaded" in done.stderr
+    assert "uploading" not in done.stderr
+    shown = _ok(participant.run("quota", "--challenge", "tight")).stdout
+    assert re.search(r"tight\s+pose-tracking\s+test\s+0/0\s+0/10\s+0", shown), shown
 
 
 def test_validate_against_a_local_gt_folder(participant, basic, tmp_path):

@@ -415,6 +415,7 @@ def submit(ctx: Context, pred: Path, challenge: str, task: str, split: str, meth
             if packed.size > limit:
                 raise ClientError(EXIT_INVALID, f"{packed.filename} is {packed.size} bytes; the server accepts at "
                                                 f"most {limit}", [], "compress better or leave out files the split does not need")
+            _check_quota_first(api, challenge, task, split)
             form = {"method_name": method_name, "description": description, "paper_url": paper_url,
                     "code_url": code_url, "extra_data": extra_data, "public": "false" if private else "true"}
             started = time.monotonic()
@@ -431,6 +432,21 @@ def submit(ctx: Context, pred: Path, challenge: str, task: str, split: str, meth
     finally:
         packed.cleanup()
     _finish(api, view, as_json)
+
+
+def _check_quota_first(api: Api, challenge: str, task: str, split: str) -> None:
+    """Refuse before sending megabytes the server would refuse after receiving them (it checks
+    the quota again, under a lock, when it stores the submission)."""
+    from ..services.quotas import QuotaState
+
+    state = api.quota(challenge, task, split)
+    reason = QuotaState(state["daily_limit"], state["total_limit"], state["used_daily"], state["used_total"]).exhausted
+    if reason:
+        daily = reason.startswith("daily")
+        raise ClientError(EXIT_REFUSED, f"{challenge}/{task}/{split}: {reason}; nothing was uploaded", [],
+                          "the daily quota counts the last 24 h: retry when your oldest submission of that window "
+                          "is 24 h old; see `posetrack-submit quota`" if daily else
+                          "the total quota of this split is used up; ask the hosts if you need more")
 
 
 def _upload(api: Api, challenge, task, split, packed, form, timeout, show_bar: bool) -> dict:
