@@ -30,8 +30,11 @@ from server_helpers import (
     fresh_redis_db,
     offline_results,
     run_cli,
+    normalised,
     server_env,
+    shifted_3d,
     submit,
+    synth3d_split,
     zip_folder,
 )
 
@@ -119,11 +122,14 @@ def embedded(tmp_path_factory, basic):
     token = _setup_server(env, basic)
     admin = run_cli(["create-user", "host", "--team", "hosts", "--admin"], env)
     assert admin.returncode == 0, admin.stderr
-    loaded = run_cli(["load-gt", "--challenge", "tight", "--task", "pose-tracking", "--split", "test", str(basic / "gt")],
-                     env)
-    assert loaded.returncode == 0, loaded.stderr
+    body = synth3d_split("body-3d", data_dir / "body3d", seed=2, sequences=2, frames=10)
+    for args in (["--challenge", "tight", "--task", "pose-tracking", "--split", "test", str(basic / "gt")],
+                 ["--challenge", "three", "--task", "body-3d", "--split", "val", str(body / "gt")]):
+        loaded = run_cli(["load-gt", *args], env)
+        assert loaded.returncode == 0, loaded.stderr
     with api_server(env, data_dir / "api.log", embedded=True) as base:
-        yield {"base": base, "token": token, "admin_token": admin.stdout.strip().splitlines()[-1]}
+        yield {"base": base, "token": token, "admin_token": admin.stdout.strip().splitlines()[-1],
+               "body_gt": body / "gt"}
 
 
 @pytest.fixture()
@@ -269,6 +275,37 @@ def test_used_up_quota_is_refused_before_uploading(participant, embedded, basic)
     assert "uploading" not in done.stderr
     shown = _ok(participant.run("quota", "--challenge", "tight")).stdout
     assert re.search(r"tight\s+pose-tracking\s+test\s+0/0\s+0/10\s+0", shown), shown
+
+
+def test_body_3d_validate_submit_results(participant, embedded, tmp_path):
+    """The 3D path: the evaluator's 3D validators offline and online, the 3D tables."""
+    from evaluator.pose3d.evaluate import evaluate_body3d
+
+    gt = embedded["body_gt"]
+    pred = shifted_3d("body-3d", gt, tmp_path / "pred", 10.0)
+    _ok(participant.run("validate", str(pred), "--task", "body-3d", "--challenge", "three"))
+    broken = tmp_path / "broken"
+    shutil.copytree(pred, broken)
+    first, second = sorted(broken.glob("*.json"))
+    second.unlink()
+    doc = json.loads(first.read_text())
+    doc["frames"][0]["people"] = []
+    first.write_text(json.dumps(doc))
+    offline = participant.run("validate", str(broken), "--task", "body-3d", "--challenge", "three")
+    with httpx.Client(timeout=60) as client:
+        server = submit(client, embedded["base"], embedded["token"], "three", "body-3d", "val", zip_folder(broken))
+    assert server.status_code == 422
+    assert offline.returncode == 2 and _problem_lines(offline.stderr) == _as_lines(server.json()["errors"])
+    assert len(_problem_lines(offline.stderr)) >= 2  # the missing person and the missing sequence
+
+    done = _ok(participant.run("submit", str(pred), "--challenge", "three", "--task", "body-3d", "--split", "val",
+                               "--method", "shifted"))
+    assert "body-3d, skeleton h36m17" in done.stdout and "MPJPE mm" in done.stdout
+    submission_id = _submission_id(done.stderr)
+    results = json.loads(_ok(participant.run("results", str(submission_id), "--json")).stdout)
+    assert results == normalised(evaluate_body3d(gt, pred, per_sequence=True))
+    board = _ok(participant.run("leaderboard", "three", "--task", "body-3d", "--split", "val")).stdout
+    assert "sorted by mpjpe:asc" in board and f"{results['mpjpe']['total']:.1f}" in board
 
 
 def test_validate_against_a_local_gt_folder(participant, basic, tmp_path):
