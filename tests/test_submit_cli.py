@@ -187,7 +187,7 @@ def test_login_validate_submit_wait_results_leaderboard(participant, basic, tmp_
     assert re.search(r"upload pred\.zip: 100%", done.stderr), done.stderr  # the progress bar reached the end
     assert f"submission {submission_id}: finished" in done.stderr  # the live status line
     assert "Pose tracking (poseval protocol)" in done.stdout and "MOTA" in done.stdout and "HOTA" in done.stdout
-    assert f"/challenges/conf?task=pose-tracking&split=test" in done.stdout
+    assert "/challenges/conf?task=pose-tracking&split=test" in done.stdout
 
     results = json.loads(_ok(participant.run("results", str(submission_id), "--json")).stdout)
     assert results == offline_results(basic / "gt", basic / "pred", "poseval", "pose-tracking", tmp_path / "r.json")

@@ -114,7 +114,9 @@ class Api:
         return response
 
     def json(self, method: str, path: str, what: str, **kwargs):
-        response = self.request(method, path, what, **kwargs)
+        return self.parse(self.request(method, path, what, **kwargs), what)
+
+    def parse(self, response: httpx.Response, what: str):
         try:
             return response.json()
         except ValueError as exc:
