@@ -14,6 +14,7 @@ import shutil
 import stat
 import subprocess
 import sys
+import time
 import zipfile
 from pathlib import Path
 
@@ -23,6 +24,7 @@ from click.testing import CliRunner
 from conftest import data_path
 from server_helpers import (
     REPO_ROOT,
+    Process,
     api_server,
     celery_worker,
     free_port,
@@ -154,6 +156,15 @@ def test_login_stores_the_token_in_a_0600_file_and_checks_it(tmp_path, embedded)
     wrong = person.run("login", embedded["base"], "--token-stdin", stdin="pt_not-a-token\n")
     assert wrong.returncode == 4 and "HTTP 401" in wrong.stderr and "invalid or revoked token" in wrong.stderr
     assert json.loads(person.credentials.read_text())["tokens"][embedded["base"]] == embedded["token"]  # kept
+
+    # Without XDG_CONFIG_HOME (or with a relative one, which the XDG spec says to ignore): ~/.config.
+    for value in ("", "relative/dir"):
+        fallback = person.run("login", embedded["base"], "--token-stdin", stdin=embedded["token"] + "\n",
+                              env={"XDG_CONFIG_HOME": value})
+        _ok(fallback)
+        home_file = person.home / ".config" / "posetrack-bench" / "credentials.json"
+        assert str(home_file) in fallback.stdout and stat.S_IMODE(home_file.stat().st_mode) == 0o600
+        assert stat.S_IMODE(home_file.parent.stat().st_mode) == 0o700
 
     _ok(person.run("logout"))
     assert json.loads(person.credentials.read_text()) == {"tokens": {}}
@@ -345,6 +356,56 @@ def test_server_down_exits_3_with_retry_advice(tmp_path, basic):
     upload = person.run("--url", down, "submit", str(basic / "pred"), "--challenge", "conf", "--task",
                         "pose-tracking", "--split", "test", "--method", "m", env={"POSETRACK_TOKEN": "pt_x"})
     assert upload.returncode == 3 and f"cannot reach {down}" in upload.stderr
+
+
+def test_wait_rides_out_a_server_restart(tmp_path, basic):
+    """``wait`` started while the server is down finishes once it is back (same port), and gives
+    up with exit 3 when the trouble outlasts --patience."""
+    data_dir = tmp_path / "data"
+    env = server_env(data_dir, embedded="true", write_rate_per_minute=0)
+    token = _setup_server(env, basic)
+    port = free_port()
+    base = f"http://127.0.0.1:{port}"
+    person = Participant(tmp_path / "home", base)
+
+    def serve(log: str) -> Process:
+        server = Process([sys.executable, "-m", "server.cli", "serve", "--embedded", "--port", str(port)], env,
+                         tmp_path / log)
+        server.wait_for_log("posetrack-server on", timeout=60)
+        deadline = time.monotonic() + 60
+        while True:
+            try:
+                if httpx.get(f"{base}/health", timeout=1).status_code == 200:
+                    return server
+            except httpx.TransportError:
+                pass
+            assert time.monotonic() < deadline, server.log()
+            time.sleep(0.1)
+
+    server = serve("first.log")
+    try:
+        _ok(person.run("login", base, "--token-stdin", stdin=token + "\n"))
+        submission_id = int(_ok(person.run("submit", str(basic / "pred"), "--challenge", "conf", "--task",
+                                           "pose-tracking", "--split", "test", "--method", "m", "--no-wait")).stdout)
+    finally:
+        server.stop()
+    gave_up = person.run("wait", str(submission_id), "--patience", "1")
+    assert gave_up.returncode == 3 and f"submission {submission_id} is safe on the server" in gave_up.stderr
+    waiting = subprocess.Popen([sys.executable, "-m", "server.client.cli", "wait", str(submission_id)], cwd=REPO_ROOT,
+                               env=person.env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        time.sleep(3)  # the wait meets a closed port first
+        server = serve("second.log")
+        try:
+            out, err = waiting.communicate(timeout=120)
+        finally:
+            server.stop()
+    finally:
+        if waiting.poll() is None:
+            waiting.kill()
+    assert waiting.returncode == 0, err
+    assert "server unreachable or failing" in err and f"submission {submission_id}: finished" in err
+    assert "Pose tracking (poseval protocol)" in out
 
 
 def test_every_command_has_help():

@@ -205,8 +205,10 @@ def _wait(api: Api, submission_id: int, timeout: float, *, network_patience: flo
                     error.advice = (f"submission {submission_id} is safe on the server; check it later with "
                                     f"`posetrack-submit status {submission_id}`")
                     raise
-                live.show(f"submission {submission_id}: server unreachable, retrying ({elapsed:.0f} s)", "trouble")
-                time.sleep(min(delay, 5.0))
+                live.show(f"submission {submission_id}: server unreachable or failing (HTTP {error.status_code or '-'}), "
+                          f"retrying ({elapsed:.0f} s)", "trouble")
+                time.sleep(delay)
+                delay = min(delay * 1.5, 5.0)
                 continue
             live.show(f"submission {submission_id}: {view['status']} ({elapsed:.1f} s)", view["status"])
             if view["status"] in FINAL:
@@ -236,11 +238,13 @@ def _finish(api: Api, view: dict, as_json: bool) -> None:
 @click.argument("submission_id", type=int)
 @click.option("--timeout", "wait_timeout", default=3600.0, show_default=True, type=click.FloatRange(min=0),
               help="Seconds to wait before giving up.")
+@click.option("--patience", default=60.0, show_default=True, type=click.FloatRange(min=0),
+              help="Seconds of network or server trouble to ride out before giving up.")
 @click.option("--json", "as_json", is_flag=True, help="Print the final submission JSON instead of tables.")
 @pass_context
 @handled
-def wait_command(ctx: Context, submission_id: int, wait_timeout: float, as_json: bool) -> None:
+def wait_command(ctx: Context, submission_id: int, wait_timeout: float, patience: float, as_json: bool) -> None:
     """Wait for a submission to finish, then print its results (exit 3 if it failed)."""
     with ctx.api() as api:
-        view = _wait(api, submission_id, wait_timeout)
+        view = _wait(api, submission_id, wait_timeout, network_patience=patience)
     _finish(api, view, as_json)
