@@ -2,10 +2,17 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
 DATA_ROOT = REPO_ROOT / "tests" / "data"
+
+# numba's compile cache (``cache=True``) lives beside the sources by default, where a fresh clone
+# starts cold; a directory under .venv keeps it across runs (a cold compile of the multicut
+# kernels takes about a minute). Set before any test module imports numba, which reads it on
+# import; inherited by the server and worker subprocesses. scripts/test sets the same directory.
+os.environ.setdefault("NUMBA_CACHE_DIR", str(REPO_ROOT / ".venv" / "numba-cache"))
 
 
 def data_path(*parts: str) -> Path:
