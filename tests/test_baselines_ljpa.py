@@ -448,7 +448,8 @@ def test_roof_dual_undo_trail_restores_the_residual_and_its_bitsets():
 
 
 def test_lowest_set_bit_by_intrinsic_and_by_de_bruijn_look_up():
-    numba = pytest.importorskip("numba")
+    import numba
+
     de_bruijn = numba.njit(ljpa_flow._lowbit_de_bruijn)  # the fallback when the intrinsic is missing
     rng = np.random.default_rng(5)
     words = [np.uint64(1) << np.uint64(b) for b in range(64)]

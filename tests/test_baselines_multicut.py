@@ -117,7 +117,6 @@ def test_connected_relabel_splits_a_disconnected_label():
 
 
 def test_bioimage_solver_agrees_with_numpy_on_easy_graph():
-    pytest.importorskip("bioimage_cpp")
     problem = _random_problem(5)
     numpy_labels = solve(problem, solver="numpy")
     bio_labels = solve(problem, solver="bioimage")

@@ -8,8 +8,6 @@ from click.testing import CliRunner
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-pytest.importorskip("numba")
-
 from baselines.cli import cli as baselines_cli  # noqa: E402
 from baselines.evidence import evidence_path, read_evidence  # noqa: E402
 from baselines.multicut import (  # noqa: E402

@@ -6,10 +6,9 @@ definition of DESIGN.md §4; its MATCH/SWITCH events then give the same counts a
 
 from __future__ import annotations
 
+import motmetrics
 import numpy as np
 import pytest
-
-motmetrics = pytest.importorskip("motmetrics")
 
 from evaluator.evaluate import evaluate  # noqa: E402
 from evaluator.formats import load_collection  # noqa: E402

@@ -117,8 +117,7 @@ def test_conformance_case_matches_expected_and_live_pycocotools():
 def test_random_files_match_live_pycocotools(tmp_path, seed):
     rng = np.random.default_rng(seed)
     gt_doc, results = random_coco(rng, boxes=seed % 3 == 2)
-    if not results:
-        pytest.skip("pycocotools cannot load an empty results list")
+    assert results, "pycocotools cannot load an empty results list: every seed here must give results"
     live = pycocotools_stats(gt_doc, results)
     ours = own_stats(tmp_path, gt_doc, results)
     for name in STAT_NAMES:

@@ -22,7 +22,8 @@ class OwnRedis:
     def __init__(self, directory: Path):
         self.binary = shutil.which("redis-server")
         if self.binary is None:
-            pytest.skip("redis-server is not installed")
+            pytest.skip("redis-server is not installed (apt-get install -y redis-server; scripts/test then starts "
+                        "the machine's Redis via scripts/services, and these tests start their own)")
         self.directory, self.port, self.popen = directory, free_port(), None
         self.url = f"redis://127.0.0.1:{self.port}/0"
 
@@ -60,12 +61,13 @@ class OwnPostgres:
     def __init__(self):
         bins = sorted(Path("/usr/lib/postgresql").glob("*/bin/pg_ctl"))
         if not bins:
-            pytest.skip("PostgreSQL server binaries (/usr/lib/postgresql/*/bin) are not installed")
+            pytest.skip("PostgreSQL server binaries (/usr/lib/postgresql/*/bin) are not installed (apt-get install -y "
+                        "postgresql; scripts/test then starts the cluster via scripts/services)")
         self.bin = bins[-1].parent
         self.prefix: list[str] = []
         if os.geteuid() == 0:
             if shutil.which("runuser") is None:
-                pytest.skip("running as root without runuser: cannot start PostgreSQL as a non-root user")
+                pytest.skip("running as root without runuser (util-linux): cannot start PostgreSQL as a non-root user")
             self.prefix = ["runuser", "-u", "postgres", "--"]
         # Directly under /tmp: pytest's tmp folders are private to root, which postgres cannot enter.
         self.root = Path(tempfile.mkdtemp(prefix="posetrack-pg-"))
@@ -79,7 +81,7 @@ class OwnPostgres:
     def _run(self, tool: str, *args: str) -> None:
         done = subprocess.run([*self.prefix, str(self.bin / tool), *args], capture_output=True, text=True, timeout=60)
         if done.returncode != 0:
-            pytest.skip(f"{tool} failed: {done.stderr[-500:]}")
+            pytest.fail(f"{tool} {' '.join(args)} failed: {done.stderr[-500:]}")
 
     def start(self) -> None:
         options = f"-p {self.port} -k {self.root} -c listen_addresses=127.0.0.1 -c fsync=off"

@@ -109,7 +109,7 @@ def test_valid_document_reads_without_errors(valid_doc):
 
 # --- schemathesis ---------------------------------------------------------------------------------
 
-schemathesis = pytest.importorskip("schemathesis", reason="schemathesis is not installed (test extra)")
+import schemathesis  # noqa: E402 - the schemathesis part of the file
 
 
 @pytest.fixture(scope="module")

@@ -25,10 +25,7 @@ def corpus():
 
 def pytest_generate_tests(metafunc):
     if "hostile" in metafunc.fixturenames:
-        try:
-            cases = corpus()
-        except pytest.skip.Exception:
-            cases = []
+        cases = corpus()
         metafunc.parametrize("hostile", cases, ids=[c.name for c in cases])
 
 

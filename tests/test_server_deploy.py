@@ -8,10 +8,9 @@ import shlex
 
 import click
 import pytest
+import yaml
 
 from server.cli import cli
-
-yaml = pytest.importorskip("yaml")
 
 from conftest import REPO_ROOT  # noqa: E402
 

@@ -29,8 +29,9 @@ TASKS = ("pose-estimation", "pose-tracking")
 pytestmark = pytest.mark.browser
 
 if not CHROMIUM.exists():
-    pytest.skip(f"Chromium not found at {CHROMIUM} (apt-get install -y chromium)", allow_module_level=True)
-sync_api = pytest.importorskip("playwright.sync_api", reason="the playwright Python package is not installed")
+    pytest.skip(f"Chromium not found at {CHROMIUM}: scripts/test installs it (scripts/services runs "
+                "apt-get install -y chromium chromium-driver when run as root)", allow_module_level=True)
+from playwright import sync_api  # noqa: E402 - the test extra installs it; only the browser may be missing
 
 # The API without its in-process worker, so the tests decide when evaluations run.
 SERVE = """
