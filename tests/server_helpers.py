@@ -41,7 +41,8 @@ def postgres_reachable() -> str | None:
             connection.execute("SELECT 1")
         return None
     except Exception as exc:  # noqa: BLE001
-        return f"PostgreSQL unreachable at 127.0.0.1:5432 ({type(exc).__name__}: {exc})"
+        return (f"PostgreSQL unreachable at 127.0.0.1:5432 ({type(exc).__name__}: {exc}); scripts/test starts it "
+                "(scripts/services: pg_ctlcluster ... main start)")
 
 
 def redis_reachable() -> str | None:
@@ -51,7 +52,8 @@ def redis_reachable() -> str | None:
         redis.Redis(host="127.0.0.1", port=6379, socket_timeout=1, socket_connect_timeout=1).ping()
         return None
     except Exception as exc:  # noqa: BLE001
-        return f"Redis unreachable at 127.0.0.1:6379 ({type(exc).__name__}: {exc})"
+        return (f"Redis unreachable at 127.0.0.1:6379 ({type(exc).__name__}: {exc}); scripts/test starts it "
+                "(scripts/services: redis-server --daemonize yes --port 6379)")
 
 
 @contextmanager
@@ -85,7 +87,8 @@ def fresh_redis_db():
         if client.set("posetrack-test-session", owner, nx=True, ex=1800):
             break
     else:
-        pytest.skip(f"every Redis db in {list(REDIS_DBS)} is in use by another test session")
+        pytest.skip(f"every Redis db in {list(REDIS_DBS)} at 127.0.0.1:6379 is claimed by another test session "
+                    "(key posetrack-test-session; claims expire after 30 min)")
     for key in client.keys("*"):
         if key != b"posetrack-test-session":
             client.delete(key)
@@ -164,6 +167,34 @@ def celery_worker(env: dict, log_path: Path, concurrency: int = 1):
         yield worker
     finally:
         worker.stop()
+
+
+def task_outcome(env: dict, submission_id: int, timeout: float = 60):
+    """The ``server.evaluate`` task of the submission's newest outbox message as Celery's result
+    backend holds it (state and return value or exception): what a worker did, read from the
+    backend instead of the worker's log text. ``env`` is a :func:`server_env` with database and
+    broker."""
+    from sqlalchemy import select
+
+    from server.db import Database
+    from server.models import Evaluation, OutboxMessage
+    from server.services.evaluation import delivery_id
+    from server.settings import Settings
+    from server.worker.celery_app import make_celery
+
+    db = Database(env["POSETRACK_DATABASE_URL"])
+    try:
+        with db.read_session() as session:
+            message = session.scalars(select(OutboxMessage).join(Evaluation)
+                                      .where(Evaluation.submission_id == submission_id)
+                                      .order_by(OutboxMessage.id.desc())).first()
+            delivery = delivery_id(message)
+    finally:
+        db.dispose()
+    celery = make_celery(Settings(broker_url=env["POSETRACK_BROKER_URL"], data_dir=Path(env["POSETRACK_DATA_DIR"])))
+    result = celery.AsyncResult(delivery)
+    value = result.get(timeout=timeout, propagate=False)
+    return result.state, value
 
 
 @contextmanager

@@ -13,7 +13,7 @@ import httpx
 import pytest
 from conftest import data_path
 from server_helpers import (api_server, celery_worker, fresh_postgres_database, fresh_redis_db, prepare_database,
-                            server_env, submit, wait_status, zip_folder)
+                            server_env, submit, task_outcome, wait_status, zip_folder)
 from sqlalchemy import func, select, update
 from test_reliability_services import OwnPostgres, OwnRedis
 
@@ -95,24 +95,30 @@ def test_redis_restart_with_queued_submissions_loses_none(redis_stack):
 
 
 def test_duplicate_delivery_writes_one_result(redis_stack):
+    """The outbox message and three duplicates of it: each delivery's task ends (its result in
+    Celery's result backend), one of them evaluates ("finished", one claim) and the others find
+    the evaluation owned or done ("skipped")."""
     from server.worker.celery_app import CeleryDispatcher, make_celery
 
     stack = redis_stack
     submission_id = _submit(stack)
     with stack["db"].read_session() as session:
         evaluation_id = session.scalar(select(Evaluation.id).where(Evaluation.submission_id == submission_id))
-    dispatcher = CeleryDispatcher(make_celery(stack["settings"]))
-    for delivery in ("duplicate-a", "duplicate-b", "duplicate-c"):  # plus the original outbox message
-        dispatcher.publish(evaluation_id, delivery)
-    with celery_worker(stack["env"], stack["dir"] / "duplicates.log", concurrency=2) as worker:
+        original = session.scalar(select(OutboxMessage.id).where(OutboxMessage.evaluation_id == evaluation_id))
+    celery = make_celery(stack["settings"])
+    duplicates = ("duplicate-a", "duplicate-b", "duplicate-c")
+    for delivery in duplicates:
+        CeleryDispatcher(celery).publish(evaluation_id, delivery)
+    with celery_worker(stack["env"], stack["dir"] / "duplicates.log", concurrency=2):
         body = wait_status(stack["client"], "", submission_id, token=stack["token"], timeout=90)
-        deadline = time.monotonic() + 30
-        while worker.log().count("succeeded") < 4 and time.monotonic() < deadline:
-            time.sleep(0.2)
-        log = worker.log()
+        outcomes = sorted(celery.AsyncResult(delivery).get(timeout=60)
+                          for delivery in (f"outbox-{original}", *duplicates))
     assert body["status"] == "finished"
-    assert log.count(f"[{'duplicate-a'}] succeeded") == 1 and log.count("succeeded in") >= 4
-    assert [status for status, _ in evaluations_of(stack["db"], submission_id)] == ["finished"]
+    assert outcomes == ["finished", "skipped", "skipped", "skipped"]
+    with stack["db"].read_session() as session:
+        assert session.scalar(select(Evaluation.attempts).where(Evaluation.id == evaluation_id)) == 1
+    statuses = evaluations_of(stack["db"], submission_id)
+    assert len(statuses) == 1 and statuses[0][0] == "finished" and statuses[0][1] > 0
     assert duplicated_rows(stack["db"]) == []
 
 
@@ -130,7 +136,10 @@ def test_sweeper_requeues_work_whose_worker_was_lost(redis_stack):
         session.execute(update(Evaluation).where(Evaluation.submission_id == submission_id).values(
             status="running", claimed_by="outbox-lost", attempts=1, lease_expires_at=utcnow()))
         session.execute(update(Submission).where(Submission.id == submission_id).values(status="running"))
-    with celery_worker(stack["env"], stack["dir"] / "sweeper.log"):
+    # Only the lease-expiry path may re-queue here: the module's 3 s republish of unclaimed queued
+    # work would add a third message whenever the worker claims later than that.
+    env = {**stack["env"], "POSETRACK_QUEUED_REPUBLISH_SECONDS": "3600"}
+    with celery_worker(env, stack["dir"] / "sweeper.log"):
         body = wait_status(stack["client"], "", submission_id, token=stack["token"], timeout=90)
     assert (body["status"], body["error"]) == ("finished", None)
     with stack["db"].read_session() as session:
@@ -174,6 +183,8 @@ def test_hard_time_limit_fails_the_submission_with_a_message_and_refunds_the_quo
     # lands first records the failure.
     assert body["error"] in ("evaluation exceeded the hard time limit of 0.3 s",
                              "evaluation exceeded the soft time limit")
+    # Celery's log: with equal limits the result backend holds either the hard limit's failure or
+    # the soft one's returned "failed", so only the log tells that the hard limit fired.
     assert "Hard time limit (0.3" in log
     assert stack["client"].get(quota_url, headers=auth(stack["token"])).json()["used_total"] == used_before
     assert [status for status, rows in evaluations_of(stack["db"], submission_id)] == ["failed"]
@@ -193,14 +204,15 @@ def test_hard_time_limit_in_a_chord_chunk_fails_the_evaluation_at_once(redis_sta
     with celery_worker(env, stack["dir"] / "chunk-limit.log") as worker:
         body = wait_status(stack["client"], "", submission_id, token=stack["token"], timeout=150)
         log = worker.log()
-    assert "chord of" in log, log[-2000:]
+        outcome = task_outcome(stack["env"], submission_id)
+    assert outcome == ("SUCCESS", "chord of 1 chunks")
     assert body["status"] == "failed"
     # Equal soft and hard limits: usually the hard one lands first (then only the chunk's request
     # hook can record the failure: without it the evaluation stays running); when the soft one
     # does, the chunk returns its error as a value and merge_chunks records it.
     assert body["error"] in ("an evaluation chunk exceeded the hard time limit of 0.5 s",
                              "evaluation exceeded the soft time limit"), body["error"]
-    assert "Hard time limit (0.5" in log
+    assert "Hard time limit (0.5" in log  # the chunk's own task id is not in the database
     assert [status for status, rows in evaluations_of(stack["db"], submission_id)] == ["failed"]
     with stack["db"].read_session() as session:  # failed on the first claim, not after lease expiries
         assert session.scalar(select(Evaluation.attempts).where(Evaluation.submission_id == submission_id)) == 1
@@ -220,14 +232,17 @@ def test_worker_killed_mid_evaluation_finishes_after_a_worker_returns_with_one_e
             return session.scalar(select(Evaluation.status).where(Evaluation.submission_id == submission_id))
 
     with celery_worker(env, stack["dir"] / "mid-1.log") as worker:
-        deadline = time.monotonic() + 30
+        deadline = time.monotonic() + 90  # the worker's first claim; minutes on a loaded machine are possible
         while (current := status()) != "running":
             assert time.monotonic() < deadline and current == "queued", current
             time.sleep(0.02)
         time.sleep(0.3)
         assert status() == "running"
         worker.kill()
-    with celery_worker(env, stack["dir"] / "mid-2.log"):
+    # The returning worker has time enough: a loaded machine must not turn the test into a
+    # soft-limit failure (the redelivery after the 10 s visibility timeout is what is tested).
+    slow_ok = {**env, "POSETRACK_TASK_HARD_TIME_LIMIT": "120", "POSETRACK_TASK_SOFT_TIME_LIMIT": "110"}
+    with celery_worker(slow_ok, stack["dir"] / "mid-2.log"):
         body = wait_status(stack["client"], "", submission_id, token=stack["token"], timeout=90)
     assert (body["status"], body["error"]) == ("finished", None)
     statuses = evaluations_of(stack["db"], submission_id)

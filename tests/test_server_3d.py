@@ -27,6 +27,7 @@ from server_helpers import (
     shifted_3d,
     submit,
     synth3d_split,
+    task_outcome,
     wait_status,
     zip_folder,
 )
@@ -486,7 +487,7 @@ def stack(tmp_path_factory, data):
             import httpx
 
             with httpx.Client(timeout=30) as client:
-                yield {"base": base, "tokens": tokens, "client": client, "worker": worker}
+                yield {"base": base, "tokens": tokens, "client": client, "worker": worker, "env": env}
 
 
 @pytest.mark.services
@@ -498,7 +499,7 @@ def test_celery_result_equals_the_evaluator_as_one_task(stack, data, task):
     body = wait_status(stack["client"], stack["base"], response.json()["id"], token=token)
     assert (body["status"], body["error"]) == ("finished", None)
     assert body["results"] == normalised(EVALUATE[task](data[(task, "test")] / "gt", data[(task, "pred")]))
-    assert "chord of" not in stack["worker"].log()
+    assert task_outcome(stack["env"], response.json()["id"]) == ("SUCCESS", "finished")  # one task, no chord
 
 
 @pytest.mark.services

@@ -19,6 +19,7 @@ from server_helpers import (
     run_cli,
     server_env,
     submit,
+    task_outcome,
     wait_status,
     zip_folder,
 )
@@ -87,7 +88,7 @@ def test_chord_result_equals_the_offline_evaluator(stack, basic, tmp_path):
     assert (body["status"], body["error"]) == ("finished", None)
     expected = offline_results(basic / "gt", basic / "pred", "poseval", "pose-tracking", tmp_path / "r.json")
     assert body["results"] == expected
-    assert "chord of 2 chunks" in stack["worker"].log()
+    assert task_outcome(stack["env"], response.json()["id"]) == ("SUCCESS", "chord of 2 chunks")
 
 
 @pytest.mark.parametrize("task,metric,key", [("pose-estimation", "ap", "ap"), ("pose-tracking", "mota", "mota"),

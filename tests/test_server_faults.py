@@ -39,6 +39,18 @@ def stack(tmp_path_factory):
         db.dispose()
 
 
+def taken_by_a_worker(broker_url: str, delivery: str) -> bool:
+    """The message is in the broker's unacknowledged set (acks_late: a worker took it and has not
+    finished): kombu's Redis transport keeps it in the ``unacked`` hash until the ack."""
+    import redis
+
+    client = redis.Redis.from_url(broker_url)
+    try:
+        return any(f'"{delivery}"'.encode() in value for value in client.hvals("unacked"))
+    finally:
+        client.close()
+
+
 def result_counts(db, submission_id) -> tuple[int, int]:
     with db.read_session() as session:
         evaluations = session.scalars(select(Evaluation).where(Evaluation.submission_id == submission_id)).all()
@@ -60,9 +72,12 @@ def test_submission_made_without_a_worker_is_evaluated_when_one_starts(stack):
 def test_worker_killed_after_taking_the_message_loses_nothing_and_writes_once(stack):
     response = submit(stack["client"], "", stack["token"], "f", "pose-tracking", "test", zip_folder(stack["basic"] / "pred"))
     submission_id = response.json()["id"]
-    message = f"Task server.evaluate[outbox-{submission_id}] received"  # one outbox row per submission here
+    delivery = f"outbox-{submission_id}"  # one outbox row per submission here
     with celery_worker(stack["env"], stack["dir"] / "w2.log") as worker:
-        worker.wait_for_log(message, timeout=30)
+        deadline = time.monotonic() + 30
+        while not taken_by_a_worker(stack["env"]["POSETRACK_BROKER_URL"], delivery):
+            assert time.monotonic() < deadline, f"no worker took {delivery} within 30 s"
+            time.sleep(0.02)
         worker.kill()
     with celery_worker(stack["env"], stack["dir"] / "w3.log"):
         body = wait_status(stack["client"], "", submission_id, token=stack["token"], timeout=90)

@@ -136,6 +136,31 @@ def test_sweep_requeues_running_work_whose_lease_expired(env, basic):
     assert status(env, submission_id) == "finished"
 
 
+def test_sweep_requeues_lost_running_work_once_although_its_message_is_old(env, basic):
+    """The lease expired and the message went out longer than ``queued_republish_seconds`` ago:
+    one sweep re-queues it with one new message, not also a second one as "lost queued work"
+    (the cause of the (3, 2) == (2, 2) failure of the sweeper test with a slow worker start)."""
+    new_submission(env, basic)
+    evaluation_id, delivery = env.client.app.state.runtime.dispatcher.take()
+    evaluation.claim(env.db, env.settings, evaluation_id, delivery)  # the worker then "dies"
+    long_ago = utcnow() - timedelta(seconds=env.settings.queued_republish_seconds + 60)
+    with env.db.session() as session:
+        session.execute(update(Evaluation).where(Evaluation.id == evaluation_id)
+                        .values(lease_expires_at=utcnow() - timedelta(seconds=1)))
+        session.execute(update(OutboxMessage).where(OutboxMessage.evaluation_id == evaluation_id)
+                        .values(published_at=long_ago))
+    recorder = Recorder()
+    outbox.sweep(env.db, recorder, env.settings)
+    with env.db.read_session() as session:
+        messages = session.scalars(select(OutboxMessage.id).where(OutboxMessage.evaluation_id == evaluation_id)).all()
+    assert len(messages) == 2
+    ((sent_id, new_delivery),) = [m for m in recorder.sent if m[0] == evaluation_id]
+    assert new_delivery == f"outbox-{max(messages)}"
+    assert evaluation.run_in_process(env.db, env.settings, sent_id, new_delivery) == "finished"
+    with env.db.read_session() as session:
+        assert session.get(Evaluation, evaluation_id).attempts == 2
+
+
 def test_sweep_gives_up_after_three_lost_attempts(env, basic):
     submission_id = new_submission(env, basic)
     evaluation_id, _ = env.client.app.state.runtime.dispatcher.take()

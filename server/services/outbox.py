@@ -77,6 +77,16 @@ def sweep(db: Database, dispatcher: Dispatcher, settings: Settings, *, redeliver
     requeued = gave_up = 0
     created: list[OutboxMessage] = []
     with db.session() as session:
+        # Lost queued work is looked up before the stale running work is set back to queued: an
+        # evaluation re-queued just now would otherwise count as lost too when its old message
+        # is older than queued_republish_seconds, and get a second new message in the same sweep.
+        lost_before = now - timedelta(seconds=settings.queued_republish_seconds)
+        newest = (select(OutboxMessage.evaluation_id, func.max(OutboxMessage.id).label("message_id"))
+                  .group_by(OutboxMessage.evaluation_id).subquery())
+        lost = session.scalars(
+            select(Evaluation).join(newest, newest.c.evaluation_id == Evaluation.id)
+            .join(OutboxMessage, OutboxMessage.id == newest.c.message_id)
+            .where(Evaluation.status == "queued", OutboxMessage.published_at < lost_before)).all()
         stale = session.scalars(select(Evaluation).where(
             Evaluation.status == "running", Evaluation.lease_expires_at < now)).all()
         for evaluation in stale:
@@ -87,13 +97,6 @@ def sweep(db: Database, dispatcher: Dispatcher, settings: Settings, *, redeliver
                 evaluation.status, evaluation.claimed_by, evaluation.lease_expires_at = "queued", None, None
                 created.append(OutboxMessage(evaluation_id=evaluation.id, attempts=0))
                 requeued += 1
-        lost_before = now - timedelta(seconds=settings.queued_republish_seconds)
-        newest = (select(OutboxMessage.evaluation_id, func.max(OutboxMessage.id).label("message_id"))
-                  .group_by(OutboxMessage.evaluation_id).subquery())
-        lost = session.scalars(
-            select(Evaluation).join(newest, newest.c.evaluation_id == Evaluation.id)
-            .join(OutboxMessage, OutboxMessage.id == newest.c.message_id)
-            .where(Evaluation.status == "queued", OutboxMessage.published_at < lost_before)).all()
         for evaluation in lost:
             created.append(OutboxMessage(evaluation_id=evaluation.id, attempts=0))
         republished = len(lost)
