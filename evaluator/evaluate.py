@@ -13,7 +13,7 @@ from __future__ import annotations
 import io
 import json
 from dataclasses import dataclass, field
-from typing import Callable, Iterable, Iterator, Sequence as Seq
+from typing import Any, Callable, Iterable, Iterator, Sequence as Seq
 
 import numpy as np
 
@@ -60,7 +60,7 @@ class SequenceStats:
     threshold: float = THRESHOLD
 
     def to_bytes(self) -> bytes:
-        arrays = {f"{i}/{key}": value for i, rec in enumerate(self.records) for key, value in rec.items()}
+        arrays: dict[str, Any] = {f"{i}/{key}": value for i, rec in enumerate(self.records) for key, value in rec.items()}
         meta = {
             "protocol": self.protocol, "tasks": list(self.tasks), "names": self.names, "version": __version__,
             "threshold": self.threshold,

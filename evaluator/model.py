@@ -7,6 +7,7 @@ Joint axes use the internal order of ``evaluator.joints`` (15 joints).
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -44,7 +45,7 @@ class Sequence:
     # Keypoints are NaN only where the file marks them missing ((0, 0, 0) in 2018, no point in
     # 2017); ``visibility`` keeps the file's flag, so each protocol applies its own GT rule.
     has_occlusion_flags: bool = False  # GT distinguishes occluded (1) from visible (2)
-    extra: dict = field(default_factory=dict)  # format details kept for round trips
+    extra: dict[str, Any] = field(default_factory=dict)  # format details kept for round trips
 
     @property
     def num_frames(self) -> int:

@@ -67,6 +67,7 @@ def align_frames(gt: Sequence, pred: Sequence, by: str) -> tuple[np.ndarray, str
         matched = int((out >= 0).sum())
         if best is None or matched > best[0]:
             best = (matched, out, key)
+    assert best is not None  # candidates is not empty
     return best[1], best[2]
 
 

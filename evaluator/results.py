@@ -149,7 +149,7 @@ def _analysis(stats: SequenceStats) -> dict:
     out: dict = {"ranked_by": key, "difficulty_ranking": ranking}
     if "map" in heads and "mota" in heads:
         ok = ~np.isnan(heads["map"]) & ~np.isnan(heads["mota"])
-        corr = {"pearson": None, "spearman": None, "num_sequences": int(ok.sum())}
+        corr: dict[str, float | int | None] = {"pearson": None, "spearman": None, "num_sequences": int(ok.sum())}
         if ok.sum() >= 3 and np.std(heads["map"][ok]) > 0 and np.std(heads["mota"][ok]) > 0:
             from scipy.stats import pearsonr, spearmanr
 

@@ -21,7 +21,7 @@ MAX_ABS_COORDINATE = 1e7  # pixels; anything larger is a unit or encoding mistak
 MAX_LISTED = 10  # frames listed by name in one problem
 
 
-def _listing(values: Iterable, total: int) -> str:
+def _listing(values: Iterable[object], total: int) -> str:
     values = list(values)[:MAX_LISTED]
     more = f" and {total - len(values)} more" if total > len(values) else ""
     return ", ".join(str(v) for v in values) + more

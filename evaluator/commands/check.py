@@ -34,6 +34,7 @@ def check_command(reference_path: Path, results_path: Path, tolerance: float, js
         for problem in report.errors:
             click.echo(str(problem), err=True)
         sys.exit(2)
+    assert reference is not None and results is not None  # a failed load left an error in the report
     result = compare(reference, results, tolerance=tolerance)
     if json_out is not None:
         from ..formats.jsonio import dumps, write_atomic

@@ -41,7 +41,7 @@ def coco_command(gt_path: Path, results_path: Path, output_json: Path | None) ->
     report = Report()
     gt = read_coco_ground_truth(gt_path, report)
     detections = read_coco_results(results_path, gt, report) if gt is not None else None
-    if detections is None or not report.ok:
+    if gt is None or detections is None or not report.ok:
         for problem in report.errors:
             click.echo(str(problem), err=True)
         sys.exit(2)

@@ -77,7 +77,7 @@ def _split_merged(doc: Any) -> dict[str, Any] | None:
         names = sorted(set(folder_of.values()))
         if len(names) <= 1 or not all(names):
             return None
-        parts = {n: {**doc, "images": [], "annotations": []} for n in names}
+        parts: dict[str, Any] = {n: {**doc, "images": [], "annotations": []} for n in names}
         for image in doc["images"]:
             parts[folder_of[image.get("id")]]["images"].append(image)
         for ann in doc.get("annotations") or []:
@@ -87,7 +87,7 @@ def _split_merged(doc: Any) -> dict[str, Any] | None:
             parts[key]["annotations"].append(ann)
         return parts
     if fmt == "posetrack17" and isinstance(doc.get("annolist"), list):
-        parts: dict[str, Any] = {}
+        parts = {}
         for frame in doc["annolist"]:
             try:
                 image = frame["image"][0] if isinstance(frame["image"], list) else frame["image"]

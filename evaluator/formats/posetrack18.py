@@ -60,10 +60,11 @@ def keypoint_table(doc: dict, problems: _FileProblems, required: bool) -> np.nda
         if not isinstance(categories, list) or len(categories) != 1 or not isinstance(categories[0], dict):
             problems.error("categories", describe(categories), "a list with exactly one 'person' category")
             return None
-        names = categories[0].get("keypoints")
-        if not isinstance(names, list) or not all(isinstance(n, str) for n in names):
-            problems.error("categories[0].keypoints", describe(names), "a list of keypoint names")
+        listed = categories[0].get("keypoints")
+        if not isinstance(listed, list) or not all(isinstance(n, str) for n in listed):
+            problems.error("categories[0].keypoints", describe(listed), "a list of keypoint names")
             return None
+        names = listed
     unknown = [n for n in names if n not in JOINT_INDEX and n not in POSETRACK18_KEYPOINTS]
     missing = [n for n in JOINT_INDEX if n not in names]
     if unknown or missing or len(set(names)) != len(names):

@@ -209,7 +209,7 @@ def _stars(pairs, g_loc, h_loc, g_cnt, h_cnt, dist, num_g, num_h) -> tuple[np.nd
     gc, hc = g_cnt[gl], h_cnt[hl]
     g_star = ~(np.bincount(gl, weights=hc != 1, minlength=num_g) > 0)[gl]
     h_star = ~(np.bincount(hl, weights=gc != 1, minlength=num_h) > 0)[hl]
-    chosen = []
+    chosen: list[np.ndarray] = []
     for star, centre in ((g_star, gl), (h_star, hl)):
         members = pairs[star]
         if members.size:
@@ -217,8 +217,7 @@ def _stars(pairs, g_loc, h_loc, g_cnt, h_cnt, dist, num_g, num_h) -> tuple[np.nd
             first = np.ones(order.size, dtype=bool)
             first[1:] = centre[star][order][1:] != centre[star][order][:-1]
             chosen.append(members[order[first]])
-    chosen = np.concatenate(chosen) if chosen else np.zeros(0, np.intp)
-    return chosen, pairs[~g_star & ~h_star]
+    return (np.concatenate(chosen) if chosen else np.zeros(0, np.intp)), pairs[~g_star & ~h_star]
 
 
 def _simple_pairs(pair_gt: np.ndarray, pair_pr: np.ndarray, num_gt: int, num_pr: int) -> np.ndarray:

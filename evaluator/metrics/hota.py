@@ -46,7 +46,7 @@ FP = #prediction entries - TP, exactly.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Iterable
+from typing import Any, Iterable
 
 import numpy as np
 from scipy.optimize import linear_sum_assignment
@@ -282,7 +282,7 @@ def hota_values(counts: np.ndarray) -> dict[str, np.ndarray]:
     }
 
 
-def hota_result(stats: HotaStats) -> dict:
+def hota_result(stats: HotaStats) -> dict[str, Any]:
     """Per-joint and Total HOTA, DetA, DetRe, DetPr, AssA, AssRe, AssPr, LocA in percent.
 
     Each value is the mean over the 19 alphas; ``per_alpha`` gives the Total curves and the pooled
@@ -295,7 +295,7 @@ def hota_result(stats: HotaStats) -> dict:
     per_joint = hota_values(counts)
     totals = hota_values(counts.sum(axis=1))
     empty = (counts[0] + counts[1] + counts[2]).sum(axis=1) == 0  # (15,) nothing to score
-    result: dict = {}
+    result: dict[str, Any] = {}
     for name, values in per_joint.items():
         means = 100.0 * values.mean(axis=1)
         means[empty] = np.nan

@@ -26,7 +26,7 @@ Assumes at most one GT entry per (frame, joint, GT id) and one prediction entry 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Iterable
+from typing import Any, Iterable
 
 import numpy as np
 from scipy.optimize import linear_sum_assignment
@@ -116,7 +116,7 @@ def idf1_values(idtp: np.ndarray, idfp: np.ndarray, idfn: np.ndarray) -> dict[st
     }
 
 
-def idf1_result(stats: IdStats) -> dict:
+def idf1_result(stats: IdStats) -> dict[str, Any]:
     """Per-joint and Total IDF1 / IDP / IDR (percent) and the counts.
 
     Total pools the counts over the 15 joints before applying the formulas
@@ -125,7 +125,7 @@ def idf1_result(stats: IdStats) -> dict:
     """
     per_joint = idf1_values(stats.idtp, stats.idfp, stats.idfn)
     totals = idf1_values(stats.idtp.sum(), stats.idfp.sum(), stats.idfn.sum())
-    result: dict = {}
+    result: dict[str, Any] = {}
     for name, values in per_joint.items():
         table = {joint: float(values[j]) for j, joint in enumerate(JOINT_NAMES)}
         table["total"] = float(totals[name])

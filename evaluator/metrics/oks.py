@@ -30,6 +30,7 @@ vectorised over all images, thresholds and area ranges, and matches pycocotools 
 from __future__ import annotations
 
 import warnings
+from typing import Any
 from dataclasses import dataclass
 
 import numpy as np
@@ -137,7 +138,8 @@ def _stable_order(*keys: np.ndarray) -> np.ndarray:
     return order
 
 
-def _evaluate_category(gt: KeypointGroundTruth, det: KeypointDetections, sigmas: np.ndarray):
+def _evaluate_category(gt: KeypointGroundTruth, det: KeypointDetections,
+                       sigmas: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Matching of one category: per area range and threshold, the pooled detections' flags."""
     images = gt.image_ids
     num_images = images.size
@@ -216,7 +218,7 @@ def _evaluate_category(gt: KeypointGroundTruth, det: KeypointDetections, sigmas:
     return matched_flat, ignored_flat, num_relevant_gt
 
 
-def _accumulate(matched: np.ndarray, ignored: np.ndarray, num_gt: np.ndarray):
+def _accumulate(matched: np.ndarray, ignored: np.ndarray, num_gt: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Per (threshold, area): precision at the recall points and final recall (-1 if no GT)."""
     num_areas, num_thr, num_det = matched.shape
     precision = -np.ones((num_thr, RECALL_POINTS.size, num_areas))
@@ -319,7 +321,7 @@ def _person_scores(person_scores: np.ndarray, joint_scores: np.ndarray, present:
     return np.nan_to_num(np.where(np.isnan(person_scores), mean_joint, person_scores), nan=0.0)
 
 
-def _inside_ignore_regions(points: np.ndarray, frame: np.ndarray, regions: tuple) -> np.ndarray:
+def _inside_ignore_regions(points: np.ndarray, frame: np.ndarray, regions: tuple[Any, ...]) -> np.ndarray:
     """(N, K) mask of the joints strictly inside an ignore polygon of their frame."""
     inside = np.zeros(points.shape[:2], dtype=bool)
     for f in np.unique(frame).tolist():
@@ -408,7 +410,7 @@ def posetrack_keypoint_sets(gt: Collection, pred: Collection) -> tuple[KeypointG
     return gt_set, det_set
 
 
-def posetrack_oks_ap(gt: Collection, pred: Collection, sigmas: np.ndarray = POSETRACK_SIGMAS) -> dict:
+def posetrack_oks_ap(gt: Collection, pred: Collection, sigmas: np.ndarray = POSETRACK_SIGMAS) -> dict[str, Any]:
     """OKS-AP / AR summary (percent) of PoseTrack collections with the 15 PoseTrack joints.
 
     Uses :data:`POSETRACK_SIGMAS` (COCO's for shared joints; head_bottom 0.08, head_top 0.06) and

@@ -22,6 +22,7 @@ from __future__ import annotations
 import io
 from dataclasses import dataclass, fields
 from pathlib import Path
+from typing import Any, ClassVar
 
 import numpy as np
 
@@ -86,6 +87,8 @@ def _concat(items: list, cls):
 
 class _ErrorArrays:
     """Serialisation of per-sequence error arrays (for map/reduce evaluation across workers)."""
+
+    __dataclass_fields__: ClassVar[dict[str, Any]]  # every subclass is a dataclass
 
     def to_bytes(self) -> bytes:
         buffer = io.BytesIO()

@@ -21,7 +21,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Iterable
+from typing import Any, Iterable
 
 import numpy as np
 import orjson
@@ -155,7 +155,8 @@ def _frames(doc, file: str, report: Report) -> list:
 
 def _fields(entry: dict, fields: dict[str, int], n: int, require: Iterable[str], file: str, path: str,
             report: Report) -> dict[str, np.ndarray] | None:
-    out, ok = {}, True
+    out: dict[str, np.ndarray] = {}
+    ok = True
     for key, dim in fields.items():
         if key not in entry:
             if key in require:
@@ -164,8 +165,10 @@ def _fields(entry: dict, fields: dict[str, int], n: int, require: Iterable[str],
             out[key] = np.full((n, dim), np.nan)
             continue
         array = _points(entry[key], n, dim, file, f"{path}.{key}", report)
-        ok &= array is not None
-        out[key] = array
+        if array is None:
+            ok = False
+        else:
+            out[key] = array
     return out if ok else None
 
 
@@ -202,7 +205,8 @@ def _read_body_file(file: Path, require: tuple[str, ...], report: Report) -> Bod
     else:
         num_joints = SKELETONS[skeleton].num_joints
     camera = _camera(doc.get("camera") if isinstance(doc, dict) else None, name, "camera", report)
-    frame_list, frame_ids, track_ids, rows = [], [], [], {k: [] for k in BODY_FIELDS}
+    frame_list, frame_ids, track_ids = [], [], []
+    rows: dict[str, list[np.ndarray]] = {k: [] for k in BODY_FIELDS}
     seen: dict[tuple[int, int], str] = {}
     for f, frame in enumerate(_frames(doc, name, report)):
         fpath = f"frames[{f}]"
@@ -238,6 +242,8 @@ def _read_body_file(file: Path, require: tuple[str, ...], report: Report) -> Bod
                 rows[k].append(values[k])
     if len(report.errors) > before:
         return None
+    # Without errors the skeleton was known and the camera valid (each reports one otherwise).
+    assert skeleton is not None and camera is not None and num_joints is not None
     j = num_joints
     return BodySequence(
         name=file.stem, source=name, skeleton=skeleton, camera=camera,
@@ -253,9 +259,9 @@ def _round_list(array: np.ndarray, digits: int) -> list:
 
 def body3d_document(seq: BodySequence, *, digits: int = 6) -> dict:
     """The JSON object of a body sequence; fields that are all NaN for a person are left out."""
-    frames = {int(f): [] for f in seq.frame_list}
+    frames: dict[int, list[dict[str, Any]]] = {int(f): [] for f in seq.frame_list}
     for i in range(seq.num_persons):
-        person = {"track_id": int(seq.track_ids[i])}
+        person: dict[str, Any] = {"track_id": int(seq.track_ids[i])}
         for key in BODY_FIELDS:
             values = getattr(seq, key)[i]
             if np.isfinite(values).all():
@@ -285,7 +291,7 @@ def _read_hand_file(file: Path, require: tuple[str, ...], report: Report) -> Han
     before = len(report.errors)
     n = NUM_HAND_KEYPOINTS
     frame_list, frame_cameras, frame_ids, sides, cameras = [], [], [], [], []
-    rows = {k: [] for k in HAND_FIELDS}
+    rows: dict[str, list[np.ndarray]] = {k: [] for k in HAND_FIELDS}
     seen: dict[tuple[int, str], str] = {}
     for f, frame in enumerate(_frames(doc, name, report)):
         fpath = f"frames[{f}]"
@@ -344,7 +350,7 @@ def hand3d_document(seq: HandSequence, *, digits: int = 9) -> dict:
         by_frame[int(f)] = hands
         frames.append({"frame_id": int(f), "camera": dict(zip(CAMERA_KEYS, (float(v) for v in camera))), "hands": hands})
     for i in range(seq.num_hands):
-        hand = {"side": str(seq.sides[i])}
+        hand: dict[str, Any] = {"side": str(seq.sides[i])}
         for key in HAND_FIELDS:
             values = getattr(seq, key)[i]
             if np.isfinite(values).all():
