@@ -17,6 +17,7 @@ from scipy.sparse.csgraph import connected_components, shortest_path
 
 from .multicut import MulticutProblem, energy, first_occurrence_ids
 
+
 @dataclass(frozen=True)
 class IlpResult:
     labels: np.ndarray  # best feasible labeling found (None-equivalent: empty when none)

@@ -203,7 +203,7 @@ class SpatialGrid:
                 + ty * ((1 - tx) * t[lo, hi, y0 + 1, x0] + tx * t[lo, hi, y0 + 1, x0 + 1]))
 
     @staticmethod
-    def from_trees(model) -> "SpatialGrid":
+    def from_trees(model) -> SpatialGrid:
         axis = -GRID_HALF_WIDTH + GRID_STEP * np.arange(int(round(2 * GRID_HALF_WIDTH / GRID_STEP)) + 1)
         g = axis.size
         gy, gx = np.meshgrid(axis, axis, indexing="ij")

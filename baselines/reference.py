@@ -21,8 +21,8 @@ from evaluator.evaluate import evaluate
 from evaluator.formats import load_collection
 from evaluator.validation import validate_submission
 
-from .pairwise import train_from_benchmark
 from .multicut import DEFAULT_SOLVER
+from .pairwise import train_from_benchmark
 from .runner import BASELINE_NAMES, run_baseline
 
 

@@ -25,9 +25,9 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
+from evaluator.formats import write_sequence  # noqa: E402
 from evaluator.joints import NUM_JOINTS  # noqa: E402
 from evaluator.model import Sequence  # noqa: E402
-from evaluator.formats import write_sequence  # noqa: E402
 
 TEMPLATE = np.array(
     [(-10, 120), (-10, 80), (-10, 40), (10, 40), (10, 80), (10, 120), (-40, 40), (-30, 15), (-20, -10),

@@ -17,7 +17,13 @@ import time
 
 import numpy as np
 
-from baselines.hands.reconstruct import back_project, normalised_rays, quadratic_coefficients, quadratic_roots, reconstruct
+from baselines.hands.reconstruct import (
+    back_project,
+    normalised_rays,
+    quadratic_coefficients,
+    quadratic_roots,
+    reconstruct,
+)
 from baselines.hands.synthetic import generate_hands
 from evaluator.pose3d.metrics import auc, joint_errors, root_relative
 

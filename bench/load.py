@@ -60,8 +60,9 @@ def percentile(values: list[float], q: float) -> float:
 
 
 def prepare(data_dir: Path, database_url: str, broker: str, gt: Path) -> str:
-    from server.settings import Settings
     from server_helpers import prepare_database
+
+    from server.settings import Settings
 
     settings = Settings(database_url=database_url, broker_url=broker, data_dir=data_dir, daily_quota=10_000,
                         total_quota=10_000, write_rate_per_minute=0)

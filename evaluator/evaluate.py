@@ -12,15 +12,22 @@ from __future__ import annotations
 
 import io
 import json
+from collections.abc import Callable, Iterable, Iterator
+from collections.abc import Sequence as Seq
 from dataclasses import dataclass, field
-from typing import Any, Callable, Iterable, Iterator, Sequence as Seq
+from typing import Any
 
 import numpy as np
 
 from . import __version__
 from .joints import NUM_JOINTS
 from .matching import (
-    THRESHOLD, assign_persons, detection_input, frame_pairs, restrict, tracking_input,
+    THRESHOLD,
+    assign_persons,
+    detection_input,
+    frame_pairs,
+    restrict,
+    tracking_input,
 )
 from .metrics.clear_mot import MotCounts, clear_mot, clear_mot_sweep
 from .metrics.hota import hota_stats
@@ -71,7 +78,7 @@ class SequenceStats:
         return buffer.getvalue()
 
     @classmethod
-    def from_bytes(cls, data: bytes) -> "SequenceStats":
+    def from_bytes(cls, data: bytes) -> SequenceStats:
         with np.load(io.BytesIO(data), allow_pickle=False) as npz:
             meta = json.loads(npz["__meta__"].tobytes().decode())
             records: list[dict[str, np.ndarray]] = [{} for _ in meta["names"]]

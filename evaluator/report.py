@@ -5,8 +5,8 @@ from __future__ import annotations
 import csv
 import io
 import math
+from collections.abc import Iterator
 from pathlib import Path
-from typing import Iterator
 
 from .formats.jsonio import write_atomic
 from .joints import COLUMN_GROUPS, JOINT_NAMES

@@ -6,7 +6,7 @@ returned together in one :class:`Report`.
 
 from __future__ import annotations
 
-from typing import Iterable
+from collections.abc import Iterable
 
 import numpy as np
 

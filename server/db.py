@@ -8,8 +8,8 @@ one file. Its transactions are begun explicitly: ``session()`` (for work that wr
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from contextlib import contextmanager
-from typing import Iterator
 
 from sqlalchemy import create_engine, event
 from sqlalchemy.engine import Engine

@@ -8,7 +8,8 @@ comparisons with motmetrics and the slow reference implementations.
 
 from __future__ import annotations
 
-from typing import Mapping, Sequence as Seq
+from collections.abc import Mapping
+from collections.abc import Sequence as Seq
 
 import numpy as np
 

@@ -8,9 +8,9 @@ from click.testing import CliRunner
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from baselines.cli import cli as baselines_cli  # noqa: E402
-from baselines.evidence import evidence_path, read_evidence  # noqa: E402
-from baselines.multicut import (  # noqa: E402
+from baselines.cli import cli as baselines_cli
+from baselines.evidence import evidence_path, read_evidence
+from baselines.multicut import (
     SOLVERS,
     MulticutProblem,
     compiled,
@@ -19,11 +19,11 @@ from baselines.multicut import (  # noqa: E402
     kernighan_lin,
     solve,
 )
-from baselines.multicut.kl_numpy import _adjacency_csr, _move_pass  # noqa: E402
-from baselines.pairwise import train_from_benchmark  # noqa: E402
-from baselines.runner import split_sequences  # noqa: E402
-from baselines.stgraph import build_graph, build_window, partition  # noqa: E402
-from baselines.synth import generate_benchmark  # noqa: E402
+from baselines.multicut.kl_numpy import _adjacency_csr, _move_pass
+from baselines.pairwise import train_from_benchmark
+from baselines.runner import split_sequences
+from baselines.stgraph import build_graph, build_window, partition
+from baselines.synth import generate_benchmark
 
 
 @st.composite

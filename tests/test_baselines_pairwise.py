@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from test_baselines_tracking import _evidence
 
 from baselines.pairwise import (
     GRID_HALF_WIDTH,
@@ -15,7 +16,6 @@ from baselines.pairwise import (
 )
 from evaluator.joints import NUM_JOINTS
 from evaluator.model import Sequence
-from test_baselines_tracking import _evidence
 
 
 def _gt(evidence, keypoints_by_frame, labeled):

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from test_baselines_ljpa import TEMPLATE, template_models
 
 from baselines.bbox_tracking import iou_matrix, nms, track_boxes
 from baselines.evidence import Evidence
@@ -16,7 +17,6 @@ from baselines.stgraph import (
     stgraph_sequence,
 )
 from evaluator.joints import NUM_JOINTS
-from test_baselines_ljpa import TEMPLATE, template_models
 
 
 def _evidence(num_frames, persons, *, boxes=None, clutter=0, seed=0):

@@ -6,6 +6,7 @@ import math
 
 import numpy as np
 import pytest
+from metric_builders import detection_input, pose, random_tracking_input, tracking_input
 
 from evaluator.joints import NUM_JOINTS
 from evaluator.metrics.average_precision import average_precision, merge_detections, nanmean_total
@@ -22,7 +23,6 @@ from evaluator.metrics.bootstrap import (
 )
 from evaluator.metrics.hota import hota_result, hota_stats, merge_hota_stats
 from evaluator.metrics.idf1 import idf1_result, idf1_stats, merge_id_stats
-from metric_builders import detection_input, pose, random_tracking_input, tracking_input
 
 
 def picks(num_sequences: int, n: int, seed: int) -> np.ndarray:

@@ -9,11 +9,11 @@ from __future__ import annotations
 import motmetrics
 import numpy as np
 import pytest
+from posetrack_builders import HEAD_SIZE, person, sequence, write
 
-from evaluator.evaluate import evaluate  # noqa: E402
-from evaluator.formats import load_collection  # noqa: E402
-from evaluator.joints import JOINT_INDEX, JOINT_NAMES, POSETRACK18_KEYPOINTS  # noqa: E402
-from posetrack_builders import HEAD_SIZE, person, sequence, write  # noqa: E402
+from evaluator.evaluate import evaluate
+from evaluator.formats import load_collection
+from evaluator.joints import JOINT_INDEX, JOINT_NAMES, POSETRACK18_KEYPOINTS
 
 
 def random_scene(rng: np.random.Generator, frames: int, crowded: bool = False):

@@ -7,11 +7,11 @@ import math
 import os
 
 import pytest
+from conftest import DATA_ROOT, data_path
 
 from evaluator.evaluate import evaluate
 from evaluator.formats import load_collection
 from evaluator.joints import COLUMN_GROUPS, JOINT_NAMES
-from conftest import DATA_ROOT, data_path
 
 METRICS = {
     "ap": ("pose_estimation", "ap"),

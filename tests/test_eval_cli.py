@@ -6,12 +6,12 @@ import csv
 import json
 
 from click.testing import CliRunner
+from posetrack_builders import person, sequence, write
 
 from evaluator.cli import cli
-from evaluator.evaluate import evaluate, finalize, merge_stats, sequence_stats, SequenceStats
+from evaluator.evaluate import SequenceStats, evaluate, finalize, merge_stats, sequence_stats
 from evaluator.formats import load_collection
 from evaluator.joints import JOINT_NAMES
-from posetrack_builders import person, sequence, write
 
 
 def make_case(tmp_path):

@@ -8,18 +8,18 @@ import numpy as np
 import pytest
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
+from posetrack_builders import person, sequence, write
+from test_clear_mot_motmetrics import random_scene
 
+from evaluator.errors import Report
 from evaluator.evaluate import THRESHOLDS, evaluate
 from evaluator.formats import load_collection
 from evaluator.formats.posetrack18 import read_posetrack18
-from evaluator.errors import Report
 from evaluator.matching import filter_predictions, frame_pairs, tracking_input
 from evaluator.metrics.clear_mot import clear_mot, clear_mot_sweep
 from evaluator.metrics.oks import posetrack_oks_ap
 from evaluator.prepare import prepare
 from evaluator.protocols import POSETRACK
-from posetrack_builders import person, sequence, write
-from test_clear_mot_motmetrics import random_scene
 
 SEQ = "000001_mpii_test"
 

@@ -90,7 +90,7 @@ def test_mean_prior_scale_error_follows_the_hand_size(hands):
     right = np.abs(rec.normalised_3d[:, 0, 2] - _true_zeta(hands)[0]) < 1e-6
     # Scale from mean lengths is off by about the hand's size factor (uniform 0.85..1.15).
     rel = rec.scale[right] / s[right]
-    assert 0.8 < rel.min() and rel.max() < 1.25
+    assert rel.min() > 0.8 and rel.max() < 1.25
     assert np.median(np.abs(rel - 1)) < 0.1
 
 

@@ -8,12 +8,12 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from metric_builders import perfect_copy, pose, random_tracking_input, relabel, tracking_input
 from scipy.optimize import linear_sum_assignment
 
 from evaluator.joints import NUM_JOINTS
 from evaluator.metrics.hota import ALPHAS, HotaStats, hota_result, hota_stats, merge_hota_stats
 from evaluator.metrics.inputs import TrackingInput
-from metric_builders import perfect_copy, pose, random_tracking_input, relabel, tracking_input
 
 EPS = np.finfo(float).eps
 

@@ -9,11 +9,11 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from metric_builders import perfect_copy, pose, random_tracking_input, relabel, tracking_input
 
 from evaluator.joints import NUM_JOINTS
 from evaluator.metrics.idf1 import IdStats, idf1_result, idf1_stats, merge_id_stats
 from evaluator.metrics.inputs import TrackingInput
-from metric_builders import perfect_copy, pose, random_tracking_input, relabel, tracking_input
 
 
 def one_joint(frames, joint=0):

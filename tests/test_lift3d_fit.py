@@ -5,8 +5,8 @@ from scipy.optimize import least_squares
 from scipy.spatial.transform import Rotation
 
 from baselines.lift3d.fit import fit_camera, fit_pose, pca_models, rodrigues
-from baselines.lift3d.motions import synthetic_points, to_skeleton
 from baselines.lift3d.library import camera_rotation, normalise_poses
+from baselines.lift3d.motions import synthetic_points, to_skeleton
 
 
 def _scene(n=6, seed=0):

@@ -10,12 +10,12 @@ import json
 import numpy as np
 import pytest
 from click.testing import CliRunner
+from conftest import data_path
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from pycocotools.coco import COCO
 from pycocotools.cocoeval import COCOeval
 
-from conftest import data_path
 from evaluator.cli import cli
 from evaluator.errors import Report
 from evaluator.formats.coco import read_coco_ground_truth, read_coco_results

@@ -6,10 +6,10 @@ Head size 30 px (threshold 15 px); every person has all 15 joints unless stated.
 from __future__ import annotations
 
 import pytest
+from posetrack_builders import person, sequence, write
 
 from evaluator.evaluate import evaluate
 from evaluator.formats import load_collection
-from posetrack_builders import person, sequence, write
 
 
 def run(tmp_path, gt_frames, pred_frames, protocol="posetrack", gt_kwargs=None, **kwargs):

@@ -29,5 +29,5 @@ def test_every_upload_under_load_is_evaluated_without_errors(tmp_path):
     figures = json.loads(out.read_text())
     assert (figures["uploads_accepted"], figures["uploads_finished"]) == (50, 50), figures
     assert figures["upload_statuses"] == [202]
-    assert figures["board_errors"] == 0 and figures["board_requests"] == int(200 * (60 if not variant else 20))
+    assert figures["board_errors"] == 0 and figures["board_requests"] == (200 * (60 if not variant else 20))
     assert done.returncode == 0, done.stdout + done.stderr

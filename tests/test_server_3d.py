@@ -126,8 +126,9 @@ def test_hand_result_rows_are_the_evaluator_numbers_per_protocol_and_keypoint(en
 
 
 def test_3d_tasks_never_use_a_chord(data, tmp_path):
-    from server.services.evaluation import Plan, chunks_of
     from server_helpers import make_settings
+
+    from server.services.evaluation import Plan, chunks_of
 
     settings = make_settings(tmp_path, chord_min_sequences=1, chord_chunk_sequences=1)
     for task in TASKS:

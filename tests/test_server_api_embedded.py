@@ -10,11 +10,10 @@ import zipfile
 import pytest
 from conftest import data_path
 from server_helpers import embedded_env, offline_results, submit, wait_status, zip_folder
-
-from server.services import evaluation
 from sqlalchemy import func, select
 
 from server.models import ResultRow, Submission
+from server.services import evaluation
 
 
 @pytest.fixture(scope="module")

@@ -56,9 +56,8 @@ def test_demo_leaderboard_lists_the_baseline_with_its_badge(demo):
 
 @pytest.mark.parametrize("task,baseline,metric", [("body-3d", "lift3d", "mpjpe"), ("hand-3d", "hand25d", "epe3d_mean")])
 def test_demo_3d_boards_list_their_baseline_with_the_evaluator_numbers(demo, task, baseline, metric):
-    from server.api.app import create_app
-
     from evaluator.pose3d.evaluate import evaluate_body3d, evaluate_hand3d
+    from server.api.app import create_app
 
     settings, _ = demo
     with TestClient(create_app(settings, start_worker=False)) as client:

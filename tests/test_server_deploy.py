@@ -9,10 +9,9 @@ import shlex
 import click
 import pytest
 import yaml
+from conftest import REPO_ROOT
 
 from server.cli import cli
-
-from conftest import REPO_ROOT  # noqa: E402
 
 
 @pytest.fixture(scope="module")

@@ -8,7 +8,15 @@ import time
 
 import pytest
 from conftest import data_path
-from server_helpers import celery_worker, fresh_postgres_database, prepare_database, fresh_redis_db, submit, wait_status, zip_folder
+from server_helpers import (
+    celery_worker,
+    fresh_postgres_database,
+    fresh_redis_db,
+    prepare_database,
+    submit,
+    wait_status,
+    zip_folder,
+)
 from sqlalchemy import func, select
 
 from server.models import Evaluation, ResultRow
@@ -19,10 +27,10 @@ pytestmark = pytest.mark.services
 @pytest.fixture(scope="module")
 def stack(tmp_path_factory):
     from fastapi.testclient import TestClient
+    from server_helpers import server_env
 
     from server.api.app import create_app
     from server.settings import Settings
-    from server_helpers import server_env
 
     basic = data_path("poseval", "basic")
     data_dir = tmp_path_factory.mktemp("faults")

@@ -6,12 +6,11 @@ from __future__ import annotations
 import pytest
 from alembic.autogenerate import compare_metadata
 from alembic.runtime.migration import MigrationContext
+from server_helpers import fresh_postgres_database
 from sqlalchemy import create_engine, inspect
 
 from server import migrate
 from server.models import Base
-
-from server_helpers import fresh_postgres_database
 
 TABLES = {"teams", "users", "api_tokens", "challenges", "tasks", "splits", "gt_versions", "submissions",
           "evaluations", "results", "quota_overrides", "outbox", "audit_log", "alembic_version"}

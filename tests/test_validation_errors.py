@@ -6,11 +6,11 @@ import json
 
 import pytest
 from click.testing import CliRunner
+from posetrack_builders import person, sequence, write
 
 from evaluator.cli import cli
 from evaluator.formats import load_collection
 from evaluator.validation import validate_submission
-from posetrack_builders import person, sequence, write
 
 SEQ = "000001_mpii_test"
 

@@ -10,11 +10,10 @@ from __future__ import annotations
 from pathlib import Path
 
 import click
-
-from evaluator.commands.common import guarded
 import numpy as np
 import orjson
 
+from evaluator.commands.common import guarded
 from evaluator.errors import InvalidInput, Report
 
 

@@ -26,11 +26,11 @@ from . import bad_input_exits_2
 def reference_command(benchmark_dir: Path, out_file: Path, split: str, protocol: str,
                       predictions_dir: Path | None, solver: str, progress: bool | None) -> None:
     """Run every baseline on the split, evaluate it, write baseline name -> metrics."""
+    import orjson
+
     from evaluator.formats.jsonio import write_atomic
 
     from ..reference import reference_scores
-
-    import orjson
 
     if progress is None:
         progress = sys.stderr.isatty()

@@ -7,8 +7,8 @@ from pathlib import Path
 
 import click
 
-from ..runner import BASELINE_NAMES
 from ..multicut import DEFAULT_SOLVER, SOLVERS
+from ..runner import BASELINE_NAMES
 from . import bad_input_exits_2
 
 

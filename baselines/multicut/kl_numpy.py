@@ -13,6 +13,7 @@ import scipy.sparse as sp
 from .gaec_numpy import gaec
 from .problem import MulticutProblem, connected_relabel, energy, first_occurrence_ids
 
+
 def _adjacency_csr(problem: MulticutProblem) -> sp.csr_matrix:
     n = problem.num_nodes
     e, w = problem.edges, problem.weights

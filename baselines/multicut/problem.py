@@ -46,7 +46,7 @@ class MulticutProblem:
             raise ValueError("weights: found non-finite values; expected finite weights")
 
     @staticmethod
-    def from_pairs(num_nodes: int, u: np.ndarray, v: np.ndarray, w: np.ndarray) -> "MulticutProblem":
+    def from_pairs(num_nodes: int, u: np.ndarray, v: np.ndarray, w: np.ndarray) -> MulticutProblem:
         """Build from arbitrary pairs: orders each pair, sums parallel edges, drops self loops."""
         u = np.asarray(u, dtype=np.intp)
         v = np.asarray(v, dtype=np.intp)

@@ -31,7 +31,7 @@ class CameraPath:
     shake: np.ndarray  # (T, 2) px
 
     @staticmethod
-    def sample(num_frames: int, image_size: tuple[int, int], rng: np.random.Generator) -> "CameraPath":
+    def sample(num_frames: int, image_size: tuple[int, int], rng: np.random.Generator) -> CameraPath:
         width, _ = image_size
         t = np.arange(num_frames) / FPS
         f0 = width * rng.uniform(0.8, 1.4)

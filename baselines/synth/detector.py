@@ -48,7 +48,7 @@ _BY_PART = {"ankle": 0.90, "knee": 0.93, "hip": 0.94, "wrist": 0.90, "elbow": 0.
 _SIGMA_BY_PART = {"ankle": 0.14, "knee": 0.12, "hip": 0.15, "wrist": 0.16, "elbow": 0.12, "shoulder": 0.10}
 DETECT = np.array([_BY_PART.get(n.split("_")[-1], 0.98) for n in J])
 SIGMA = np.array([_SIGMA_BY_PART.get(n.split("_")[-1], 0.08) for n in J])
-IS_LIMB = MIRROR != np.arange(NUM_JOINTS)
+IS_LIMB = np.arange(NUM_JOINTS) != MIRROR
 CORRECT_RADIUS = 0.42  # PCKh@0.5 in head sizes: 0.5 * 0.6 * head-box diagonal (1.39 s)
 SIDE_PER_HEAD = 1.6
 MIN_CORRESPONDENCE = 0.05  # weaker cues are noise (DeepMatching finds no support): not stored
@@ -80,7 +80,7 @@ class Candidates:
 
     FIELDS = ("frame", "label", "xy", "score", "person", "joint", "kind", "side")
 
-    def take(self, index: np.ndarray) -> "Candidates":
+    def take(self, index: np.ndarray) -> Candidates:
         return Candidates(*(getattr(self, name)[index] for name in self.FIELDS))
 
 

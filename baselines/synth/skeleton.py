@@ -61,7 +61,7 @@ class BodyShape:
     nose_forward: float = 0.10
 
     @staticmethod
-    def sample(rng: np.random.Generator) -> "BodyShape":
+    def sample(rng: np.random.Generator) -> BodyShape:
         """A random adult or teenager: overall height 1.45..1.95 m, +-6% per-segment variation."""
         height = float(rng.uniform(1.45, 1.95))
         k = height / 1.75

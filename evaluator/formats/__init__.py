@@ -8,8 +8,9 @@ The format of each file is detected from its content.
 from __future__ import annotations
 
 import posixpath
+from collections.abc import Callable, Iterator
 from pathlib import Path
-from typing import Any, Callable, Iterator
+from typing import Any
 
 from ..errors import Report
 from ..model import Collection, Sequence
@@ -21,9 +22,9 @@ __all__ = [
     "detect_format",
     "load_collection",
     "read_sequence_document",
-    "write_sequence",
     "sequence_document",
     "sequence_files",
+    "write_sequence",
 ]
 
 

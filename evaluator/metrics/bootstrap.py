@@ -38,7 +38,8 @@ of the ranked list, p_k = cumTP_k / cumAll_k, with TP_k, FP_k = W @ (per-sequenc
 
 from __future__ import annotations
 
-from typing import Callable, Sequence as Seq
+from collections.abc import Callable
+from collections.abc import Sequence as Seq
 
 import numpy as np
 

@@ -42,7 +42,7 @@ class MotCounts:
 
     FIELDS = ("objects", "matches", "misses", "false_positives", "switches", "distance_sum")
 
-    def total(self) -> "MotCounts":
+    def total(self) -> MotCounts:
         return MotCounts(*(getattr(self, f).reshape(-1, NUM_JOINTS).sum(axis=0, keepdims=True) for f in self.FIELDS))
 
 

@@ -45,8 +45,9 @@ FP = #prediction entries - TP, exactly.
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from dataclasses import dataclass
-from typing import Any, Iterable
+from typing import Any
 
 import numpy as np
 from scipy.optimize import linear_sum_assignment
@@ -74,7 +75,7 @@ class HotaStats:
     asspr_sum: np.ndarray
     loca_sum: np.ndarray
 
-    def __add__(self, other: "HotaStats") -> "HotaStats":
+    def __add__(self, other: HotaStats) -> HotaStats:
         return HotaStats(*(getattr(self, f) + getattr(other, f) for f in _FIELDS))
 
     def to_array(self) -> np.ndarray:
@@ -82,11 +83,11 @@ class HotaStats:
         return np.stack([getattr(self, f).astype(np.float64) for f in _FIELDS])
 
     @classmethod
-    def from_array(cls, values: np.ndarray) -> "HotaStats":
+    def from_array(cls, values: np.ndarray) -> HotaStats:
         return cls(*(np.array(values[i], dtype=np.float64) for i in range(len(_FIELDS))))
 
     @classmethod
-    def zeros(cls) -> "HotaStats":
+    def zeros(cls) -> HotaStats:
         return cls.from_array(np.zeros((len(_FIELDS), NUM_JOINTS, NUM_ALPHAS)))
 
 

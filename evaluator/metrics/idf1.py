@@ -25,8 +25,9 @@ Assumes at most one GT entry per (frame, joint, GT id) and one prediction entry 
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from dataclasses import dataclass
-from typing import Any, Iterable
+from typing import Any
 
 import numpy as np
 from scipy.optimize import linear_sum_assignment
@@ -43,7 +44,7 @@ class IdStats:
     idfp: np.ndarray  # (15,) int64
     idfn: np.ndarray  # (15,) int64
 
-    def __add__(self, other: "IdStats") -> "IdStats":
+    def __add__(self, other: IdStats) -> IdStats:
         return IdStats(self.idtp + other.idtp, self.idfp + other.idfp, self.idfn + other.idfn)
 
     def to_array(self) -> np.ndarray:
@@ -51,12 +52,12 @@ class IdStats:
         return np.stack([self.idtp, self.idfp, self.idfn])
 
     @classmethod
-    def from_array(cls, counts: np.ndarray) -> "IdStats":
+    def from_array(cls, counts: np.ndarray) -> IdStats:
         counts = np.asarray(counts, dtype=np.int64)
         return cls(counts[0].copy(), counts[1].copy(), counts[2].copy())
 
     @classmethod
-    def zeros(cls) -> "IdStats":
+    def zeros(cls) -> IdStats:
         return cls.from_array(np.zeros((3, NUM_JOINTS), dtype=np.int64))
 
 

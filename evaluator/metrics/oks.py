@@ -30,8 +30,8 @@ vectorised over all images, thresholds and area ranges, and matches pycocotools 
 from __future__ import annotations
 
 import warnings
-from typing import Any
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 

@@ -19,9 +19,10 @@ the file, the JSON path, what was found and what was expected, and all are colle
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Iterable
+from typing import Any
 
 import numpy as np
 import orjson

@@ -136,7 +136,7 @@ def create_app(settings: Settings | None = None, *, runtime: Runtime | None = No
         if web_module is not None:
             try:  # build the leaderboard pages in the background so the first visitor does not wait
                 web_module.warm_boards(rt)
-            except Exception:  # noqa: BLE001 - a cold cache is slower, never fatal
+            except Exception:
                 log.exception("warming the leaderboard pages failed")
         try:
             yield

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import asyncio
-
 from typing import Annotated
 
 from fastapi import APIRouter, Depends, File, Form, Query, UploadFile
@@ -11,8 +10,8 @@ from fastapi.responses import Response
 
 from ..services import catalog, quotas, submissions
 from ..services.accounts import Principal
-from ..services.leaderboard import available_tasks
 from ..services.errors import NotFound
+from ..services.leaderboard import available_tasks
 from .deps import optional_principal, principal, runtime
 from .errors import json_response
 from .runtime import Runtime
@@ -125,7 +124,7 @@ async def leaderboard(challenge: str, rt: Annotated[Runtime, Depends(runtime)],
         try:
             # shield: a time-out must not cancel the shared refresh
             body = await asyncio.wait_for(asyncio.shield(refresh), STALE_AFTER)
-        except asyncio.TimeoutError:
+        except TimeoutError:
             body = stale
     if format == "csv":
         return Response(body, media_type="text/csv",

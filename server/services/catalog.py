@@ -15,13 +15,13 @@ from pathlib import Path
 from sqlalchemy import select, update
 from sqlalchemy.orm import Session
 
+from evaluator.errors import Problem
+
+from .. import storage
 from ..models import PROTOCOLS, SPLIT_NAMES, TASK_KINDS, Challenge, GtVersion, Split, Task
 from ..settings import Settings
-from .. import storage
 from . import audit, tasks3d
 from .errors import Forbidden, InvalidUpload, NotFound
-
-from evaluator.errors import Problem
 
 
 @dataclass(frozen=True)

@@ -10,13 +10,12 @@ refresh); changes committed by this process invalidate at once.
 
 from __future__ import annotations
 
-import logging
-from concurrent.futures import Future
-
 import csv
 import io
+import logging
 import threading
 import time
+from concurrent.futures import Future
 from dataclasses import dataclass
 
 import orjson
@@ -85,7 +84,7 @@ class SortKey:
     descending: bool
 
     @staticmethod
-    def parse(task: str, sort: str | None) -> "SortKey":
+    def parse(task: str, sort: str | None) -> SortKey:
         """``sort=mota`` (descending, the default direction), ``sort=mota:asc``, ``sort=submitted_at``."""
         allowed = set(HEADLINES.get(task, {})) | {"submitted_at", "method_name"}
         name, direction = split_sort(sort, DEFAULT_SORT.get(task, "submitted_at"), sorted(allowed))

@@ -14,11 +14,11 @@ from datetime import timedelta
 from sqlalchemy import func, select
 from sqlalchemy.orm import Session
 
+from evaluator.errors import Problem
+
 from ..models import QuotaOverride, Split, Submission, utcnow
 from . import audit
 from .errors import InvalidUpload, QuotaExceeded
-
-from evaluator.errors import Problem
 
 WINDOW = timedelta(hours=24)
 

@@ -91,7 +91,7 @@ def validate_upload(gt_dir: Path, files_dir: Path, protocol: str, task: str):
         checked = validate_submission(gt, pred, protocol=protocol, tasks=(task,), pred_root=".", read_report=report)
     except InvalidInput:
         raise
-    except Exception as exc:  # noqa: BLE001 - a reader defect must not become a 500 for the uploader
+    except Exception as exc:
         log.exception("reading upload %s failed", files_dir)
         raise InvalidUpload("the submission could not be read", [Problem(
             _unreadable_file(files_dir), "", f"content the reader cannot handle ({type(exc).__name__}: {exc})",

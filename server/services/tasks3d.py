@@ -79,7 +79,7 @@ def validate_upload(task: str, gt_dir: Path, files_dir: Path) -> int:
     skeleton mismatches: file, JSON path, found, expected)."""
     try:
         report, evaluated = _validate(task)(gt_dir, files_dir)
-    except Exception as exc:  # noqa: BLE001 - a reader defect must not become a 500 for the uploader
+    except Exception as exc:
         log.exception("reading 3D upload %s failed", files_dir)
         raise InvalidUpload("the submission could not be read", [Problem(
             "upload", "", f"content the reader cannot handle ({type(exc).__name__}: {exc})",

@@ -22,9 +22,9 @@ from evaluator.report import COLUMNS, column_values
 
 from ..services.errors import InvalidUpload, NotFound
 from ..services.leaderboard import DEFAULT_SORT, HEADLINES, PER_JOINT, lower_is_better, split_sort
-from . import plots
 from ..services.readmodel import split_versions
 from ..services.summaries import SUMMARIES, ResultSummary
+from . import plots
 
 DEFAULT_ROWS = 100
 PARTNER = {"pose-estimation": "pose-tracking", "pose-tracking": "pose-estimation"}

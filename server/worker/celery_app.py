@@ -133,7 +133,7 @@ class EvaluateRequest(Request):
             try:
                 evaluation.record_timeout(database(), int(self.args[0]), self.id,
                                           f"evaluation exceeded the hard time limit of {timeout:g} s")
-            except Exception:  # noqa: BLE001 - the lease-expiry sweep still recovers it
+            except Exception:
                 log.exception("recording the time-out of %s failed", self.id)
 
 
@@ -152,7 +152,7 @@ def evaluate_task(self, evaluation_id: int) -> str:
         results = evaluation.evaluate_whole(plan)
     except OperationalError:
         raise
-    except (Exception, SoftTimeLimitExceeded) as exc:  # noqa: BLE001
+    except (Exception, SoftTimeLimitExceeded) as exc:
         log.exception("evaluation %s failed", evaluation_id)
         evaluation.record_failure(database(), plan, evaluation.failure_message(exc))
         return "failed"
@@ -172,7 +172,7 @@ class ChunkRequest(Request):
                 args = self.args[0]
                 evaluation.record_timeout(database(), int(args["evaluation_id"]), args["delivery_id"],
                                           f"an evaluation chunk exceeded the hard time limit of {timeout:g} s")
-            except Exception:  # noqa: BLE001 - the lease-expiry sweep still recovers it
+            except Exception:
                 log.exception("recording the time-out of chunk %s failed", self.id)
 
 
@@ -181,7 +181,7 @@ def evaluate_chunk_task(args: dict, names: list[str]) -> dict:
     # Errors travel as values: a raising header task would leave the chord body never called.
     try:
         return {"stats": base64.b64encode(evaluation.evaluate_chunk(_plan(args), names)).decode()}
-    except (Exception, SoftTimeLimitExceeded) as exc:  # noqa: BLE001
+    except (Exception, SoftTimeLimitExceeded) as exc:
         log.exception("chunk of evaluation %s failed", args["evaluation_id"])
         return {"error": evaluation.failure_message(exc)}
 

@@ -54,7 +54,7 @@ class EmbeddedWorker:
         self._threads.append(threading.Thread(target=self._sweep, name="posetrack-sweeper", daemon=True))
         self.processed = 0
 
-    def start(self) -> "EmbeddedWorker":
+    def start(self) -> EmbeddedWorker:
         # Messages of a previous process lived only in memory: publish every queued evaluation again.
         outbox.sweep(self.db, self.dispatcher, self.settings, redeliver_queued=True)
         for thread in self._threads:
@@ -70,7 +70,7 @@ class EmbeddedWorker:
             try:
                 outcome = evaluation.run_in_process(self.db, self.settings, evaluation_id, delivery)
                 log.info("evaluation %s: %s", evaluation_id, outcome)
-            except Exception:  # noqa: BLE001 - keep the worker alive; the sweep retries the claim
+            except Exception:
                 log.exception("embedded worker: evaluation %s crashed", evaluation_id)
             finally:
                 self.processed += 1
@@ -80,7 +80,7 @@ class EmbeddedWorker:
         while not self._stop.wait(interval):
             try:
                 outbox.sweep(self.db, self.dispatcher, self.settings, redeliver_queued=self.poll_seconds is not None)
-            except Exception:  # noqa: BLE001
+            except Exception:
                 log.exception("embedded sweep failed")
 
     def join(self) -> None:
