@@ -10,12 +10,12 @@ import json
 import numpy as np
 import pytest
 from click.testing import CliRunner
+from conftest import data_path
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from pycocotools.coco import COCO
 from pycocotools.cocoeval import COCOeval
 
-from conftest import data_path
 from evaluator.cli import cli
 from evaluator.errors import Report
 from evaluator.formats.coco import read_coco_ground_truth, read_coco_results
@@ -117,8 +117,7 @@ def test_conformance_case_matches_expected_and_live_pycocotools():
 def test_random_files_match_live_pycocotools(tmp_path, seed):
     rng = np.random.default_rng(seed)
     gt_doc, results = random_coco(rng, boxes=seed % 3 == 2)
-    if not results:
-        pytest.skip("pycocotools cannot load an empty results list")
+    assert results, "pycocotools cannot load an empty results list: every seed here must give results"
     live = pycocotools_stats(gt_doc, results)
     ours = own_stats(tmp_path, gt_doc, results)
     for name in STAT_NAMES:

@@ -8,12 +8,10 @@ import shlex
 
 import click
 import pytest
+import yaml
+from conftest import REPO_ROOT
 
 from server.cli import cli
-
-yaml = pytest.importorskip("yaml")
-
-from conftest import REPO_ROOT  # noqa: E402
 
 
 @pytest.fixture(scope="module")
