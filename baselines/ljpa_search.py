@@ -348,8 +348,9 @@ def improve_by_flips(cost: np.ndarray, unary: np.ndarray, keep: np.ndarray) -> n
     improves the objective by more than the roof-dual search's tolerance (so ties stay put).
     A better starting point saves the second stage up to half its nodes."""
     x = np.asarray(keep, dtype=np.float64).copy()
-    field = unary + cost @ x  # cost of keeping d given the others: c_d + sum_e c_de x_e
-    value = float(unary @ x + 0.5 * x @ cost @ x)
+    # Row sums instead of BLAS products (whose rounding depends on the CPU's kernel).
+    field = unary + np.sum(cost * x[None, :], axis=1)  # cost of keeping d given the others: c_d + sum_e c_de x_e
+    value = float(np.sum(unary * x) + 0.5 * np.sum((field - unary) * x))
     for _ in range(x.shape[0] * 4):
         gain = (1.0 - 2.0 * x) * field
         d = int(np.argmin(gain))

@@ -41,6 +41,8 @@ import numpy as np
 
 from evaluator.joints import NUM_JOINTS
 
+from .logistic import fit_logistic_l2, linear_predictor
+
 PCKH_THRESHOLD = 0.5
 TRAIN_TAU = 0.2  # train on the candidates the baselines keep
 MAX_SAMPLES = 40_000  # per logistic model; larger sets are subsampled with a fixed seed
@@ -261,7 +263,7 @@ class PairwiseModels:
 
     def temporal_probability(self, corr, gap, xy_a, xy_b, score_a, score_b, scale) -> np.ndarray:
         feats = temporal_features(corr, gap, xy_a, xy_b, score_a, score_b, scale)
-        return _sigmoid(self.temporal_intercept + feats @ self.temporal_coef)
+        return _sigmoid(linear_predictor(feats, self.temporal_coef, self.temporal_intercept))
 
 
 def _fit_trees(x: np.ndarray, y: np.ndarray, seed: int):
@@ -285,10 +287,10 @@ def _fit_trees(x: np.ndarray, y: np.ndarray, seed: int):
 def _fit_logistic(x: np.ndarray, y: np.ndarray, seed: int) -> tuple[np.ndarray, float]:
     """Standardised L2 logistic regression (C = 1), scaling folded back into the coefficients.
 
+    Fitted by :func:`baselines.logistic.fit_logistic_l2` (no BLAS, Newton to convergence), not
+    scikit-learn's lbfgs, whose BLAS products made the fit depend on the CPU's OpenBLAS kernel.
     A set with one class only yields a constant model at the smoothed rate (n+ + 1) / (n + 2).
     """
-    from sklearn.linear_model import LogisticRegression
-
     if x.shape[0] > MAX_SAMPLES:
         keep = np.sort(np.random.default_rng(seed).choice(x.shape[0], MAX_SAMPLES, replace=False))
         x, y = x[keep], y[keep]
@@ -299,10 +301,9 @@ def _fit_logistic(x: np.ndarray, y: np.ndarray, seed: int) -> tuple[np.ndarray, 
     mean = x.mean(axis=0)
     std = x.std(axis=0)
     std[std < 1e-12] = 1.0
-    model = LogisticRegression(C=1.0, max_iter=1000, solver="lbfgs")
-    model.fit((x - mean) / std, y.astype(int))
-    coef = model.coef_[0] / std
-    intercept = float(model.intercept_[0] - coef @ mean)
+    coef, intercept = fit_logistic_l2((x - mean) / std, y.astype(bool), c=1.0)
+    coef = coef / std
+    intercept = intercept - float(np.sum(coef * mean))
     return coef, intercept
 
 
