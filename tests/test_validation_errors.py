@@ -176,12 +176,16 @@ def test_cli_exits_2_after_printing_every_problem(tmp_path):
     assert "2 error(s)" in result.output
 
 
-def test_images_disagreeing_with_nframes(tmp_path):
-    doc = pred_doc()
+def test_images_disagreeing_with_nframes_is_a_warning(tmp_path):
+    # Real files do it (issue 16.1); the listed images are the frames. tests/test_formats_realworld.py
+    # evaluates such files end to end.
+    doc = gt_doc()
     del doc["images"][-1]
     doc["annotations"] = [a for a in doc["annotations"] if a["image_id"] in {i["id"] for i in doc["images"]}]
-    problems = only(problems_of(tmp_path, {SEQ: doc}))
-    assert any(p.path == "images" and p.found == "2 frames listed" and "3 frames" in p.expected for p in problems)
+    problems = problems_of(tmp_path, {SEQ: doc}, gt=doc)
+    assert not [p for p in problems if p.severity == "error"], problems
+    assert any(p.severity == "warning" and p.path == "images" and p.found.startswith("2 frame(s) listed")
+               and "nframes says 3" in p.found for p in problems)
 
 
 def test_json_null_document_is_named_as_such(tmp_path):

@@ -31,6 +31,10 @@ class _FileProblems:
         if self.count <= MAX_PROBLEMS_PER_FILE:
             self.report.error(self.file, path, found, expected)
 
+    def warning(self, path: str, found: str, expected: str) -> None:
+        """A fact worth telling that does not stop the file from being read (not counted)."""
+        self.report.warning(self.file, path, found, expected)
+
     @classmethod
     def run(cls, read, doc: Any, file: str, name: str, report: Report, role: str, **options):
         """``read(doc, file, name, problems, role, **options)`` with this file's capped problem list."""
@@ -120,11 +124,13 @@ def _read_images(images: list, problems: _FileProblems) -> dict[str, Any] | None
         regions.append(_read_ignore_regions(image, where, problems))
     declared = {image.get("nframes") for image in images if isinstance(image, dict) and is_int(image.get("nframes"))}
     if len(declared) == 1 and (count := next(iter(declared))) != len(images):
-        problems.error(
-            "images", f"{len(images)} frames listed",
-            f"{count} frames, as the images' nframes says (one image per frame of the video)",
+        # Real files do this (mmpose's PoseTrack18 test data keeps the video's nframes on a
+        # sequence cut down to its labeled frames), and poseval evaluates them: the listed
+        # images are the frames; nframes is only reported.
+        problems.warning(
+            "images", f"{len(images)} frame(s) listed while the images' nframes says {count}",
+            "one image per frame of the video; the listed images are evaluated as the sequence's frames",
         )
-        ok = False
     if not ok:
         return None
     return {
