@@ -12,6 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .geometry import head_sizes, strictly_inside
+from .metrics.exact_mean import nan_row_mean
 from .joints import NUM_JOINTS
 from .model import OCCLUDED, Sequence
 from .protocols import Protocol
@@ -133,10 +134,8 @@ def prepare(gt: Sequence, pred: Sequence | None, protocol: Protocol) -> EvalPers
 
     gt_heads = head_sizes(gt.head_boxes[g_sel])
     scores = np.where(np.isnan(pr_scores), protocol.missing_score, pr_scores)
-    with np.errstate(invalid="ignore"):
-        given = np.where(pr_has, pr_scores, np.nan)
-        counts = np.count_nonzero(~np.isnan(given), axis=1)
-        mean_joint = np.where(counts > 0, np.nansum(given, axis=1) / np.maximum(counts, 1), np.nan)
+    # Exact mean: a person whose every joint scores t passes the sweep's threshold t (issue 16.7).
+    mean_joint = nan_row_mean(np.where(pr_has, pr_scores, np.nan))
     person_score = np.where(np.isnan(pr_given_score), mean_joint, pr_given_score)
 
     # Prediction frames may come in another order than the GT's: sort persons by evaluated frame.
