@@ -77,10 +77,19 @@ def validate_sequence_pair(gt: Sequence, pred: Sequence, protocol: Protocol, tas
                 file, "annotations[].track_id", f"{int((pred.track_ids < 0).sum())} person(s) without a track id",
                 "a non-negative integer track_id on every person (needed for pose tracking)",
             )
-        if "pose-estimation" in tasks and np.isnan(pred.joint_scores[~np.isnan(pred.keypoints[:, :, 0])]).all():
+        present = ~np.isnan(pred.keypoints[:, :, 0])
+        unscored = present & np.isnan(pred.joint_scores)
+        if "pose-estimation" in tasks and unscored[present].all():
             report.warning(
                 file, "annotations[].scores", "no keypoint scores",
                 "a confidence per keypoint; without them AP ranks all joints equally",
+            )
+        elif "pose-estimation" in tasks and unscored.any():
+            persons = int(unscored.any(axis=1).sum())
+            report.warning(
+                file, "annotations[].scores",
+                f"{int(unscored.sum())} keypoint(s) without a score, on {persons} of {pred.num_persons} person(s)",
+                "a confidence per keypoint; unscored keypoints rank below every scored one (poseval's fallback)",
             )
 
 

@@ -157,7 +157,7 @@ def test_unreadable_files(tmp_path, data, found):
 
 def test_all_problems_are_reported_together(tmp_path):
     doc = pred_doc()
-    doc["annotations"][0]["scores"][0] = None
+    doc["annotations"][0]["scores"][0] = "0.5"  # null is "no score" (issue 16.2)
     doc["annotations"][1]["keypoints"] = "oops"
     doc["annotations"][2]["score"] = "high"
     paths = {p.path for p in only(problems_of(tmp_path, {SEQ: doc}))}
@@ -166,7 +166,7 @@ def test_all_problems_are_reported_together(tmp_path):
 
 def test_cli_exits_2_after_printing_every_problem(tmp_path):
     doc = pred_doc()
-    doc["annotations"][0]["scores"][0] = None
+    doc["annotations"][0]["scores"][0] = "0.5"  # null is "no score" (issue 16.2)
     doc["annotations"][1]["track_id"] = -3
     write(tmp_path / "gt", {SEQ: gt_doc()})
     write(tmp_path / "pred", {SEQ: doc})

@@ -47,7 +47,7 @@ def _read(doc: Any, file: str, name: str, problems: _FileProblems, role: str) ->
         problems.error("annolist", describe(annolist), "a list of frames (PoseTrack 2017)")
         return None
     file_names, labeled, regions = [], [], []
-    person_frame, track_ids, person_scores, heads = [], [], [], []
+    person_frame, track_ids, person_scores, heads, boxes = [], [], [], [], []
     keypoints, visibility, joint_scores = [], [], []
     any_hidden = False
     for f, frame in enumerate(annolist):
@@ -97,6 +97,7 @@ def _read(doc: Any, file: str, name: str, problems: _FileProblems, role: str) ->
             if score is not None and not (is_number(score) and np.isfinite(score)):
                 problems.error(f"{rwhere}.score", describe(score), "a finite number (person confidence)")
                 score = None
+            box = _person_box(rect, rwhere, problems)
             head = [_scalar(rect, k, None) for k in ("x1", "y1", "x2", "y2")]
             if all(is_number(v) for v in head):
                 head_box = [float(v) for v in head]
@@ -140,6 +141,7 @@ def _read(doc: Any, file: str, name: str, problems: _FileProblems, role: str) ->
             track_ids.append(track_id)
             person_scores.append(np.nan if score is None else float(score))
             heads.append(head_box)
+            boxes.append(box)
             keypoints.append(xy)
             visibility.append(vis)
             joint_scores.append(sc)
@@ -164,10 +166,23 @@ def _read(doc: Any, file: str, name: str, problems: _FileProblems, role: str) ->
         joint_scores=np.asarray(joint_scores, dtype=np.float64).reshape(n, NUM_JOINTS),
         person_scores=np.asarray(person_scores, dtype=np.float64),
         head_boxes=np.asarray(heads, dtype=np.float64).reshape(n, 4),
-        boxes=np.full((n, 4), np.nan),
+        boxes=np.asarray(boxes, dtype=np.float64).reshape(n, 4),
         format="posetrack17",
         has_occlusion_flags=bool(is_gt and any_hidden),
     )
+
+
+def _person_box(rect: dict, where: str, problems: _FileProblems) -> list[float]:
+    """The person box ``bbox: [x, y, w, h]`` as x1, y1, x2, y2 (NaN when absent). Not in the
+    official 2017 files (whose readers ignore it): ``convert`` writes it so the box of a 2018 file
+    (OKS-AP's object area) survives a trip through 2017."""
+    box = rect.get("bbox")
+    if box is None:
+        return [np.nan] * 4
+    if not (isinstance(box, list) and len(box) == 4 and all(is_number(v) and np.isfinite(v) for v in box)):
+        problems.error(f"{where}.bbox", describe(box), "a person box [x, y, w, h] of finite numbers")
+        return [np.nan] * 4
+    return [float(box[0]), float(box[1]), float(box[0]) + float(box[2]), float(box[1]) + float(box[3])]
 
 
 def _points(rect: dict) -> list | None:
@@ -224,6 +239,9 @@ def sequence_to_posetrack17(seq: Sequence) -> dict:
                 rect.update(x1=[float(head[0])], y1=[float(head[1])], x2=[float(head[2])], y2=[float(head[3])])
             if not np.isnan(seq.person_scores[k]):
                 rect["score"] = [float(seq.person_scores[k])]
+            box = seq.boxes[k]
+            if not np.isnan(box).any():
+                rect["bbox"] = [float(box[0]), float(box[1]), float(box[2] - box[0]), float(box[3] - box[1])]
             rects.append(rect)
         frame = {
             "image": [{"name": seq.file_names[f]}],

@@ -314,15 +314,20 @@ def _fast_annotations(annotations: list, index_of_image: dict, num_kp: int, is_g
         pairs = frame_of.astype(np.int64) * (1 << 32) + track_ids
         if np.unique(pairs).size != n:
             return None  # duplicate track ids in a frame
-    # Scores: a list of num_kp numbers per person, or missing/empty (no scores; poseval's fallback).
+    # Scores: a list of num_kp numbers per person (null: no score for that keypoint), or missing /
+    # empty (no scores for that person); what has no score gets the protocol's fallback, as in
+    # poseval, which reads a person's empty list the same way.
     given = [i for i, s in enumerate(score_lists) if s] if not is_gt else []
     raw_scores = None
     if given:
-        if len(given) != n:
-            return None
-        raw_scores = numeric_matrix(score_lists, num_kp)
-        if raw_scores is None:
-            return None
+        rows = [score_lists[i] for i in given]
+        values = numeric_matrix(rows, num_kp)
+        if values is None:
+            values = _scores_with_nulls(rows, num_kp)
+            if values is None:
+                return None
+        raw_scores = values if len(given) == n else np.full((n, num_kp), np.nan)
+        raw_scores[given] = values
     if is_gt and heads.shape[0] and np.isnan(heads).any(axis=1).any():
         return None
     person_scores = np.full(n, np.nan)
@@ -335,11 +340,26 @@ def _fast_annotations(annotations: list, index_of_image: dict, num_kp: int, is_g
     return frame_of, raw_kp, track_ids, raw_scores, person_scores, heads, boxes
 
 
-def _check_numbers(value: Any, length: int, path: str, what: str, problems: _FileProblems) -> None:
+def _scores_with_nulls(rows: list, width: int) -> np.ndarray | None:
+    """Score lists holding ``null`` (no score for that keypoint) as floats with NaN, or None when
+    anything else is off. Only files with such nulls get here (``convert`` writes them for a
+    PoseTrack 2017 person whose points are partly scored)."""
+    out = np.full((len(rows), width), np.nan)
+    for i, row in enumerate(rows):
+        if not isinstance(row, list) or len(row) != width or not all(v is None or is_number(v) for v in row):
+            return None
+        out[i] = [np.nan if v is None else v for v in row]
+    return out
+
+
+def _check_numbers(value: Any, length: int, path: str, what: str, problems: _FileProblems, *,
+                   nulls: bool = False) -> None:
     if not isinstance(value, list) or len(value) != length:
         problems.error(path, describe(value), f"a list of {length} numbers ({what})")
         return
     for j, v in enumerate(value):
+        if nulls and v is None:
+            continue
         if not is_number(v):
             problems.error(f"{path}[{j}]", describe(v), "a number")
         elif not np.isfinite(v):
@@ -382,7 +402,8 @@ def _slow_annotation_problems(annotations, index_of_image, num_kp, is_gt, proble
                 seen[key] = k
         scores = ann.get("scores")
         if scores is not None and scores != []:
-            _check_numbers(scores, num_kp, f"{where}.scores", "one confidence per keypoint", problems)
+            _check_numbers(scores, num_kp, f"{where}.scores", "one confidence per keypoint, or null", problems,
+                           nulls=True)
         score = ann.get("score")
         if score is not None and (not is_number(score) or not np.isfinite(score)):
             problems.error(f"{where}.score", describe(score), "a finite number (person confidence)")
@@ -399,13 +420,6 @@ def _slow_annotation_problems(annotations, index_of_image, num_kp, is_gt, proble
         problems.error(
             "annotations", f"{without_ids} person(s) without track_id among {with_ids} with one",
             "a track_id on every person (or on none, for pose estimation only)",
-        )
-    missing_scores = [k for k, a in enumerate(annotations) if isinstance(a, dict) and not a.get("scores")]
-    if not is_gt and missing_scores and len(missing_scores) != len(annotations):
-        problems.error(
-            f"annotations[{missing_scores[0]}].scores",
-            f"no keypoint scores on {len(missing_scores)} of {len(annotations)} persons",
-            "scores on every person (or on none)",
         )
 
 
@@ -434,6 +448,10 @@ def sequence_to_posetrack18(seq: Sequence) -> dict:
     present = ~np.isnan(seq.keypoints[:, :, 0])
     xy = np.where(present[:, :, None], seq.keypoints, 0.0)
     flags = seq.visibility.astype(np.float64)
+    if not seq.has_occlusion_flags:
+        # No occlusion flags: v = 1 on every annotated point (a 2 would make the reader take the
+        # file's 1s as "occluded"); 0 stays 0 (not annotated, for the posetrack protocol's GT).
+        flags = np.minimum(flags, 1.0)
     # A present keypoint must not read back as missing (0, 0, 0).
     flags = np.where(present & (flags == 0) & (xy[:, :, 0] == 0) & (xy[:, :, 1] == 0), 1.0, flags)
     flags[~present] = 0
@@ -446,6 +464,11 @@ def sequence_to_posetrack18(seq: Sequence) -> dict:
     for row in keypoint_lists:  # visibility flags as integers, like the official files
         row[2::3] = [int(v) for v in row[2::3]]
     score_lists = scores17.tolist()
+    # A present joint without a score in a scored person (PoseTrack 2017 allows it): null, which
+    # reads back as "no score", so the conversion keeps every metric.
+    unscored = present & np.isnan(seq.joint_scores) & has_scores[:, None]
+    for k, j in zip(*np.nonzero(unscored)):
+        score_lists[k][POSETRACK18_FROM_INTERNAL[j]] = None
     annotations = []
     for k in range(n):
         f = int(seq.person_frame[k])
