@@ -3,11 +3,13 @@
     python bench/eval_speed.py [--cache DIR] [--sequences 170] [--repeat 3]
 
 Generates (once, into the cache directory) 170 sequences of 100 frames, 30 of them labeled, with
-5-10 people, and noisy tracked predictions on every frame; then measures, in the same run:
+5-10 people, and noisy tracked predictions on every frame, in the PoseTrack 2018 format and (by
+``convert``) the 2017 format; then measures, in the same run, for each format:
   reference  CPU time of json.load of every GT and prediction file
-  evaluate   CPU time of a full ``posetrack-eval evaluate`` (both tasks, in-process)
-and prints evaluate / reference. The official evaluator needs about 57x the parse time.
-Peak memory of the evaluation is reported against the total JSON size.
+  reader     CPU time of load_collection of the GT and the predictions (target <= 1x)
+  process    CPU time of a ``posetrack-eval evaluate --basic`` process, start included (<= 1.1x)
+and, for the 2018 data, a full in-process evaluation (the official evaluator needs about 57x the
+parse time) and its peak memory against the total JSON size.
 """
 
 from __future__ import annotations
@@ -109,6 +111,44 @@ def time_evaluate(gt_dir: Path, pred_dir: Path, extra: list[str]) -> float:
     return elapsed
 
 
+def time_readers(gt_dir: Path, pred_dir: Path) -> float:
+    from evaluator.formats import load_collection
+
+    gc.collect()
+    start = cpu()
+    for role, folder in (("gt", gt_dir), ("pred", pred_dir)):
+        _, report = load_collection(folder, role)
+        if not report.ok:
+            raise SystemExit(f"reading {folder} failed: {report.problems[:3]}")
+    return cpu() - start
+
+
+def time_process(gt_dir: Path, pred_dir: Path, extra: list[str]) -> float:
+    """CPU time of a whole ``posetrack-eval evaluate`` process (interpreter start included)."""
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cmd = [sys.executable, "-m", "evaluator.cli", "evaluate", str(gt_dir), str(pred_dir), "--quiet", *extra]
+    done = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT)
+    if done.returncode != 0:
+        raise SystemExit(f"evaluate failed: {done.stderr[-2000:]}")
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return (after.ru_utime + after.ru_stime) - (before.ru_utime + before.ru_stime)
+
+
+def as_posetrack17(cache: Path, gt_dir: Path, pred_dir: Path) -> tuple[Path, Path]:
+    """The same data in the 2017 annolist format (converted once, next to the 2018 files)."""
+    from evaluator.formats import load_collection
+
+    out = cache / "pt17"
+    marker = out / f"complete-{len(list(gt_dir.glob('*.json')))}"
+    if not marker.exists():
+        for role, folder in (("gt", gt_dir), ("pred", pred_dir)):
+            collection, report = load_collection(folder, role)
+            for name, seq in collection.items():
+                write_sequence(seq, out / role / f"{name}.json", format="posetrack17")
+        marker.write_text("ok")
+    return out / "gt", out / "pred"
+
+
 def peak_memory(gt_dir: Path, pred_dir: Path, extra: list[str]) -> int:
     """Peak RSS (bytes) of a fresh evaluation process above that of the interpreter with the
     evaluator imported. Read from /proc (VmHWM), since ru_maxrss survives exec on Linux."""
@@ -132,22 +172,31 @@ def main() -> None:
     parser.add_argument("--protocol", default="posetrack")
     args = parser.parse_args()
     gt_dir, pred_dir = generate(args.cache, args.sequences)
-    files = sorted(gt_dir.glob("*.json")) + sorted(pred_dir.glob("*.json"))
-    size = sum(f.stat().st_size for f in files)
     core = ["--protocol", args.protocol, "--basic"]
     full = ["--protocol", args.protocol, "--bootstrap", "1000"]
+    formats = {"posetrack18": (gt_dir, pred_dir), "posetrack17": as_posetrack17(args.cache, gt_dir, pred_dir)}
+    for name, (gt, pred) in formats.items():
+        files = sorted(gt.glob("*.json")) + sorted(pred.glob("*.json"))
+        size = sum(f.stat().st_size for f in files)
+        ref = min(time_json_load(files) for _ in range(args.repeat))
+        read = min(time_readers(gt, pred) for _ in range(args.repeat))
+        proc = min(time_process(gt, pred, core) for _ in range(args.repeat))
+        print(f"{name}: {args.sequences} sequences, {len(files)} files, {size / 1e6:.1f} MB JSON; "
+              f"json.load (reference) {ref:.3f} s CPU")
+        print(f"  readers (load_collection, GT + predictions): {read:.3f} s CPU, ratio {read / ref:.2f}x (target <= 1x)")
+        print(f"  posetrack-eval evaluate --basic process, start included: {proc:.3f} s CPU, "
+              f"ratio {proc / ref:.2f}x (target <= 1.1x)")
+    files = sorted(gt_dir.glob("*.json")) + sorted(pred_dir.glob("*.json"))
+    size = sum(f.stat().st_size for f in files)
     ref = min(time_json_load(files) for _ in range(args.repeat))
     ours_core = min(time_evaluate(gt_dir, pred_dir, core) for _ in range(args.repeat))
     ours_full = min(time_evaluate(gt_dir, pred_dir, full) for _ in range(args.repeat))
     peak = peak_memory(gt_dir, pred_dir, full)
-    print(f"data: {args.sequences} sequences, {len(files)} files, {size / 1e6:.1f} MB JSON")
-    print(f"json.load (reference): {ref:.3f} s CPU")
-    print(f"evaluate --basic (mAP + CLEAR MOT, both tasks): {ours_core:.3f} s CPU, "
-          f"ratio {ours_core / ref:.2f}x (official poseval ~57x; target <= 1.1x)")
+    print(f"posetrack18 in-process: evaluate --basic (mAP + CLEAR MOT, both tasks): {ours_core:.3f} s CPU, "
+          f"ratio {ours_core / ref:.2f}x (official poseval ~57x)")
     print(f"evaluate, everything (+ OKS-AP, PCKh, MT/ML/FM, MOTA sweep, HOTA, IDF1, 1000 bootstrap resamples): "
           f"{ours_full:.3f} s CPU, ratio {ours_full / ref:.2f}x (target <= 2.0x)")
     print(f"peak memory above interpreter (everything): {peak / 1e6:.0f} MB = {peak / size:.2f}x the JSON size (target < 3x)")
-
 
 if __name__ == "__main__":
     main()

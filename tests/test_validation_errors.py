@@ -203,7 +203,7 @@ def test_may_hold_array_booleans_only_flags_booleans_that_can_be_array_elements(
     assert may_hold_array_booleans(b'{"file_name": "true_story.jpg"}')  # conservative: precise checks decide
 
 
-def test_boolean_keypoint_is_an_error_when_validating_and_a_number_when_evaluating(tmp_path):
+def test_boolean_keypoint_is_an_error_when_validating_and_when_evaluating(tmp_path):
     doc = pred_doc()
     doc["annotations"][1]["keypoints"][4] = True
     doc["annotations"][2]["scores"][0] = False
@@ -218,8 +218,11 @@ def test_boolean_keypoint_is_an_error_when_validating_and_a_number_when_evaluati
     assert [p.found for p in sorted(report.errors, key=lambda p: p.path)] == ["the boolean true", "the boolean false"]
     assert all(p.expected == "a number" for p in report.errors)
     assert SEQ not in collection
-    # Evaluation reads validated input on the fast path: numpy takes the boolean as a number.
+    # Evaluation reads with the same byte scan (the default since issue 20.6); only an explicit
+    # exact_types=False lets numpy take the boolean as a number.
     collection, report = load_collection(folder, "pred")
+    assert not report.ok and SEQ not in collection
+    collection, report = load_collection(folder, "pred", exact_types=False)
     assert report.ok and SEQ in collection
     # The CLI's validate command is the exact one.
     write(tmp_path / "gt", {SEQ: gt_doc()})

@@ -131,16 +131,16 @@ def load_collection(
     role: str = "pred",
     *,
     progress: Callable[[Iterator], Iterator] | None = None,
-    exact_types: bool = False,
+    exact_types: bool = True,
 ) -> tuple[Collection, Report]:
     """Read every sequence under ``path``; problems are collected in the returned report.
 
     ``role`` is "gt" (stricter: head boxes, track ids and categories required) or "pred".
     Sequences that fail to read are left out of the collection and explained in the report.
-    ``exact_types`` (upload validation, ``posetrack-eval validate``): a file whose text may hold
-    a JSON ``true``/``false`` as an array element also gets the precise per-item checks, so a
-    boolean keypoint is an error instead of the number 1 (a few memory-speed scans of the bytes
-    per file; off for evaluation, which reads validated input).
+    ``exact_types`` (on by default, evaluation included): a file whose text may hold a JSON
+    ``true``/``false`` as an array element also gets the precise per-item checks, so a boolean
+    keypoint is an error instead of the number 1 (a few memory-speed scans of the bytes per file;
+    ``bench/eval_speed.py`` measures the reader with them).
     """
     if role not in ("gt", "pred"):
         raise ValueError(f"role must be 'gt' or 'pred', not {role!r}")

@@ -21,7 +21,7 @@ import numpy as np
 
 from ..errors import Report
 from ..metrics.oks import KeypointDetections, KeypointGroundTruth
-from .jsonio import FAILED, describe, is_int, is_number, numeric_matrix, read_json
+from .jsonio import FAILED, describe, is_int, is_number, numeric_matrix, read_json_scanned
 
 COCO_NUM_KEYPOINTS = 17
 
@@ -34,14 +34,26 @@ def _finite_numbers(value: Any, length: int) -> bool:
     )
 
 
-def _keypoint_matrix(rows: list, width: int, file: str, paths: list[str], report: Report) -> np.ndarray:
+def _keypoint_matrix(rows: list, width: int, file: str, paths: list[str], report: Report,
+                     exact: bool = True) -> np.ndarray:
+    """``exact``: the file may hold a boolean array element (numpy reads true as 1.0), so every
+    row is also checked item by item."""
     matrix = numeric_matrix(rows, width)
-    if matrix is not None and np.isfinite(matrix).all():
+    if matrix is not None and np.isfinite(matrix).all() and not (exact and not all(_finite_numbers(r, width) for r in rows)):
         return matrix
     for row, path in zip(rows, paths):
         if not _finite_numbers(row, width):
-            report.error(file, path, describe(row), f"a list of {width} finite numbers (x, y, v per keypoint)")
+            _name_bad_numbers(row, width, file, path, "x, y, v per keypoint", report)
     return np.zeros((len(rows), width))
+
+
+def _name_bad_numbers(value: Any, length: int, file: str, path: str, what: str, report: Report) -> None:
+    """The first item that is not a finite number, by index (a boolean is not a number)."""
+    if isinstance(value, list) and len(value) == length:
+        j = next(j for j, v in enumerate(value) if not (is_number(v) and np.isfinite(v)))
+        report.error(file, f"{path}[{j}]", describe(value[j]), f"a finite number ({what})")
+    else:
+        report.error(file, path, describe(value), f"a list of {length} finite numbers ({what})")
 
 
 def read_coco_ground_truth(
@@ -49,7 +61,7 @@ def read_coco_ground_truth(
 ) -> KeypointGroundTruth | None:
     """Read a COCO keypoint GT file; None (with problems in ``report``) when it is invalid."""
     file = str(path)
-    doc = read_json(Path(path), report)
+    doc, suspicious = read_json_scanned(Path(path), report)
     if doc is FAILED:
         return None
     if not isinstance(doc, dict):
@@ -112,7 +124,7 @@ def read_coco_ground_truth(
             a = 0.0
         box = ann.get("bbox")
         if not _finite_numbers(box, 4):
-            report.error(file, f"{where}.bbox", describe(box), "a list of 4 finite numbers [x, y, w, h]")
+            _name_bad_numbers(box, 4, file, f"{where}.bbox", "[x, y, w, h]", report)
             box = [0.0, 0.0, 0.0, 0.0]
         crowd = ann.get("iscrowd", 0)
         if crowd not in (0, 1) or isinstance(crowd, float):
@@ -124,7 +136,7 @@ def read_coco_ground_truth(
         area.append(float(a))
         bbox.append(box)
         iscrowd.append(bool(crowd))
-    keypoints = _keypoint_matrix(rows, width, file, row_paths, report)
+    keypoints = _keypoint_matrix(rows, width, file, row_paths, report, suspicious)
     if not report.ok:
         return None
     return KeypointGroundTruth(
@@ -143,7 +155,7 @@ def read_coco_ground_truth(
 def read_coco_results(path: Path, gt: KeypointGroundTruth, report: Report) -> KeypointDetections | None:
     """Read a COCO keypoint results file (a list of detections) against its GT."""
     file = str(path)
-    doc = read_json(Path(path), report)
+    doc, suspicious = read_json_scanned(Path(path), report)
     if doc is FAILED:
         return None
     if not isinstance(doc, list):
@@ -181,7 +193,7 @@ def read_coco_results(path: Path, gt: KeypointGroundTruth, report: Report) -> Ke
         image.append(image_id if is_int(image_id) else -1)
         category.append(category_id if is_int(category_id) else -1)
         score.append(float(s))
-    keypoints = _keypoint_matrix(rows, width, file, row_paths, report).reshape(-1, num_keypoints, 3)
+    keypoints = _keypoint_matrix(rows, width, file, row_paths, report, suspicious).reshape(-1, num_keypoints, 3)
     if not report.ok:
         return None
     if area_from_box:

@@ -99,13 +99,16 @@ def _read(doc: Any, file: str, name: str, problems: _FileProblems, role: str) ->
                 score = None
             box = _person_box(rect, rwhere, problems)
             head = [_scalar(rect, k, None) for k in ("x1", "y1", "x2", "y2")]
-            if all(is_number(v) for v in head):
+            head_ok = all(is_number(v) for v in head)
+            if head_ok:
                 head_box = [float(v) for v in head]
             else:
                 head_box = [np.nan] * 4
                 if is_gt and points:
-                    problems.error(f"{rwhere}.x1/y1/x2/y2", describe(head), "head box corners x1, y1, x2, y2 (numbers)")
-            if is_gt and points and not np.hypot(head_box[2] - head_box[0], head_box[3] - head_box[1]) > 0:
+                    c = next(c for c, v in enumerate(head) if not is_number(v))
+                    problems.error(f"{rwhere}.{('x1', 'y1', 'x2', 'y2')[c]}", describe(head[c]),
+                                   "a number (the head box corners x1, y1, x2, y2)")
+            if is_gt and points and head_ok and not np.hypot(head_box[2] - head_box[0], head_box[3] - head_box[1]) > 0:
                 problems.error(f"{rwhere}.x1/y1/x2/y2", describe(head), "a head box with a positive diagonal")
             xy = np.full((NUM_JOINTS, 2), np.nan)
             vis = np.zeros(NUM_JOINTS, np.int8)

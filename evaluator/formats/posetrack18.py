@@ -288,7 +288,8 @@ def _fast_annotations(annotations: list, index_of_image: dict, num_kp: int, is_g
     """All annotations as arrays, or None when anything is off (then the slow path explains)."""
     n = len(annotations)
     try:
-        frame_of = np.fromiter((index_of_image[a["image_id"]] for a in annotations), dtype=np.intp, count=n)
+        image_list = [a["image_id"] for a in annotations]
+        frame_of = np.fromiter((index_of_image[i] for i in image_list), dtype=np.intp, count=n)
         raw_kp = numeric_matrix([a["keypoints"] for a in annotations], 3 * num_kp)
         track_list = [a.get("track_id") for a in annotations]
         score_lists = [a.get("scores") for a in annotations]
@@ -298,6 +299,10 @@ def _fast_annotations(annotations: list, index_of_image: dict, num_kp: int, is_g
     except (KeyError, TypeError, AttributeError):
         return None
     if raw_kp is None or heads is None or boxes is None:
+        return None
+    # true == 1 in Python and numpy: a boolean id would pass as 1 (issue 20.6). Object values, so
+    # the byte scan for array booleans does not see them; one C-level pass over the types does.
+    if bool in set(map(type, image_list)) or bool in set(map(type, track_list)):
         return None
     if any(t is None for t in track_list):
         if is_gt or not all(t is None for t in track_list):
