@@ -18,11 +18,16 @@ def _value(v) -> float:
     return float("nan") if v is None else float(v)
 
 
-def column_values(per_joint: dict) -> list[float]:
-    """The seven table columns (mean over their joints, ignoring undefined ones) and Total."""
+def column_values(per_joint: dict, *, undefined_propagates: bool = False) -> list[float]:
+    """The seven table columns (mean over their joints) and Total. A column's undefined joints
+    are skipped, or, with ``undefined_propagates`` (the poseval protocol: poseval's ``getCum``
+    takes a plain mean), make the column undefined, as poseval prints it."""
     out = []
     for joints in COLUMN_GROUPS.values():
         vals = [_value(per_joint[JOINT_NAMES[j]]) for j in joints]
+        if undefined_propagates and any(math.isnan(v) for v in vals):
+            out.append(float("nan"))
+            continue
         vals = [v for v in vals if not math.isnan(v)]
         out.append(sum(vals) / len(vals) if vals else float("nan"))
     out.append(_value(per_joint["total"]))
@@ -47,23 +52,27 @@ def format_tables(result: dict) -> str:
     parts = []
     header = COLUMNS + ["Total"]
     proto = result["protocol"]
+
+    def columns(per_joint: dict) -> list[float]:  # as the protocol's evaluator prints them
+        return column_values(per_joint, undefined_propagates=proto == "poseval")
+
     for key, title in (("pose_estimation", "Pose estimation"), ("pose_estimation_occlusion", "Pose estimation, occlusion-aware")):
         if key in result:
             pe = result[key]
             metrics = (("AP", "ap"), ("Prec", "precision"), ("Rec", "recall"), ("PCKh", "pckh"))
-            rows = [(name, column_values(pe[metric])) for name, metric in metrics if metric in pe]
+            rows = [(name, columns(pe[metric])) for name, metric in metrics if metric in pe]
             parts.append(_table(f"{title} ({proto} protocol)", header, rows))
     for key, title in (("pose_tracking", "Pose tracking"), ("pose_tracking_occlusion", "Pose tracking, occlusion-aware")):
         if key not in result:
             continue
         pt = result[key]
         rows = [
-            (name, column_values(pt[metric]))
+            (name, columns(pt[metric]))
             for name, metric in (("MOTA", "mota"), ("MOTP", "motp"), ("Prec", "precision"), ("Rec", "recall"))
         ]
         if "hota" in pt:
-            rows += [(label, column_values(pt["hota"][key])) for label, key in (("HOTA", "hota"), ("DetA", "deta"), ("AssA", "assa"))]
-            rows.append(("IDF1", column_values(pt["idf1"]["idf1"])))
+            rows += [(label, columns(pt["hota"][key])) for label, key in (("HOTA", "hota"), ("DetA", "deta"), ("AssA", "assa"))]
+            rows.append(("IDF1", columns(pt["idf1"]["idf1"])))
         parts.append(_table(f"{title} ({proto} protocol)", header, rows))
         if "trajectories" in pt:
             c, t = pt["counts"]["total"], pt["trajectories"]["total"]

@@ -6,6 +6,7 @@ import sys
 from pathlib import Path
 
 import click
+import numpy as np
 
 from ..errors import Report
 from ..evaluate import DEFAULT_BOOTSTRAP, TASKS, evaluate, normalise_tasks
@@ -20,10 +21,15 @@ def load_pair(gt_path: Path, pred_path: Path, protocol: str, tasks, progress: bo
     """Read and validate GT and predictions; exit 2 after printing every problem."""
     gt, gt_report = load_collection(gt_path, "gt", progress=progress_factory(progress, "reading GT"))
     pred, pred_report = load_collection(pred_path, "pred", progress=progress_factory(progress, "reading predictions"))
+    if not gt_report.ok and looks_swapped(gt_path, pred_path, gt_report):
+        print_problems(swapped_report(gt_path, pred_path, gt_report))
+        sys.exit(EXIT_INVALID)
     report = Report()
     report.extend(gt_report.problems)
     report.extend(pred_report.problems)
-    if gt_report.ok:
+    if not pred and not pred_report.ok:
+        pass  # nothing was read from PRED: its own problems say why; no per-sequence "missing" list
+    elif gt_report.ok:
         report.extend(
             validate_submission(gt, pred, protocol=protocol, tasks=tasks, pred_root=str(pred_path), read_report=pred_report).problems
         )
@@ -33,6 +39,30 @@ def load_pair(gt_path: Path, pred_path: Path, protocol: str, tasks, progress: bo
     if not report.ok:
         sys.exit(EXIT_INVALID)
     return gt, pred
+
+
+def looks_swapped(gt_path: Path, pred_path: Path, gt_report: Report) -> bool:
+    """GT fails as ground truth, has no head box at all and reads cleanly as predictions, while
+    PRED reads cleanly as GT: the arguments are most likely in the wrong order (predictions have
+    no head boxes, so a swapped call gives one bbox_head error per person and nothing else)."""
+    if gt_report.ok:
+        return False
+    gt_as_pred, as_pred = load_collection(gt_path, "pred")
+    if not as_pred.ok or any(not np.isnan(seq.head_boxes).all() for seq in gt_as_pred.values()):
+        return False  # a GT with some head boxes is a GT with problems, not a prediction
+    pred_as_gt, as_gt = load_collection(pred_path, "gt")
+    return as_gt.ok and bool(pred_as_gt)
+
+
+def swapped_report(gt_path: Path, pred_path: Path, gt_report: Report) -> Report:
+    report = Report()
+    report.error(
+        str(gt_path), "",
+        f"predictions, not ground truth: read as GT it has {len(gt_report.errors)} error(s) (e.g. "
+        f"{gt_report.errors[0].path}: found {gt_report.errors[0].found}), while {pred_path} reads as GT",
+        "the ground truth first: posetrack-eval evaluate GT PRED (the arguments look swapped)",
+    )
+    return report
 
 
 def parse_tasks(ctx, param, value):

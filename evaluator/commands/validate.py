@@ -35,7 +35,7 @@ def validate_command(path, gt_path, role, protocol, tasks):
     if gt_path is not None:
         gt, gt_report = load_collection(gt_path, "gt", exact_types=True)
         full.extend(gt_report.problems)
-        if gt_report.ok:
+        if gt_report.ok and (collection or report.ok):  # nothing read: PATH's own problems say why
             full.extend(validate_submission(gt, collection, protocol=protocol, tasks=tasks,
                                             pred_root=str(path), read_report=report).problems)
     print_problems(full)

@@ -375,6 +375,7 @@ def _slow_annotation_problems(annotations, index_of_image, num_kp, is_gt, proble
     """Walk every annotation and record each problem precisely."""
     seen: dict[tuple[Any, Any], int] = {}
     with_ids = without_ids = 0
+    first_without = None
     for k, ann in enumerate(annotations):
         where = f"annotations[{k}]"
         if not isinstance(ann, dict):
@@ -386,10 +387,14 @@ def _slow_annotation_problems(annotations, index_of_image, num_kp, is_gt, proble
                 f"{where}.image_id", describe(image_id) if "image_id" in ann else "no image_id",
                 "the id of an image listed in 'images'",
             )
-        _check_numbers(ann.get("keypoints"), 3 * num_kp, f"{where}.keypoints", f"{num_kp} x [x, y, v]", problems)
+        if "keypoints" not in ann:
+            problems.error(f"{where}.keypoints", "no keypoints", f"a list of {3 * num_kp} numbers ({num_kp} x [x, y, v])")
+        else:
+            _check_numbers(ann["keypoints"], 3 * num_kp, f"{where}.keypoints", f"{num_kp} x [x, y, v]", problems)
         track_id = ann.get("track_id")
         if track_id is None:
             without_ids += 1
+            first_without = k if first_without is None else first_without
             if is_gt:
                 problems.error(f"{where}.track_id", "no track_id", "a non-negative integer track id")
         elif not is_int(track_id) or track_id < 0:
@@ -423,7 +428,9 @@ def _slow_annotation_problems(annotations, index_of_image, num_kp, is_gt, proble
             _check_numbers(box, 4, f"{where}.bbox", "[x, y, w, h]", problems)
     if not is_gt and with_ids and without_ids:
         problems.error(
-            "annotations", f"{without_ids} person(s) without track_id among {with_ids} with one",
+            f"annotations[{first_without}].track_id",
+            f"{'null' if 'track_id' in annotations[first_without] else 'no track_id'} "
+            f"({without_ids} person(s) without track_id among {with_ids} with one; the first is listed)",
             "a track_id on every person (or on none, for pose estimation only)",
         )
 
