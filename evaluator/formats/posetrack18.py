@@ -31,6 +31,10 @@ class _FileProblems:
         if self.count <= MAX_PROBLEMS_PER_FILE:
             self.report.error(self.file, path, found, expected)
 
+    def warning(self, path: str, found: str, expected: str) -> None:
+        """A fact worth telling that does not stop the file from being read (not counted)."""
+        self.report.warning(self.file, path, found, expected)
+
     @classmethod
     def run(cls, read, doc: Any, file: str, name: str, report: Report, role: str, **options):
         """``read(doc, file, name, problems, role, **options)`` with this file's capped problem list."""
@@ -121,11 +125,13 @@ def _read_images(images: list, problems: _FileProblems) -> dict[str, Any] | None
         regions.append(_read_ignore_regions(image, where, problems))
     declared = {image.get("nframes") for image in images if isinstance(image, dict) and is_int(image.get("nframes"))}
     if len(declared) == 1 and (count := next(iter(declared))) != len(images):
-        problems.error(
-            "images", f"{len(images)} frames listed",
-            f"{count} frames, as the images' nframes says (one image per frame of the video)",
+        # Real files do this (mmpose's PoseTrack18 test data keeps the video's nframes on a
+        # sequence cut down to its labeled frames), and poseval evaluates them: the listed
+        # images are the frames; nframes is only reported.
+        problems.warning(
+            "images", f"{len(images)} frame(s) listed while the images' nframes says {count}",
+            "one image per frame of the video; the listed images are evaluated as the sequence's frames",
         )
-        ok = False
     if not ok:
         return None
     return {
@@ -283,7 +289,8 @@ def _fast_annotations(annotations: list, index_of_image: dict, num_kp: int, is_g
     """All annotations as arrays, or None when anything is off (then the slow path explains)."""
     n = len(annotations)
     try:
-        frame_of = np.fromiter((index_of_image[a["image_id"]] for a in annotations), dtype=np.intp, count=n)
+        image_list = [a["image_id"] for a in annotations]
+        frame_of = np.fromiter((index_of_image[i] for i in image_list), dtype=np.intp, count=n)
         raw_kp = numeric_matrix([a["keypoints"] for a in annotations], 3 * num_kp)
         track_list = [a.get("track_id") for a in annotations]
         score_lists = [a.get("scores") for a in annotations]
@@ -293,6 +300,10 @@ def _fast_annotations(annotations: list, index_of_image: dict, num_kp: int, is_g
     except (KeyError, TypeError, AttributeError):
         return None
     if raw_kp is None or heads is None or boxes is None:
+        return None
+    # true == 1 in Python and numpy: a boolean id would pass as 1 (issue 20.6). Object values, so
+    # the byte scan for array booleans does not see them; one C-level pass over the types does.
+    if bool in set(map(type, image_list)) or bool in set(map(type, track_list)):
         return None
     if any(t is None for t in track_list):
         if is_gt or not all(t is None for t in track_list):
@@ -309,15 +320,20 @@ def _fast_annotations(annotations: list, index_of_image: dict, num_kp: int, is_g
         pairs = frame_of.astype(np.int64) * (1 << 32) + track_ids
         if np.unique(pairs).size != n:
             return None  # duplicate track ids in a frame
-    # Scores: a list of num_kp numbers per person, or missing/empty (no scores; poseval's fallback).
+    # Scores: a list of num_kp numbers per person (null: no score for that keypoint), or missing /
+    # empty (no scores for that person); what has no score gets the protocol's fallback, as in
+    # poseval, which reads a person's empty list the same way.
     given = [i for i, s in enumerate(score_lists) if s] if not is_gt else []
     raw_scores = None
     if given:
-        if len(given) != n:
-            return None
-        raw_scores = numeric_matrix(score_lists, num_kp)
-        if raw_scores is None:
-            return None
+        rows = [score_lists[i] for i in given]
+        values = numeric_matrix(rows, num_kp)
+        if values is None:
+            values = _scores_with_nulls(rows, num_kp)
+            if values is None:
+                return None
+        raw_scores = values if len(given) == n else np.full((n, num_kp), np.nan)
+        raw_scores[given] = values
     if is_gt and heads.shape[0] and np.isnan(heads).any(axis=1).any():
         return None
     person_scores = np.full(n, np.nan)
@@ -330,11 +346,26 @@ def _fast_annotations(annotations: list, index_of_image: dict, num_kp: int, is_g
     return frame_of, raw_kp, track_ids, raw_scores, person_scores, heads, boxes
 
 
-def _check_numbers(value: Any, length: int, path: str, what: str, problems: _FileProblems) -> None:
+def _scores_with_nulls(rows: list, width: int) -> np.ndarray | None:
+    """Score lists holding ``null`` (no score for that keypoint) as floats with NaN, or None when
+    anything else is off. Only files with such nulls get here (``convert`` writes them for a
+    PoseTrack 2017 person whose points are partly scored)."""
+    out = np.full((len(rows), width), np.nan)
+    for i, row in enumerate(rows):
+        if not isinstance(row, list) or len(row) != width or not all(v is None or is_number(v) for v in row):
+            return None
+        out[i] = [np.nan if v is None else v for v in row]
+    return out
+
+
+def _check_numbers(value: Any, length: int, path: str, what: str, problems: _FileProblems, *,
+                   nulls: bool = False) -> None:
     if not isinstance(value, list) or len(value) != length:
         problems.error(path, describe(value), f"a list of {length} numbers ({what})")
         return
     for j, v in enumerate(value):
+        if nulls and v is None:
+            continue
         if not is_number(v):
             problems.error(f"{path}[{j}]", describe(v), "a number")
         elif not np.isfinite(v):
@@ -345,6 +376,7 @@ def _slow_annotation_problems(annotations, index_of_image, num_kp, is_gt, proble
     """Walk every annotation and record each problem precisely."""
     seen: dict[tuple[Any, Any], int] = {}
     with_ids = without_ids = 0
+    first_without = None
     for k, ann in enumerate(annotations):
         where = f"annotations[{k}]"
         if not isinstance(ann, dict):
@@ -356,10 +388,14 @@ def _slow_annotation_problems(annotations, index_of_image, num_kp, is_gt, proble
                 f"{where}.image_id", describe(image_id) if "image_id" in ann else "no image_id",
                 "the id of an image listed in 'images'",
             )
-        _check_numbers(ann.get("keypoints"), 3 * num_kp, f"{where}.keypoints", f"{num_kp} x [x, y, v]", problems)
+        if "keypoints" not in ann:
+            problems.error(f"{where}.keypoints", "no keypoints", f"a list of {3 * num_kp} numbers ({num_kp} x [x, y, v])")
+        else:
+            _check_numbers(ann["keypoints"], 3 * num_kp, f"{where}.keypoints", f"{num_kp} x [x, y, v]", problems)
         track_id = ann.get("track_id")
         if track_id is None:
             without_ids += 1
+            first_without = k if first_without is None else first_without
             if is_gt:
                 problems.error(f"{where}.track_id", "no track_id", "a non-negative integer track id")
         elif not is_int(track_id) or track_id < 0:
@@ -377,7 +413,8 @@ def _slow_annotation_problems(annotations, index_of_image, num_kp, is_gt, proble
                 seen[key] = k
         scores = ann.get("scores")
         if scores is not None and scores != []:
-            _check_numbers(scores, num_kp, f"{where}.scores", "one confidence per keypoint", problems)
+            _check_numbers(scores, num_kp, f"{where}.scores", "one confidence per keypoint, or null", problems,
+                           nulls=True)
         score = ann.get("score")
         if score is not None and (not is_number(score) or not np.isfinite(score)):
             problems.error(f"{where}.score", describe(score), "a finite number (person confidence)")
@@ -392,15 +429,10 @@ def _slow_annotation_problems(annotations, index_of_image, num_kp, is_gt, proble
             _check_numbers(box, 4, f"{where}.bbox", "[x, y, w, h]", problems)
     if not is_gt and with_ids and without_ids:
         problems.error(
-            "annotations", f"{without_ids} person(s) without track_id among {with_ids} with one",
+            f"annotations[{first_without}].track_id",
+            f"{'null' if 'track_id' in annotations[first_without] else 'no track_id'} "
+            f"({without_ids} person(s) without track_id among {with_ids} with one; the first is listed)",
             "a track_id on every person (or on none, for pose estimation only)",
-        )
-    missing_scores = [k for k, a in enumerate(annotations) if isinstance(a, dict) and not a.get("scores")]
-    if not is_gt and missing_scores and len(missing_scores) != len(annotations):
-        problems.error(
-            f"annotations[{missing_scores[0]}].scores",
-            f"no keypoint scores on {len(missing_scores)} of {len(annotations)} persons",
-            "scores on every person (or on none)",
         )
 
 
@@ -429,6 +461,10 @@ def sequence_to_posetrack18(seq: Sequence) -> dict:
     present = ~np.isnan(seq.keypoints[:, :, 0])
     xy = np.where(present[:, :, None], seq.keypoints, 0.0)
     flags = seq.visibility.astype(np.float64)
+    if not seq.has_occlusion_flags:
+        # No occlusion flags: v = 1 on every annotated point (a 2 would make the reader take the
+        # file's 1s as "occluded"); 0 stays 0 (not annotated, for the posetrack protocol's GT).
+        flags = np.minimum(flags, 1.0)
     # A present keypoint must not read back as missing (0, 0, 0).
     flags = np.where(present & (flags == 0) & (xy[:, :, 0] == 0) & (xy[:, :, 1] == 0), 1.0, flags)
     flags[~present] = 0
@@ -441,6 +477,11 @@ def sequence_to_posetrack18(seq: Sequence) -> dict:
     for row in keypoint_lists:  # visibility flags as integers, like the official files
         row[2::3] = [int(v) for v in row[2::3]]
     score_lists = scores17.tolist()
+    # A present joint without a score in a scored person (PoseTrack 2017 allows it): null, which
+    # reads back as "no score", so the conversion keeps every metric.
+    unscored = present & np.isnan(seq.joint_scores) & has_scores[:, None]
+    for k, j in zip(*np.nonzero(unscored)):
+        score_lists[k][POSETRACK18_FROM_INTERNAL[j]] = None
     annotations = []
     for k in range(n):
         f = int(seq.person_frame[k])
