@@ -159,10 +159,9 @@ def _analysis(stats: SequenceStats) -> dict:
     return out
 
 
-def _confidence_intervals(stats: SequenceStats, resamples: int, seed: int) -> dict:
-    from .metrics.bootstrap import headline_cis
-
-    kwargs: dict = {}
+def bootstrap_inputs(stats: SequenceStats) -> dict:
+    """The per-sequence statistics every ``ci95`` interval resamples, and the protocol's AP rule."""
+    kwargs: dict = {"ap_ties": get_protocol(stats.protocol).ap_ties}
     if "pose-estimation" in stats.tasks:
         kwargs["detections"] = [_detection_of(r, "det") for r in stats.records]
     if "pose-tracking" in stats.tasks:
@@ -171,7 +170,13 @@ def _confidence_intervals(stats: SequenceStats, resamples: int, seed: int) -> di
         if "hota" in stats.records[0]:
             kwargs["hota"] = [HotaStats.from_array(r["hota"]) for r in stats.records]
             kwargs["idf1"] = [IdStats.from_array(r["idf1"]) for r in stats.records]
-    intervals = headline_cis(n=resamples, seed=seed, **kwargs)
+    return kwargs
+
+
+def _confidence_intervals(stats: SequenceStats, resamples: int, seed: int) -> dict:
+    from .metrics.bootstrap import headline_cis
+
+    intervals = headline_cis(n=resamples, seed=seed, **bootstrap_inputs(stats))
     return {
         "level": 0.95, "resamples": resamples, "seed": seed, "over": "sequences",
         **{k: [_num(v) for v in pair] for k, pair in intervals.items()},

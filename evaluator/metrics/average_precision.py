@@ -115,3 +115,14 @@ def nanmean_total(values: np.ndarray) -> float:
     """Total = mean over joints with a defined value (NaN when none), as poseval does."""
     finite = values[~np.isnan(values)]
     return float(finite.mean()) if finite.size else float("nan")
+
+
+def joint_totals(values: np.ndarray) -> np.ndarray:
+    """``nanmean_total`` over the last axis of (..., 15) values, for many rows at once.
+
+    The same mean; only the summation order differs (undefined joints are added as zeros in
+    place), so results agree with ``nanmean_total`` to the last bit or two.
+    """
+    defined = np.isfinite(values)
+    counted = np.where(defined.any(axis=-1), defined.sum(axis=-1), np.nan)
+    return np.where(defined, values, 0.0).sum(axis=-1) / counted

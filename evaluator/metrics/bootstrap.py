@@ -43,8 +43,10 @@ from typing import Callable, Sequence as Seq
 import numpy as np
 
 from ..joints import NUM_JOINTS
+from .average_precision import joint_totals
+from .clear_mot import mota
 from .hota import HotaStats, hota_values
-from .idf1 import IdStats
+from .idf1 import IdStats, idf1_values
 from .inputs import DetectionInput
 
 DEFAULT_RESAMPLES = 1000
@@ -99,11 +101,7 @@ def bootstrap_ci(
 def mota_total(counts: np.ndarray) -> np.ndarray:
     """Total MOTA (percent) from (..., 4, 15) summed objects, misses, false positives, switches."""
     objects, misses, false_positives, switches = (counts[..., i, :] for i in range(4))
-    with np.errstate(invalid="ignore", divide="ignore"):
-        per_joint = 100.0 * (1.0 - (misses + false_positives + switches) / np.where(objects > 0, objects, np.nan))
-    defined = np.isfinite(per_joint)
-    counted = np.where(defined.any(axis=-1), defined.sum(axis=-1), np.nan)
-    return np.where(defined, per_joint, 0.0).sum(axis=-1) / counted
+    return joint_totals(mota(objects, misses, false_positives, switches))
 
 
 def mota_ci(objects, misses, false_positives, switches, n: int = DEFAULT_RESAMPLES, seed: int = 0,
@@ -116,9 +114,7 @@ def mota_ci(objects, misses, false_positives, switches, n: int = DEFAULT_RESAMPL
 def idf1_total(counts: np.ndarray) -> np.ndarray:
     """Total IDF1 (percent) from (..., 3, 15) summed IDTP, IDFP, IDFN (pooled over joints)."""
     idtp, idfp, idfn = (counts[..., i, :].sum(axis=-1) for i in range(3))
-    denom = 2 * idtp + idfp + idfn
-    with np.errstate(invalid="ignore", divide="ignore"):
-        return np.where(denom > 0, 100.0 * 2 * idtp / np.where(denom > 0, denom, 1), np.nan)
+    return idf1_values(idtp, idfp, idfn)["idf1"]
 
 
 def idf1_ci(
@@ -131,9 +127,11 @@ def idf1_ci(
 
 
 def hota_total(counts: np.ndarray) -> np.ndarray:
-    """Total HOTA (percent) from (..., 7, 19) statistics already pooled over joints."""
+    """Total HOTA (percent) from (..., 7, 19) statistics already pooled over joints; NaN where
+    there is nothing to score (no TP, FN or FP), as ``hota_result`` reports it."""
     values = hota_values(np.moveaxis(counts, -2, 0))["hota"]
-    return 100.0 * values.mean(axis=-1)
+    empty = counts[..., :3, :].sum(axis=(-2, -1)) == 0
+    return np.where(empty, np.nan, 100.0 * values.mean(axis=-1))
 
 
 def hota_ci(
@@ -154,29 +152,53 @@ def hota_ci(
 class _RankedDetections:
     """All sequences' detections ranked once: per joint by descending score, ties grouped."""
 
-    def __init__(self, detections: Seq[DetectionInput]):
+    def __init__(self, detections: Seq[DetectionInput], ties: str = "grouped"):
+        if ties not in ("grouped", "argsort"):
+            raise ValueError(f"ties must be 'grouped' or 'argsort', not {ties!r}")
+        self.ties = ties
         self.num_sequences = len(detections)
         self.num_gt = (
             np.stack([d.num_gt for d in detections]).astype(np.float64) if detections else np.zeros((0, NUM_JOINTS))
+        )
+        self.num_detections = (
+            np.stack([np.bincount(d.joint, minlength=NUM_JOINTS) for d in detections]).astype(np.float64)
+            if detections else np.zeros((0, NUM_JOINTS))
         )
         sizes = [d.joint.size for d in detections]
         joint = np.concatenate([d.joint for d in detections]) if detections else np.zeros(0, np.intp)
         score = np.concatenate([d.score for d in detections]) if detections else np.zeros(0)
         is_tp = np.concatenate([d.is_tp for d in detections]) if detections else np.zeros(0, bool)
         seq = np.repeat(np.arange(self.num_sequences), sizes)
-        # Order inside a tie group never matters (a group is one threshold step), so the score sort
-        # need not be stable; the joint key (small integers) is sorted stably by radix sort.
-        order = np.argsort(-score)
-        order = order[np.argsort(joint[order].astype(np.int16), kind="stable")]
+        order = self._rank_order(joint, score, ties)
         self.joint, self.score, self.is_tp, self.seq = joint[order], score[order], is_tp[order], seq[order]
         new_group = np.ones(self.joint.size, dtype=bool)
-        new_group[1:] = (self.joint[1:] != self.joint[:-1]) | (self.score[1:] != self.score[:-1])
+        if ties == "grouped":
+            new_group[1:] = (self.joint[1:] != self.joint[:-1]) | (self.score[1:] != self.score[:-1])
+        # "argsort": every detection is its own step, in the order poseval ranks the full data.
         self.group = np.cumsum(new_group) - 1  # tie-group index of each detection
         self.joint_bounds = np.searchsorted(self.joint, np.arange(NUM_JOINTS + 1))
         num_groups = int(self.group[-1]) + 1 if self.group.size else 0
         self.group_tp = np.bincount(self.group, weights=self.is_tp, minlength=num_groups) > 0
         self.group_fp = np.bincount(self.group, weights=~self.is_tp, minlength=num_groups) > 0
         self._bins: dict = {}
+
+    @staticmethod
+    def _rank_order(joint: np.ndarray, score: np.ndarray, ties: str) -> np.ndarray:
+        """Detections by joint, then by descending score.
+
+        "grouped": the order inside a tie group never matters (a group is one threshold step), so
+        the score sort need not be stable; the joint key (small integers) is sorted stably.
+        "argsort": poseval's order, which decides its ties: per joint, the detections in
+        concatenation (sequence) order, ``argsort()[::-1]`` of their scores, exactly as
+        ``average_precision(ties="argsort")`` ranks the merged detections.
+        """
+        if ties == "grouped":
+            order = np.argsort(-score)
+            return order[np.argsort(joint[order].astype(np.int16), kind="stable")]
+        by_joint = np.argsort(joint, kind="stable")
+        bounds = np.searchsorted(joint[by_joint], np.arange(NUM_JOINTS + 1))
+        parts = [by_joint[lo:hi][np.array(score[by_joint[lo:hi]]).argsort()[::-1]] for lo, hi in zip(bounds[:-1], bounds[1:])]
+        return np.concatenate(parts).astype(np.intp)
 
     def units(self) -> tuple[np.ndarray, int]:
         """Exact compression of the ranked list into units: local unit of each detection, width.
@@ -259,18 +281,23 @@ class _RankedDetections:
         return self._bins[resolution]
 
 
-def _total_from_joint_sums(sums: np.ndarray, weights: np.ndarray, num_gt: np.ndarray) -> np.ndarray:
-    """Total mAP (percent): per joint sums / weighted GT count, nan-mean over joints with GT."""
-    gt = weights @ num_gt  # (n, 15)
+def _total_from_joint_sums(sums: np.ndarray, weights: np.ndarray, ranked: "_RankedDetections") -> np.ndarray:
+    """Total mAP (percent): per joint sums / weighted GT count, nan-mean over the defined joints.
+
+    Defined as ``average_precision`` defines it under the ranking's protocol: "grouped" (posetrack)
+    leaves a joint without GT out; "argsort" (poseval) scores a joint without any detection 0,
+    with or without GT, and leaves a joint with detections but no GT out.
+    """
+    gt = weights @ ranked.num_gt  # (n, 15)
     ap = np.full_like(gt, np.nan)
     np.divide(100.0 * sums, gt, out=ap, where=gt > 0)
-    defined = np.isfinite(ap)
-    counted = defined.sum(axis=1)
+    if ranked.ties == "argsort":
+        ap[(weights @ ranked.num_detections) == 0] = 0.0
     with np.errstate(invalid="ignore", divide="ignore"):
-        return np.where(counted > 0, np.where(defined, ap, 0.0).sum(axis=1) / np.maximum(counted, 1), np.nan)
+        return joint_totals(ap)
 
 
-def _exact_map(weights: np.ndarray, tp_counts, fp_counts, width: int, num_gt: np.ndarray) -> np.ndarray:
+def _exact_map(weights: np.ndarray, tp_counts, fp_counts, width: int, ranked: "_RankedDetections") -> np.ndarray:
     """Total mAP of each row of weights over exact units (float64).
 
     With per-unit weighted TP_k, FP_k of a joint: p_k = cumTP_k / cumAll_k (0 while nothing is
@@ -285,11 +312,11 @@ def _exact_map(weights: np.ndarray, tp_counts, fp_counts, width: int, num_gt: np
     precision = np.zeros_like(cum_tp)
     np.divide(cum_tp, cum_all, out=precision, where=cum_all > 0)
     envelope = np.maximum.accumulate(precision[:, :, ::-1], axis=2)[:, :, ::-1]
-    return _total_from_joint_sums(np.einsum("njk,njk->nj", tp, envelope), weights, num_gt)
+    return _total_from_joint_sums(np.einsum("njk,njk->nj", tp, envelope), weights, ranked)
 
 
 def _binned_map(weights: np.ndarray, cum_tp_counts: np.ndarray, cum_all_counts: np.ndarray, width: int,
-                num_gt: np.ndarray) -> np.ndarray:
+                ranked: "_RankedDetections") -> np.ndarray:
     """Total mAP of each row of weights over rank bins (float32: counts stay exact integers).
 
     The same sum as ``_exact_map`` with the envelope inside bin k taken as the mean of the
@@ -307,7 +334,7 @@ def _binned_map(weights: np.ndarray, cum_tp_counts: np.ndarray, cum_all_counts: 
     trapezoid[:, :, 1:] *= np.float32(0.5)
     tp = np.diff(cum_tp, axis=2, prepend=np.float32(0))
     sums = np.einsum("njk,njk->nj", tp, trapezoid, dtype=np.float64)
-    return _total_from_joint_sums(sums, weights, num_gt)
+    return _total_from_joint_sums(sums, weights, ranked)
 
 
 def _map_values(ranked: _RankedDetections, weights: np.ndarray, resolution: int | None) -> np.ndarray:
@@ -315,17 +342,23 @@ def _map_values(ranked: _RankedDetections, weights: np.ndarray, resolution: int 
     compute = _exact_map if resolution is None else _binned_map
     rows = max(1, _CHUNK_ELEMENTS // (NUM_JOINTS * width))
     values = [
-        compute(weights[i : i + rows], tp_counts, other_counts, width, ranked.num_gt)
+        compute(weights[i : i + rows], tp_counts, other_counts, width, ranked)
         for i in range(0, weights.shape[0], rows)
     ]
     return np.concatenate(values) if values else np.zeros(0)
 
 
 def weighted_total_map(
-    detections: Seq[DetectionInput], weights: np.ndarray, resolution: int | None = None
+    detections: Seq[DetectionInput], weights: np.ndarray, resolution: int | None = None, ties: str = "grouped"
 ) -> np.ndarray:
-    """Total mAP (percent) for each row of (n, S) sequence weights; exact when resolution is None."""
-    ranked = _RankedDetections(detections)
+    """Total mAP (percent) for each row of (n, S) sequence weights; exact when resolution is None.
+
+    ``ties`` is the protocol's AP rule (``Protocol.ap_ties``); with every weight 1 the value is the
+    Total mAP that ``average_precision(merge_detections(detections), ties=ties)`` reports.
+    Under "argsort" a sequence of weight w contributes each of its detections w times, the copies
+    adjacent in poseval's ranking of the full data.
+    """
+    ranked = _RankedDetections(detections, ties)
     return _map_values(ranked, np.atleast_2d(np.asarray(weights, dtype=np.float64)), resolution)
 
 
@@ -336,14 +369,16 @@ def map_ci(
     level: float = DEFAULT_LEVEL,
     resolution: int | None = DEFAULT_AP_RESOLUTION,
     calibration: int = DEFAULT_CALIBRATION,
+    ties: str = "grouped",
 ) -> tuple[float, float]:
     """Interval of Total mAP from per-sequence ``DetectionInput`` (see the module docstring).
 
     ``resolution=None`` (or a problem small enough that exact costs no more than binned) computes
     every resample exactly. Otherwise every resample is binned and the values are shifted by the
-    mean exact-minus-binned difference over the first ``calibration`` resamples.
+    mean exact-minus-binned difference over the first ``calibration`` resamples. ``ties``: the
+    protocol's AP rule, as for ``weighted_total_map``.
     """
-    ranked = _RankedDetections(detections)
+    ranked = _RankedDetections(detections, ties)
     weights = resample_weights(ranked.num_sequences, n, seed)
     _, exact_width = ranked.units()
     if resolution is None or exact_width <= resolution:
@@ -367,19 +402,50 @@ def headline_cis(
     n: int = DEFAULT_RESAMPLES,
     seed: int = 0,
     level: float = DEFAULT_LEVEL,
+    ap_ties: str = "grouped",
 ) -> dict[str, list[float]]:
     """``ci95``-style dict of [low, high] for the headline numbers that were given.
 
     ``mot_counts`` are the (S, 15) objects, misses, false positives and switches; all inputs list
-    the same sequences in the same order, so every interval uses the same resamples.
+    the same sequences in the same order, so every interval uses the same resamples. ``ap_ties``
+    is the protocol's AP rule, so that every interval follows the rules of its point value.
     """
     out: dict[str, list[float]] = {}
     if detections is not None:
-        out["total_map"] = list(map_ci(detections, n, seed, level))
+        out["total_map"] = list(map_ci(detections, n, seed, level, ties=ap_ties))
     if mot_counts is not None:
         out["mota"] = list(mota_ci(*mot_counts, n=n, seed=seed, level=level))
     if hota is not None:
         out["hota"] = list(hota_ci(hota, n, seed, level))
     if idf1 is not None:
         out["idf1"] = list(idf1_ci(idf1, n, seed, level))
+    return out
+
+
+def headline_values(
+    weights: np.ndarray,
+    *,
+    detections: Seq[DetectionInput] | None = None,
+    mot_counts: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None,
+    hota: Seq[HotaStats] | None = None,
+    idf1: Seq[IdStats] | None = None,
+    ap_ties: str = "grouped",
+) -> dict[str, np.ndarray]:
+    """The statistic behind each ``headline_cis`` interval for every row of (n, S) ``weights``
+    (mAP exact): with all weights 1 each equals the reported Total of the unweighted evaluation."""
+    weights = np.atleast_2d(np.asarray(weights, dtype=np.float64))
+
+    def summed(per_sequence: np.ndarray) -> np.ndarray:
+        flat = per_sequence.reshape(per_sequence.shape[0], -1)
+        return (weights @ flat).reshape((weights.shape[0],) + per_sequence.shape[1:])
+
+    out: dict[str, np.ndarray] = {}
+    if detections is not None:
+        out["total_map"] = weighted_total_map(detections, weights, None, ap_ties)
+    if mot_counts is not None:
+        out["mota"] = mota_total(summed(np.stack([np.asarray(a, dtype=np.float64) for a in mot_counts], axis=1)))
+    if hota is not None:
+        out["hota"] = hota_total(summed(np.stack([s.to_array().sum(axis=1) for s in hota])))
+    if idf1 is not None:
+        out["idf1"] = idf1_total(summed(np.stack([s.to_array() for s in idf1]).astype(np.float64)))
     return out

@@ -376,6 +376,13 @@ def _clean_switches(o, y, frame, grp, bins, size: int, K: int) -> np.ndarray:
     return out
 
 
+def mota(objects, misses, false_positives, switches) -> np.ndarray:
+    """Per-joint MOTA in percent, 100 (1 - (misses + FP + switches) / objects), of counts of any
+    shape (e.g. resamples x joints); NaN without objects."""
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return 100 * (1.0 - (misses + switches + false_positives) / np.where(objects > 0, objects, np.nan))
+
+
 def mot_metrics(counts: MotCounts) -> dict[str, np.ndarray]:
     """Per-joint MOTA, MOTP, precision, recall in percent from summed counts (poseval's rules:
     MOTA/recall NaN without objects, MOTP 0 without matches, precision NaN without hypotheses)."""
@@ -385,8 +392,8 @@ def mot_metrics(counts: MotCounts) -> dict[str, np.ndarray]:
     fp = total.false_positives[0]
     with np.errstate(invalid="ignore", divide="ignore"):
         num_obj = np.where(objects > 0, objects, np.nan)
-        mota = 100 * (1.0 - (total.misses[0] + total.switches[0] + fp) / num_obj)
         motp = np.where(det > 0, 100 * (1.0 - total.distance_sum[0] / np.where(det > 0, det, 1)), 0.0)
         precision = 100 * (det / np.where(det + fp > 0, det + fp, np.nan))
         recall = 100 * (det / num_obj)
-    return {"mota": mota, "motp": motp, "precision": precision, "recall": recall}
+    mota_values = mota(objects, total.misses[0], fp, total.switches[0])
+    return {"mota": mota_values, "motp": motp, "precision": precision, "recall": recall}
