@@ -10,19 +10,20 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import __version__
-from .evaluate import DEFAULT_BOOTSTRAP, MOT_FIELDS, THRESHOLDS, SequenceStats, _detection_of, _mot_of
-from .joints import JOINT_NAMES
-from .metrics.average_precision import average_precision, merge_detections, nanmean_total
-from .metrics.clear_mot import MotCounts, mot_metrics
-from .metrics.hota import HotaStats, hota_result
-from .metrics.idf1 import IdStats, idf1_result
-from .metrics.oks_stats import oks_summary
-from .metrics.pckh import pckh_values
-from .metrics.trajectories import FIELDS as TRAJECTORY_FIELDS
-from .protocols import get_protocol
+from typing import Sequence as Seq
 
-Records = list[dict[str, np.ndarray]]
+from . import __version__
+from .joints import JOINT_NAMES
+from .metrics.average_precision import average_precision, joint_totals, nanmean_total
+from .metrics.clear_mot import MotCounts, mot_metrics, mota
+from .metrics.hota import hota_result
+from .metrics.idf1 import idf1_result
+from .metrics.inputs import DetectionInput
+from .metrics.oks_stats import oks_summary
+from .metrics.pckh import PckhCounts, pckh_total, pckh_values
+from .metrics.trajectories import FIELDS as TRAJECTORY_FIELDS, TrajectoryCounts
+from .protocols import get_protocol
+from .stats import DEFAULT_BOOTSTRAP, THRESHOLDS, SequenceRecord, SequenceStats, merge_records, sequence_rows
 
 
 def _num(v) -> float | None:
@@ -40,18 +41,16 @@ def _nan_to_none(table: dict) -> dict:
     return {k: (_nan_to_none(v) if isinstance(v, dict) else (None if isinstance(v, float) and np.isnan(v) else v)) for k, v in table.items()}
 
 
-def _pose_estimation(records: Records, prefix: str, pckh_key: str, ties: str) -> dict:
-    ap = average_precision(merge_detections([_detection_of(r, prefix) for r in records]), ties=ties)
+def _pose_estimation(detections: DetectionInput, pckh: PckhCounts | None, ties: str) -> dict:
+    ap = average_precision(detections, ties=ties)
     out = {
         "ap": _json_values(ap.ap),
         "precision": _json_values(ap.precision),
         "recall": _json_values(ap.recall),
         "num_gt": {n: int(v) for n, v in zip(JOINT_NAMES, ap.num_gt)},
     }
-    if records and pckh_key in records[0]:
-        pckh = np.sum([r[pckh_key] for r in records], axis=0)
-        pckh_total = 100.0 * pckh[0].sum() / pckh[1].sum() if pckh[1].sum() else float("nan")
-        out["pckh"] = _json_values(pckh_values(pckh), pckh_total)
+    if pckh is not None:
+        out["pckh"] = _json_values(pckh_values(pckh), pckh_total(pckh))
     return out
 
 
@@ -61,14 +60,14 @@ def _counts_table(counts: MotCounts, fields=("objects", "matches", "misses", "fa
     return table
 
 
-def _mota_sweep(records: Records) -> dict:
-    per_thr = MotCounts(*(np.sum([r[f"thr.{f}"] for r in records], axis=0) for f in MOT_FIELDS))  # (T, 15)
+def _mota_sweep(per_thr: MotCounts) -> dict:
+    """``per_thr``: counts (T, 15) summed over sequences, one row per person-score threshold."""
     motas = []
     rows = []
     for t in range(THRESHOLDS.size):
-        row = MotCounts(*(getattr(per_thr, f)[t : t + 1] for f in MOT_FIELDS))
+        row = MotCounts(*(getattr(per_thr, f)[t : t + 1] for f in MotCounts.FIELDS))
         motas.append(nanmean_total(mot_metrics(row)["mota"]))
-        rows.append({f: int(round(getattr(row, f)[0].sum())) for f in MOT_FIELDS if f != "distance_sum"})
+        rows.append({f: int(round(getattr(row, f)[0].sum())) for f in MotCounts.FIELDS if f != "distance_sum"})
     motas_arr = np.array(motas)
     defined = ~np.isnan(motas_arr)
     best = int(np.nanargmax(motas_arr)) if defined.any() else 0
@@ -82,41 +81,43 @@ def _mota_sweep(records: Records) -> dict:
     }
 
 
-def _trajectories(records: Records) -> dict:
-    counts = np.sum([r["traj"] for r in records], axis=0)  # (5, 15)
+def _trajectories(trajectories: TrajectoryCounts) -> dict:
+    counts = trajectories.counts  # (5, 15)
     table = {name: {f: int(counts[i, j]) for i, f in enumerate(TRAJECTORY_FIELDS)} for j, name in enumerate(JOINT_NAMES)}
     table["total"] = {f: int(counts[i].sum()) for i, f in enumerate(TRAJECTORY_FIELDS)}
     return table
 
 
-def _pose_tracking(records: Records, prefix: str, full: bool) -> dict:
-    counts = _mot_of(records, prefix).total()
+def _pose_tracking(merged: SequenceRecord, counts: MotCounts, full: bool) -> dict:
+    counts = counts.total()
     out = {key: _json_values(values) for key, values in mot_metrics(counts).items()}
     out["counts"] = _counts_table(counts)
-    if full and records and "hota" in records[0]:
-        out["trajectories"] = _trajectories(records)
-        out["mota_vs_threshold"] = _mota_sweep(records)
-        hota = HotaStats.from_array(np.sum([r["hota"] for r in records], axis=0))
-        out["hota"] = _nan_to_none(hota_result(hota))
-        idf1 = IdStats.from_array(np.sum([r["idf1"] for r in records], axis=0))
-        out["idf1"] = _nan_to_none(idf1_result(idf1))
+    if full and merged.hota is not None:
+        out["trajectories"] = _trajectories(merged.trajectories)
+        out["mota_vs_threshold"] = _mota_sweep(merged.mota_sweep)
+        out["hota"] = _nan_to_none(hota_result(merged.hota))
+        out["idf1"] = _nan_to_none(idf1_result(merged.idf1))
     return out
 
 
-def _blocks(stats: SequenceStats, records: Records) -> dict:
+def _blocks(stats: SequenceStats, records: Seq[SequenceRecord]) -> dict:
+    """The metric blocks of the records' sequences together."""
     proto = get_protocol(stats.protocol)
+    merged = merge_records(records)
     out: dict = {}
-    all_occluded = bool(records) and all(bool(r["flags.occlusion"]) for r in records)
     if "pose-estimation" in stats.tasks:
-        out["pose_estimation"] = _pose_estimation(records, "det", "pckh", proto.ap_ties)
-        if all_occluded:
-            out["pose_estimation_occlusion"] = _pose_estimation(records, "det_occ", "pckh_occ", proto.ap_ties)
-        if records and "oks.score" in records[0]:
-            out["oks_ap"] = oks_summary(records)
+        detections = merged.detections if merged.detections is not None else DetectionInput.merge([])
+        out["pose_estimation"] = _pose_estimation(detections, merged.pckh, proto.ap_ties)
+        if merged.occlusion:
+            out["pose_estimation_occlusion"] = _pose_estimation(merged.detections_occlusion, merged.pckh_occlusion, proto.ap_ties)
+        if merged.oks is not None:
+            out["oks_ap"] = oks_summary(merged.oks)
     if "pose-tracking" in stats.tasks:
-        out["pose_tracking"] = _pose_tracking(records, "mot", full=True)
-        if all_occluded:
-            out["pose_tracking_occlusion"] = _pose_tracking(records, "mot_occ", full=False)
+        zero = np.zeros((0, len(JOINT_NAMES)))
+        counts = merged.mot if merged.mot is not None else MotCounts(*(zero for _ in MotCounts.FIELDS))
+        out["pose_tracking"] = _pose_tracking(merged, counts, full=True)
+        if merged.occlusion:
+            out["pose_tracking_occlusion"] = _pose_tracking(merged, merged.mot_occlusion, full=False)
     return out
 
 
@@ -125,15 +126,10 @@ def sequence_headlines(stats: SequenceStats) -> dict[str, np.ndarray]:
     proto = get_protocol(stats.protocol)
     out = {}
     if "pose-estimation" in stats.tasks:
-        out["map"] = np.array([nanmean_total(average_precision(_detection_of(r, "det"), ties=proto.ap_ties).ap) for r in stats.records])
+        out["map"] = np.array([nanmean_total(average_precision(r.detections, ties=proto.ap_ties).ap) for r in stats.records])
     if "pose-tracking" in stats.tasks:
-        counts = _mot_of(stats.records, "mot")
-        with np.errstate(invalid="ignore", divide="ignore"):
-            objects = np.where(counts.objects > 0, counts.objects, np.nan)
-            mota = 100 * (1 - (counts.misses + counts.false_positives + counts.switches) / objects)
-        defined = ~np.isnan(mota)
-        with np.errstate(invalid="ignore"):
-            out["mota"] = np.where(defined.any(axis=1), np.nansum(np.where(defined, mota, 0), axis=1) / np.maximum(defined.sum(axis=1), 1), np.nan)
+        counts = sequence_rows(stats.records, "mot")
+        out["mota"] = joint_totals(mota(counts.objects, counts.misses, counts.false_positives, counts.switches))
     return out
 
 
@@ -163,13 +159,13 @@ def bootstrap_inputs(stats: SequenceStats) -> dict:
     """The per-sequence statistics every ``ci95`` interval resamples, and the protocol's AP rule."""
     kwargs: dict = {"ap_ties": get_protocol(stats.protocol).ap_ties}
     if "pose-estimation" in stats.tasks:
-        kwargs["detections"] = [_detection_of(r, "det") for r in stats.records]
+        kwargs["detections"] = [r.detections for r in stats.records]
     if "pose-tracking" in stats.tasks:
-        counts = _mot_of(stats.records, "mot")
+        counts = sequence_rows(stats.records, "mot")
         kwargs["mot_counts"] = (counts.objects, counts.misses, counts.false_positives, counts.switches)
-        if "hota" in stats.records[0]:
-            kwargs["hota"] = [HotaStats.from_array(r["hota"]) for r in stats.records]
-            kwargs["idf1"] = [IdStats.from_array(r["idf1"]) for r in stats.records]
+        if stats.records[0].hota is not None:
+            kwargs["hota"] = [r.hota for r in stats.records]
+            kwargs["idf1"] = [r.idf1 for r in stats.records]
     return kwargs
 
 
@@ -189,8 +185,7 @@ def finalize(stats: SequenceStats, *, per_sequence: bool = False, bootstrap: int
     ``bootstrap=None``: ``DEFAULT_BOOTSTRAP`` resamples when the statistics hold the extended
     metrics (the default evaluation), none for a ``--basic`` evaluation.
     """
-    first = stats.records[0] if stats.records else {}
-    extended = "hota" in first or "oks.score" in first  # written by batch_stats(extended=True)
+    extended = stats.extended
     if bootstrap is None:
         bootstrap = DEFAULT_BOOTSTRAP if extended else 0
     result = {

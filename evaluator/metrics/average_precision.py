@@ -29,15 +29,8 @@ class APResult:
 
 
 def merge_detections(inputs: list[DetectionInput]) -> DetectionInput:
-    """Concatenate in the given (sequence) order; counts add up."""
-    if not inputs:
-        return DetectionInput(np.zeros(0, np.intp), np.zeros(0), np.zeros(0, bool), np.zeros(NUM_JOINTS, np.int64))
-    return DetectionInput(
-        joint=np.concatenate([d.joint for d in inputs]),
-        score=np.concatenate([d.score for d in inputs]),
-        is_tp=np.concatenate([d.is_tp for d in inputs]),
-        num_gt=np.sum([d.num_gt for d in inputs], axis=0),
-    )
+    """Concatenate in the given (sequence) order; counts add up (``DetectionInput.merge``)."""
+    return DetectionInput.merge(inputs)
 
 
 def voc_ap(recall: np.ndarray, precision: np.ndarray) -> float:

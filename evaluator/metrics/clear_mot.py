@@ -27,10 +27,11 @@ from scipy.optimize import linear_sum_assignment
 
 from ..joints import NUM_JOINTS
 from .inputs import TrackingInput
+from .mergeable import Additive
 
 
 @dataclass(frozen=True)
-class MotCounts:
+class MotCounts(Additive):
     """Per-row (sequence, or sequence x threshold), per-joint counts; ``matches`` includes switches."""
 
     objects: np.ndarray

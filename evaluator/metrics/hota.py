@@ -53,6 +53,7 @@ from scipy.optimize import linear_sum_assignment
 
 from ..joints import JOINT_NAMES, NUM_JOINTS
 from .inputs import TrackingInput
+from .mergeable import Additive
 
 GATE = 0.5
 # TrackEval's alpha grid, kept bit-identical (np.arange gives e.g. 0.15000000000000002).
@@ -63,7 +64,7 @@ _FIELDS = ("tp", "fn", "fp", "assa_sum", "assre_sum", "asspr_sum", "loca_sum")
 
 
 @dataclass(frozen=True, eq=False)
-class HotaStats:
+class HotaStats(Additive):
     """Per (joint, alpha) HOTA statistics, each (15, 19); sequences merge by addition."""
 
     tp: np.ndarray

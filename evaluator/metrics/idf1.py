@@ -33,10 +33,11 @@ from scipy.optimize import linear_sum_assignment
 
 from ..joints import JOINT_NAMES, NUM_JOINTS
 from .inputs import TrackingInput
+from .mergeable import Additive
 
 
 @dataclass(frozen=True, eq=False)
-class IdStats:
+class IdStats(Additive):
     """Identity counts per joint; sequences merge by addition."""
 
     idtp: np.ndarray  # (15,) int64

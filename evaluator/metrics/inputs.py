@@ -8,8 +8,11 @@ All 15 joints live in one structure (a ``joint`` column), so metrics vectorise o
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Sequence
 
 import numpy as np
+
+from ..joints import NUM_JOINTS
 
 
 @dataclass(frozen=True, eq=False)
@@ -25,6 +28,25 @@ class DetectionInput:
     score: np.ndarray  # (K,) float64
     is_tp: np.ndarray  # (K,) bool
     num_gt: np.ndarray  # (15,) int64, annotated GT joints per joint type
+
+    @classmethod
+    def merge(cls, items: Sequence["DetectionInput"]) -> "DetectionInput":
+        """Concatenate in the given (sequence) order; GT counts add up."""
+        if not items:
+            return cls(np.zeros(0, np.intp), np.zeros(0), np.zeros(0, bool), np.zeros(NUM_JOINTS, np.int64))
+        return cls(
+            joint=np.concatenate([d.joint for d in items]),
+            score=np.concatenate([d.score for d in items]),
+            is_tp=np.concatenate([d.is_tp for d in items]),
+            num_gt=np.sum([d.num_gt for d in items], axis=0),
+        )
+
+    def to_arrays(self) -> dict[str, np.ndarray]:
+        return {"joint": self.joint.astype(np.int8), "score": self.score, "is_tp": self.is_tp, "num_gt": self.num_gt}
+
+    @classmethod
+    def from_arrays(cls, arrays: dict[str, np.ndarray]) -> "DetectionInput":
+        return cls(arrays["joint"].astype(np.intp), arrays["score"], arrays["is_tp"], arrays["num_gt"])
 
 
 @dataclass(frozen=True, eq=False)

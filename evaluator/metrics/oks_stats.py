@@ -9,6 +9,9 @@ pooled order of one COCO evaluation over all sequences, so the merged summary eq
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+from typing import Sequence as Seq
+
 import numpy as np
 
 from ..model import Sequence
@@ -24,7 +27,33 @@ from .oks import (
 )
 
 
-def oks_sequence_stats(gt: Sequence, pred: Sequence | None) -> dict[str, np.ndarray]:
+@dataclass(frozen=True, eq=False)
+class OksStats:
+    """COCO matching of one or more sequences, detections in pooled (sequence, score) order."""
+
+    matched: np.ndarray  # (thresholds, areas, D) bool
+    ignored: np.ndarray  # (thresholds, areas, D) bool
+    score: np.ndarray  # (D,) float64, sorted descending within each sequence
+    num_gt: np.ndarray  # (areas,) relevant GT persons
+
+    @classmethod
+    def merge(cls, items: Seq["OksStats"]) -> "OksStats":
+        return cls(
+            matched=np.concatenate([s.matched for s in items], axis=2),
+            ignored=np.concatenate([s.ignored for s in items], axis=2),
+            score=np.concatenate([s.score for s in items]),
+            num_gt=np.sum([s.num_gt for s in items], axis=0),
+        )
+
+    def to_arrays(self) -> dict[str, np.ndarray]:
+        return {"matched": self.matched, "ignored": self.ignored, "score": self.score, "num_gt": self.num_gt}
+
+    @classmethod
+    def from_arrays(cls, arrays: dict[str, np.ndarray]) -> "OksStats":
+        return cls(arrays["matched"], arrays["ignored"], arrays["score"], arrays["num_gt"])
+
+
+def oks_sequence_stats(gt: Sequence, pred: Sequence | None) -> OksStats:
     gt_set, det_set = posetrack_keypoint_sets({gt.name: gt}, {gt.name: pred} if pred is not None else {})
     keep = np.isin(det_set.image, gt_set.image_ids)
     if not keep.all():
@@ -40,17 +69,13 @@ def oks_sequence_stats(gt: Sequence, pred: Sequence | None) -> dict[str, np.ndar
     rank = np.arange(d_sorted.size) - starts[d_sorted] if d_sorted.size else np.zeros(0, np.intp)
     scores = det_set.score[d_order][rank < MAX_DETECTIONS]
     scores = scores[np.argsort(-scores, kind="stable")]
-    return {"oks.matched": matched, "oks.ignored": ignored, "oks.score": scores, "oks.num_gt": num_gt}
+    return OksStats(matched, ignored, scores, num_gt)
 
 
-def oks_summary(records: list[dict[str, np.ndarray]]) -> dict[str, float]:
-    """COCO summary (percent, -1 where undefined) of the merged per-sequence statistics."""
-    matched = np.concatenate([r["oks.matched"] for r in records], axis=2)
-    ignored = np.concatenate([r["oks.ignored"] for r in records], axis=2)
-    scores = np.concatenate([r["oks.score"] for r in records])
-    num_gt = np.sum([r["oks.num_gt"] for r in records], axis=0)
-    order = np.argsort(-scores, kind="stable")
-    precision, recall = _accumulate(matched[..., order], ignored[..., order], num_gt)
+def oks_summary(stats: OksStats) -> dict[str, float]:
+    """COCO summary (percent, -1 where undefined) of merged statistics (``OksStats.merge``)."""
+    order = np.argsort(-stats.score, kind="stable")
+    precision, recall = _accumulate(stats.matched[..., order], stats.ignored[..., order], stats.num_gt)
     t50 = int(np.flatnonzero(OKS_THRESHOLDS == 0.5)[0])
     t75 = int(np.flatnonzero(OKS_THRESHOLDS == 0.75)[0])
     stats = {

@@ -10,23 +10,41 @@ correct (a prediction outside the threshold stays wrong). Counts add up over seq
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from ..matching import FramePairs, matched_pairs
 from ..prepare import EvalPersons
+from .mergeable import Additive
 
 
-def pckh_counts(ep: EvalPersons, pairs: FramePairs, matched_gt: np.ndarray, threshold: float, *, occlusion_aware: bool = False) -> np.ndarray:
-    """(2, 15): correct joints, annotated joints of matched GT persons."""
+@dataclass(frozen=True, eq=False)
+class PckhCounts(Additive):
+    """Per joint: correct joints and annotated joints of matched GT persons, (15,) int64 each."""
+
+    correct: np.ndarray
+    annotated: np.ndarray
+
+
+def pckh_counts(ep: EvalPersons, pairs: FramePairs, matched_gt: np.ndarray, threshold: float, *, occlusion_aware: bool = False) -> PckhCounts:
+    """Correct and annotated joints of matched GT persons."""
     matched, pair_index = matched_pairs(ep, pairs, matched_gt)
     gt_rows = matched_gt[matched]
     annotated = ep.gt_has[gt_rows]
     correct = (pairs.dist[pair_index] <= threshold) & annotated
     if occlusion_aware:
         correct |= ep.gt_occluded[gt_rows] & ~ep.pr_has[matched]
-    return np.stack([correct.sum(axis=0), annotated.sum(axis=0)]).astype(np.int64)
+    return PckhCounts(correct.sum(axis=0).astype(np.int64), annotated.sum(axis=0).astype(np.int64))
 
 
-def pckh_values(counts: np.ndarray) -> np.ndarray:
+def pckh_values(counts: PckhCounts) -> np.ndarray:
+    """Per-joint PCKh in percent (NaN without annotated joints)."""
     with np.errstate(invalid="ignore", divide="ignore"):
-        return np.where(counts[1] > 0, 100.0 * counts[0] / np.maximum(counts[1], 1), np.nan)
+        return np.where(counts.annotated > 0, 100.0 * counts.correct / np.maximum(counts.annotated, 1), np.nan)
+
+
+def pckh_total(counts: PckhCounts) -> float:
+    """Total PCKh in percent: correct over annotated joints, pooled over joints (NaN without any)."""
+    annotated = counts.annotated.sum()
+    return 100.0 * counts.correct.sum() / annotated if annotated else float("nan")

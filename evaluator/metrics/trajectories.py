@@ -9,13 +9,23 @@ tracked span (motmetrics' ``num_fragmentations``). Counts add up over sequences.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from ..joints import NUM_JOINTS
 from .inputs import TrackingInput
+from .mergeable import Additive
 
 MOSTLY_TRACKED, MOSTLY_LOST = 0.8, 0.2
 FIELDS = ("trajectories", "mostly_tracked", "partially_tracked", "mostly_lost", "fragmentations")
+
+
+@dataclass(frozen=True, eq=False)
+class TrajectoryCounts(Additive):
+    """(5, 15) int64 counts, rows in ``FIELDS`` order; sequences merge by addition."""
+
+    counts: np.ndarray
 
 
 def trajectory_counts(inp: TrackingInput, matched: np.ndarray) -> np.ndarray:
