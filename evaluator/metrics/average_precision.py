@@ -34,7 +34,14 @@ def merge_detections(inputs: list[DetectionInput]) -> DetectionInput:
 
 
 def voc_ap(recall: np.ndarray, precision: np.ndarray) -> float:
-    """VOC all-points interpolated AP (a fraction), as poseval's ``VOCap`` computes it."""
+    """VOC all-points interpolated AP (a fraction), as poseval's ``VOCap`` computes it:
+
+        AP = sum_i (r_i - r_{i-1}) * max_{k >= i} p_k     over the points where recall changes
+
+    >>> import numpy as np
+    >>> voc_ap(np.array([0.5, 0.5, 1.0]), np.array([1.0, 0.5, 2 / 3]))  # TP, FP, TP of 2 GT
+    0.8333333333333333
+    """
     mrec = np.concatenate([[0.0], recall, [1.0]])
     mpre = np.concatenate([[0.0], precision, [0.0]])
     mpre = np.maximum.accumulate(mpre[::-1])[::-1]
@@ -71,6 +78,18 @@ def average_precision(detections: DetectionInput, *, ties: str = "grouped") -> A
     ``ties="argsort"`` reproduces poseval (order-dependent ties; a joint without detections has
     AP = precision = recall = 0 even without GT); ``ties="grouped"`` is order-free and leaves
     undefined values NaN: AP and recall without GT, precision without detections.
+    Per joint, detections by descending score: precision_k = TP_k / k, recall_k = TP_k / N_gt,
+    AP = ``voc_ap(recall, precision)``.
+
+    >>> import numpy as np
+    >>> from evaluator.metrics.inputs import DetectionInput
+    >>> num_gt = np.zeros(15, np.int64); num_gt[0] = 2  # joint 0: 2 GT joints; scores 0.9 (TP), 0.8 (FP), 0.7 (TP)
+    >>> det = DetectionInput(np.zeros(3, np.intp), np.array([0.9, 0.8, 0.7]), np.array([True, False, True]), num_gt)
+    >>> result = average_precision(det)
+    >>> float(result.ap[0]), float(result.precision[0]), float(result.recall[0])
+    (83.33333333333333, 66.66666666666666, 100.0)
+    >>> bool(np.isnan(result.ap[1]))  # no GT: undefined, left out of the Total
+    True
     """
     ap = np.full(NUM_JOINTS, np.nan)
     precision = np.full(NUM_JOINTS, np.nan)
@@ -105,7 +124,13 @@ def average_precision(detections: DetectionInput, *, ties: str = "grouped") -> A
 
 
 def nanmean_total(values: np.ndarray) -> float:
-    """Total = mean over joints with a defined value (NaN when none), as poseval does."""
+    """Total = mean over joints with a defined value (NaN when none), as poseval does:
+    Total = sum_{j defined} v_j / #{j defined}.
+
+    >>> import numpy as np
+    >>> nanmean_total(np.array([80.0, np.nan, 60.0]))
+    70.0
+    """
     finite = values[~np.isnan(values)]
     return float(finite.mean()) if finite.size else float("nan")
 
@@ -115,6 +140,10 @@ def joint_totals(values: np.ndarray) -> np.ndarray:
 
     The same mean; only the summation order differs (undefined joints are added as zeros in
     place), so results agree with ``nanmean_total`` to the last bit or two.
+
+    >>> import numpy as np
+    >>> joint_totals(np.array([[80.0, np.nan, 60.0], [np.nan, np.nan, np.nan]]))
+    array([70., nan])
     """
     defined = np.isfinite(values)
     counted = np.where(defined.any(axis=-1), defined.sum(axis=-1), np.nan)

@@ -57,7 +57,12 @@ _CHUNK_ELEMENTS = 1_000_000  # resamples x bins per chunk: bounds memory to a fe
 
 
 def resample_weights(num_sequences: int, n: int = DEFAULT_RESAMPLES, seed: int = 0) -> np.ndarray:
-    """(n, S) float64 multiplicities of n bootstrap resamples of S sequences."""
+    """(n, S) float64 multiplicities w_s of n bootstrap resamples of S sequences (sum_s w_s = S).
+
+    >>> w = resample_weights(3, n=4, seed=0)
+    >>> w.shape, w.sum(axis=1).tolist()
+    ((4, 3), [3.0, 3.0, 3.0, 3.0])
+    """
     if num_sequences <= 0:
         return np.zeros((n, 0))
     rng = np.random.default_rng(seed)
@@ -67,7 +72,12 @@ def resample_weights(num_sequences: int, n: int = DEFAULT_RESAMPLES, seed: int =
 
 
 def percentile_interval(values: np.ndarray, level: float = DEFAULT_LEVEL) -> tuple[float, float]:
-    """(low, high) quantiles (1 - level) / 2 and (1 + level) / 2 of the finite values; NaN if none."""
+    """(low, high) quantiles (1 - level) / 2 and (1 + level) / 2 of the finite values; NaN if none.
+
+    >>> import numpy as np
+    >>> percentile_interval(np.array([np.nan, 0.0, 1.0, 2.0, 3.0, 4.0]), level=0.5)
+    (1.0, 3.0)
+    """
     finite = np.asarray(values, dtype=np.float64)
     finite = finite[np.isfinite(finite)]
     if finite.size == 0:
@@ -86,7 +96,14 @@ def bootstrap_ci(
     """Interval of any statistic of additive per-sequence statistics.
 
     ``per_sequence_stats`` is (S, ...); ``statistic_fn`` maps summed statistics (n, ...) to (n,)
-    values (it must be vectorised over the first axis).
+    values (it must be vectorised over the first axis). A resample's statistics are the weighted
+    sums sum_s w_s x_s; the interval is ``percentile_interval`` of the n statistics.
+
+    >>> import numpy as np  # per-sequence (hits, trials); the statistic is the pooled hit rate
+    >>> stats = np.array([[8.0, 10.0], [5.0, 10.0], [9.0, 10.0]])
+    >>> low, high = bootstrap_ci(stats, lambda s: s[:, 0] / s[:, 1], n=200, seed=0)
+    >>> 0.5 <= low <= 22 / 30 <= high <= 0.9
+    True
     """
     stats = np.asarray(per_sequence_stats, dtype=np.float64)
     weights = resample_weights(stats.shape[0], n, seed)
@@ -106,7 +123,16 @@ def mota_total(counts: np.ndarray) -> np.ndarray:
 
 def mota_ci(objects, misses, false_positives, switches, n: int = DEFAULT_RESAMPLES, seed: int = 0,
             level: float = DEFAULT_LEVEL) -> tuple[float, float]:
-    """Interval of Total MOTA from (S, 15) per-sequence, per-joint counts."""
+    """Interval of Total MOTA (``mota`` per joint, nan-mean over joints) from (S, 15)
+    per-sequence, per-joint counts.
+
+    >>> import numpy as np
+    >>> objects = np.full((3, 15), 10.0); misses = np.array([[1.0], [3.0], [5.0]]) * np.ones(15)
+    >>> zero = np.zeros((3, 15))
+    >>> low, high = mota_ci(objects, misses, zero, zero, n=200, seed=0)
+    >>> 50.0 <= low <= 70.0 <= high <= 90.0  # MOTA 70 of the three sequences together
+    True
+    """
     stats = np.stack([np.asarray(a, dtype=np.float64) for a in (objects, misses, false_positives, switches)], axis=1)
     return bootstrap_ci(stats, mota_total, n, seed, level)
 
@@ -120,7 +146,16 @@ def idf1_total(counts: np.ndarray) -> np.ndarray:
 def idf1_ci(
     stats: Seq[IdStats], n: int = DEFAULT_RESAMPLES, seed: int = 0, level: float = DEFAULT_LEVEL
 ) -> tuple[float, float]:
-    """Interval of Total IDF1 from per-sequence ``IdStats``."""
+    """Interval of Total IDF1, 100 * 2 sum IDTP / sum (2 IDTP + IDFP + IDFN) pooled over joints,
+    from per-sequence ``IdStats``.
+
+    >>> import numpy as np
+    >>> from evaluator.metrics.idf1 import IdStats
+    >>> ids = [IdStats(np.full(15, k), np.full(15, 10 - k), np.full(15, 10 - k)) for k in (4, 6, 8)]
+    >>> low, high = idf1_ci(ids, n=100, seed=0)
+    >>> 40.0 <= low <= 60.0 <= high <= 80.0  # IDF1 60 of the three together
+    True
+    """
     if not stats:
         return float("nan"), float("nan")
     return bootstrap_ci(np.stack([s.to_array() for s in stats]), idf1_total, n, seed, level)
@@ -137,7 +172,15 @@ def hota_total(counts: np.ndarray) -> np.ndarray:
 def hota_ci(
     stats: Seq[HotaStats], n: int = DEFAULT_RESAMPLES, seed: int = 0, level: float = DEFAULT_LEVEL
 ) -> tuple[float, float]:
-    """Interval of Total HOTA from per-sequence ``HotaStats`` (pooled over joints first)."""
+    """Interval of Total HOTA (mean over alphas of sqrt(DetA AssA), counts pooled over joints
+    first) from per-sequence ``HotaStats``.
+
+    >>> import numpy as np
+    >>> from evaluator.metrics.hota import HotaStats
+    >>> empty = HotaStats(*(np.zeros((15, 19)) for _ in range(7)))
+    >>> hota_ci([empty, empty])  # nothing to score anywhere
+    (nan, nan)
+    """
     if not stats:
         return float("nan"), float("nan")
     pooled = np.stack([s.to_array().sum(axis=1) for s in stats])  # (S, 7, 19)
@@ -356,7 +399,16 @@ def weighted_total_map(
     ``ties`` is the protocol's AP rule (``Protocol.ap_ties``); with every weight 1 the value is the
     Total mAP that ``average_precision(merge_detections(detections), ties=ties)`` reports.
     Under "argsort" a sequence of weight w contributes each of its detections w times, the copies
-    adjacent in poseval's ranking of the full data.
+    adjacent in poseval's ranking of the full data. Per joint, over ranked bins k:
+    AP = sum_k TP_k max_{k' >= k} p_k' / N_gt, p_k = cumTP_k / cumAll_k (weighted counts).
+
+    >>> import numpy as np
+    >>> from evaluator.metrics.inputs import DetectionInput
+    >>> num_gt = np.zeros(15, np.int64); num_gt[0] = 1
+    >>> seqs = [DetectionInput(np.zeros(1, np.intp), np.array([0.9]), np.array([True]), num_gt),
+    ...         DetectionInput(np.zeros(1, np.intp), np.array([0.8]), np.array([False]), num_gt)]
+    >>> weighted_total_map(seqs, np.array([[1.0, 1.0], [2.0, 0.0], [0.0, 2.0]]))
+    array([ 50., 100.,   0.])
     """
     ranked = _RankedDetections(detections, ties)
     return _map_values(ranked, np.atleast_2d(np.asarray(weights, dtype=np.float64)), resolution)
@@ -377,6 +429,13 @@ def map_ci(
     every resample exactly. Otherwise every resample is binned and the values are shifted by the
     mean exact-minus-binned difference over the first ``calibration`` resamples. ``ties``: the
     protocol's AP rule, as for ``weighted_total_map``.
+
+    >>> import numpy as np
+    >>> from evaluator.metrics.inputs import DetectionInput
+    >>> num_gt = np.zeros(15, np.int64); num_gt[0] = 1
+    >>> hit = DetectionInput(np.zeros(1, np.intp), np.array([0.9]), np.array([True]), num_gt)
+    >>> map_ci([hit, hit, hit], n=50)  # every resample is perfect
+    (100.0, 100.0)
     """
     ranked = _RankedDetections(detections, ties)
     weights = resample_weights(ranked.num_sequences, n, seed)
@@ -409,6 +468,13 @@ def headline_cis(
     ``mot_counts`` are the (S, 15) objects, misses, false positives and switches; all inputs list
     the same sequences in the same order, so every interval uses the same resamples. ``ap_ties``
     is the protocol's AP rule, so that every interval follows the rules of its point value.
+
+    >>> import numpy as np
+    >>> from evaluator.metrics.idf1 import IdStats
+    >>> ids = [IdStats(np.full(15, k), np.full(15, 10 - k), np.full(15, 10 - k)) for k in (4, 6, 8)]
+    >>> cis = headline_cis(idf1=ids, n=100, seed=0)
+    >>> list(cis), 40.0 <= cis["idf1"][0] <= 60.0 <= cis["idf1"][1] <= 80.0
+    (['idf1'], True)
     """
     out: dict[str, list[float]] = {}
     if detections is not None:
@@ -432,7 +498,14 @@ def headline_values(
     ap_ties: str = "grouped",
 ) -> dict[str, np.ndarray]:
     """The statistic behind each ``headline_cis`` interval for every row of (n, S) ``weights``
-    (mAP exact): with all weights 1 each equals the reported Total of the unweighted evaluation."""
+    (mAP exact): with all weights 1 each equals the reported Total of the unweighted evaluation.
+
+    >>> import numpy as np
+    >>> objects = np.full((2, 15), 10.0); misses = np.stack([np.full(15, 2.0), np.full(15, 6.0)])
+    >>> zero = np.zeros((2, 15))
+    >>> headline_values(np.array([[1.0, 1.0], [2.0, 0.0]]), mot_counts=(objects, misses, zero, zero))["mota"]
+    array([60., 80.])
+    """
     weights = np.atleast_2d(np.asarray(weights, dtype=np.float64))
 
     def summed(per_sequence: np.ndarray) -> np.ndarray:

@@ -244,7 +244,21 @@ def _counts(rows: int, grp, chosen, is_switch, d, objects, hyps, dummy) -> MotCo
 
 
 def clear_mot(inputs: list[TrackingInput]) -> tuple[MotCounts, list[np.ndarray]]:
-    """Counts per sequence and joint (S, 15), and per sequence a bool array: GT entry matched."""
+    """Counts per sequence and joint (S, 15), and per sequence a bool array: GT entry matched.
+
+    Matching as in the module docstring (keep the last hypothesis while gated, then maximum
+    cardinality, minimum distance); a match with another hypothesis than last time is a switch.
+
+    >>> import numpy as np
+    >>> from evaluator.metrics.inputs import TrackingInput
+    >>> a = np.array  # one GT track (id 7) of joint 0 in two frames, predicted as id 1 then id 2
+    >>> inp = TrackingInput(num_frames=2, gt_joint=a([0, 0]), gt_frame=a([0, 1]), gt_id=a([7, 7]),
+    ...     gt_occluded=a([False, False]), pred_joint=a([0, 0]), pred_frame=a([0, 1]), pred_id=a([1, 2]),
+    ...     pred_score=a([0.9, 0.4]), pair_gt=a([0, 1]), pair_pred=a([0, 1]), pair_dist=a([0.1, 0.2]))
+    >>> counts, matched = clear_mot([inp])
+    >>> counts.objects[0, 0], counts.matches[0, 0], counts.switches[0, 0], matched[0]
+    (np.float64(2.0), np.float64(2.0), np.float64(1.0), array([ True,  True]))
+    """
     b = _concat(inputs)
     G, H = b.gt_group.size, b.pr_group.size
     g, h, d = _sorted_pairs(b)
@@ -280,6 +294,16 @@ def _passing_counts(group: np.ndarray, bins: np.ndarray, size: int, K: int, weig
 
 def clear_mot_sweep(inputs: list[TrackingInput], thresholds: np.ndarray) -> MotCounts:
     """Counts (S, K, 15) with only the predictions whose person score is >= each threshold.
+
+    >>> import numpy as np
+    >>> from evaluator.metrics.inputs import TrackingInput
+    >>> a = np.array  # one GT track (id 7) of joint 0 in two frames, predicted as id 1 then id 2
+    >>> inp = TrackingInput(num_frames=2, gt_joint=a([0, 0]), gt_frame=a([0, 1]), gt_id=a([7, 7]),
+    ...     gt_occluded=a([False, False]), pred_joint=a([0, 0]), pred_frame=a([0, 1]), pred_id=a([1, 2]),
+    ...     pred_score=a([0.9, 0.4]), pair_gt=a([0, 1]), pair_pred=a([0, 1]), pair_dist=a([0.1, 0.2]))
+    >>> sweep = clear_mot_sweep([inp], np.array([0.0, 0.5]))  # the second prediction scores 0.4
+    >>> sweep.matches[0, :, 0], sweep.switches[0, :, 0]
+    (array([2., 1.]), array([1., 0.]))
 
     A prediction without a score (NaN) is kept at every threshold. Matching state is per
     object, and objects interact only through conflicting pairs of a frame, so objects that never
@@ -378,15 +402,35 @@ def _clean_switches(o, y, frame, grp, bins, size: int, K: int) -> np.ndarray:
 
 
 def mota(objects, misses, false_positives, switches) -> np.ndarray:
-    """Per-joint MOTA in percent, 100 (1 - (misses + FP + switches) / objects), of counts of any
-    shape (e.g. resamples x joints); NaN without objects."""
+    """Per-joint MOTA in percent, of counts of any shape (e.g. resamples x joints):
+
+        MOTA = 100 (1 - (misses + false positives + switches) / objects),  NaN without objects
+
+    >>> import numpy as np
+    >>> mota(np.array([10.0, 0.0]), np.array([2.0, 0.0]), np.array([1.0, 3.0]), np.array([1.0, 0.0]))
+    array([60., nan])
+    """
     with np.errstate(invalid="ignore", divide="ignore"):
         return 100 * (1.0 - (misses + switches + false_positives) / np.where(objects > 0, objects, np.nan))
 
 
 def mot_metrics(counts: MotCounts) -> dict[str, np.ndarray]:
     """Per-joint MOTA, MOTP, precision, recall in percent from summed counts (poseval's rules:
-    MOTA/recall NaN without objects, MOTP 0 without matches, precision NaN without hypotheses)."""
+    MOTA/recall NaN without objects, MOTP 0 without matches, precision NaN without hypotheses):
+
+        MOTA = ``mota``,  MOTP = 100 (1 - sum d / matches),
+        precision = 100 matches / (matches + FP),  recall = 100 matches / objects
+
+    >>> import numpy as np
+    >>> from evaluator.metrics.inputs import TrackingInput
+    >>> a = np.array  # one GT track (id 7) of joint 0 in two frames, predicted as id 1 then id 2
+    >>> inp = TrackingInput(num_frames=2, gt_joint=a([0, 0]), gt_frame=a([0, 1]), gt_id=a([7, 7]),
+    ...     gt_occluded=a([False, False]), pred_joint=a([0, 0]), pred_frame=a([0, 1]), pred_id=a([1, 2]),
+    ...     pred_score=a([0.9, 0.4]), pair_gt=a([0, 1]), pair_pred=a([0, 1]), pair_dist=a([0.1, 0.2]))
+    >>> values = mot_metrics(clear_mot([inp])[0])
+    >>> float(values["mota"][0]), float(values["motp"][0]), float(values["recall"][0])
+    (50.0, 85.0, 100.0)
+    """
     total = counts.total()
     objects = total.objects[0]
     det = total.matches[0]

@@ -187,7 +187,20 @@ def _match(inp: TrackingInput, gt: np.ndarray, pred: np.ndarray, score: np.ndarr
 
 
 def hota_stats(inp: TrackingInput) -> HotaStats:
-    """HOTA statistics of one sequence for the 15 joints and 19 alphas (see the module docstring)."""
+    """HOTA statistics of one sequence for the 15 joints and 19 alphas (see the module docstring):
+    per (joint, alpha) TP, FN, FP and the AssA, AssRe, AssPr, LocA sums.
+
+    >>> import numpy as np
+    >>> from evaluator.metrics.inputs import TrackingInput
+    >>> a = np.array  # one GT track (id 7) of joint 0 in two frames, predicted as id 1 then id 2
+    >>> inp = TrackingInput(num_frames=2, gt_joint=a([0, 0]), gt_frame=a([0, 1]), gt_id=a([7, 7]),
+    ...     gt_occluded=a([False, False]), pred_joint=a([0, 0]), pred_frame=a([0, 1]), pred_id=a([1, 2]),
+    ...     pred_score=a([0.9, 0.4]), pair_gt=a([0, 1]), pair_pred=a([0, 1]), pair_dist=a([0.1, 0.2]))
+    >>> stats = hota_stats(inp)
+    >>> # S = 1 - d / 0.5 is 0.8 and 0.6: TP at 16 and 12 of the 19 alphas, FN = FP = 38 - 28
+    >>> int(stats.tp[0].sum()), int(stats.fn[0].sum()), int(stats.fp[0].sum())
+    (28, 10, 10)
+    """
     num_gt = np.bincount(inp.gt_joint, minlength=NUM_JOINTS).astype(np.float64)
     num_pred = np.bincount(inp.pred_joint, minlength=NUM_JOINTS).astype(np.float64)
     shape = (NUM_JOINTS, NUM_ALPHAS)
@@ -267,6 +280,13 @@ def hota_values(counts: np.ndarray) -> dict[str, np.ndarray]:
     """HOTA, DetA, DetRe, DetPr, AssA, AssRe, AssPr, LocA per alpha from stacked stats (7, ..., 19).
 
     Fractions in [0, 1]; the leading axes beyond the first are kept (e.g. joints, resamples).
+    DetA = TP / max(1, TP + FN + FP), AssA = AssA_sum / max(1, TP), HOTA = sqrt(DetA AssA).
+
+    >>> import numpy as np  # one alpha: 3 TP, 1 FN, 0 FP, AssA_sum 1.5 (AssA 0.5)
+    >>> counts = np.array([3.0, 1.0, 0.0, 1.5, 1.5, 1.5, 2.7]).reshape(7, 1)
+    >>> values = hota_values(counts)
+    >>> float(values["deta"][0]), float(values["assa"][0]), round(float(values["hota"][0]), 6)
+    (0.75, 0.5, 0.612372)
     """
     tp, fn, fp, assa_sum, assre_sum, asspr_sum, loca_sum = counts
     det_a = tp / np.maximum(1.0, tp + fn + fp)
@@ -291,6 +311,16 @@ def hota_result(stats: HotaStats) -> dict:
     the counts of the 15 joints (TP, FN, FP summed; AssA, AssRe, AssPr and LocA TP-weighted, i.e.
     their sums added), as the PoseTrack21 kit combines sequences. A joint with neither GT nor
     predictions is NaN (JSON null); Total ignores it (it has no counts).
+
+    >>> import numpy as np
+    >>> from evaluator.metrics.inputs import TrackingInput
+    >>> a = np.array  # one GT track (id 7) of joint 0 in two frames, predicted as id 1 then id 2
+    >>> inp = TrackingInput(num_frames=2, gt_joint=a([0, 0]), gt_frame=a([0, 1]), gt_id=a([7, 7]),
+    ...     gt_occluded=a([False, False]), pred_joint=a([0, 0]), pred_frame=a([0, 1]), pred_id=a([1, 2]),
+    ...     pred_score=a([0.9, 0.4]), pair_gt=a([0, 1]), pair_pred=a([0, 1]), pair_dist=a([0.1, 0.2]))
+    >>> result = hota_result(hota_stats(inp))
+    >>> round(result["hota"]["total"], 4), round(result["deta"]["total"], 4), round(result["assa"]["total"], 4)
+    (53.2541, 70.1754, 42.1053)
     """
     counts = stats.to_array()  # (7, 15, 19)
     per_joint = hota_values(counts)

@@ -78,7 +78,20 @@ def _joint_keys(joint: np.ndarray, track_id: np.ndarray) -> tuple[np.ndarray, np
 
 
 def idf1_stats(inp: TrackingInput) -> IdStats:
-    """IDTP, IDFP, IDFN per joint of one sequence (global ID assignment per joint, gate d <= 0.5)."""
+    """IDTP, IDFP, IDFN per joint of one sequence (global ID assignment per joint, gate d <= 0.5):
+    IDTP = max over one-to-one id assignments of the matched frames, IDFN = #GT - IDTP,
+    IDFP = #pred - IDTP.
+
+    >>> import numpy as np
+    >>> from evaluator.metrics.inputs import TrackingInput
+    >>> a = np.array  # one GT track (id 7) of joint 0 in two frames, predicted as id 1 then id 2
+    >>> inp = TrackingInput(num_frames=2, gt_joint=a([0, 0]), gt_frame=a([0, 1]), gt_id=a([7, 7]),
+    ...     gt_occluded=a([False, False]), pred_joint=a([0, 0]), pred_frame=a([0, 1]), pred_id=a([1, 2]),
+    ...     pred_score=a([0.9, 0.4]), pair_gt=a([0, 1]), pair_pred=a([0, 1]), pair_dist=a([0.1, 0.2]))
+    >>> stats = idf1_stats(inp)  # GT id 7 keeps one of the two predicted ids for one frame
+    >>> int(stats.idtp[0]), int(stats.idfp[0]), int(stats.idfn[0])
+    (1, 1, 1)
+    """
     num_gt = np.bincount(inp.gt_joint, minlength=NUM_JOINTS).astype(np.int64)
     num_pred = np.bincount(inp.pred_joint, minlength=NUM_JOINTS).astype(np.int64)
     idtp = np.zeros(NUM_JOINTS, dtype=np.int64)
@@ -108,7 +121,14 @@ def _ratio(numerator: np.ndarray, denominator: np.ndarray) -> np.ndarray:
 
 
 def idf1_values(idtp: np.ndarray, idfp: np.ndarray, idfn: np.ndarray) -> dict[str, np.ndarray]:
-    """IDF1, IDP, IDR in percent from counts of any shape (NaN where undefined)."""
+    """IDF1, IDP, IDR in percent from counts of any shape (NaN where undefined):
+
+        IDF1 = 2 IDTP / (2 IDTP + IDFP + IDFN),  IDP = IDTP / (IDTP + IDFP),  IDR = IDTP / (IDTP + IDFN)
+
+    >>> values = idf1_values(3, 1, 1)
+    >>> float(values["idf1"]), float(values["idp"]), float(values["idr"])
+    (75.0, 75.0, 75.0)
+    """
     idtp, idfp, idfn = (np.asarray(a, dtype=np.float64) for a in (idtp, idfp, idfn))
     return {
         "idf1": _ratio(2 * idtp, 2 * idtp + idfp + idfn),
@@ -123,6 +143,16 @@ def idf1_result(stats: IdStats) -> dict:
     Total pools the counts over the 15 joints before applying the formulas
     (IDF1_total = 2 sum_j IDTP_j / sum_j (2 IDTP_j + IDFP_j + IDFN_j)), i.e. every GT and
     predicted joint entry weighs the same. A joint with neither GT nor predictions is NaN (JSON null).
+
+    >>> import numpy as np
+    >>> from evaluator.metrics.inputs import TrackingInput
+    >>> a = np.array  # one GT track (id 7) of joint 0 in two frames, predicted as id 1 then id 2
+    >>> inp = TrackingInput(num_frames=2, gt_joint=a([0, 0]), gt_frame=a([0, 1]), gt_id=a([7, 7]),
+    ...     gt_occluded=a([False, False]), pred_joint=a([0, 0]), pred_frame=a([0, 1]), pred_id=a([1, 2]),
+    ...     pred_score=a([0.9, 0.4]), pair_gt=a([0, 1]), pair_pred=a([0, 1]), pair_dist=a([0.1, 0.2]))
+    >>> result = idf1_result(idf1_stats(inp))
+    >>> result["idf1"]["total"], result["counts"]["idtp"]["total"]
+    (50.0, 1)
     """
     per_joint = idf1_values(stats.idtp, stats.idfp, stats.idfn)
     totals = idf1_values(stats.idtp.sum(), stats.idfp.sum(), stats.idfn.sum())

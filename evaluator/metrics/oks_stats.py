@@ -54,6 +54,8 @@ class OksStats:
 
 
 def oks_sequence_stats(gt: Sequence, pred: Sequence | None) -> OksStats:
+    """COCO keypoint matching of one sequence (``oks.py``: OKS = mean_k exp(-d_k^2 / (2 s^2 k_k^2))
+    over labelled keypoints), kept as flags so sequences merge (``OksStats.merge``)."""
     gt_set, det_set = posetrack_keypoint_sets({gt.name: gt}, {gt.name: pred} if pred is not None else {})
     keep = np.isin(det_set.image, gt_set.image_ids)
     if not keep.all():

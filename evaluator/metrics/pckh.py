@@ -39,12 +39,22 @@ def pckh_counts(ep: EvalPersons, pairs: FramePairs, matched_gt: np.ndarray, thre
 
 
 def pckh_values(counts: PckhCounts) -> np.ndarray:
-    """Per-joint PCKh in percent (NaN without annotated joints)."""
+    """Per-joint PCKh in percent, 100 correct / annotated (NaN without annotated joints).
+
+    >>> import numpy as np
+    >>> pckh_values(PckhCounts(np.array([3, 0]), np.array([4, 0])))
+    array([75., nan])
+    """
     with np.errstate(invalid="ignore", divide="ignore"):
         return np.where(counts.annotated > 0, 100.0 * counts.correct / np.maximum(counts.annotated, 1), np.nan)
 
 
 def pckh_total(counts: PckhCounts) -> float:
-    """Total PCKh in percent: correct over annotated joints, pooled over joints (NaN without any)."""
+    """Total PCKh in percent: 100 sum_j correct_j / sum_j annotated_j (NaN without any).
+
+    >>> import numpy as np
+    >>> float(pckh_total(PckhCounts(np.array([3, 1]), np.array([4, 4]))))
+    50.0
+    """
     annotated = counts.annotated.sum()
     return 100.0 * counts.correct.sum() / annotated if annotated else float("nan")

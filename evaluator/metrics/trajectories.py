@@ -29,7 +29,19 @@ class TrajectoryCounts(Additive):
 
 
 def trajectory_counts(inp: TrackingInput, matched: np.ndarray) -> np.ndarray:
-    """(5, 15): trajectories, mostly tracked, partially tracked, mostly lost, fragmentations."""
+    """(5, 15): trajectories, mostly tracked, partially tracked, mostly lost, fragmentations.
+
+    With r = tracked frames / frames of a GT joint trajectory: MT when r >= 0.8, ML when r < 0.2.
+
+    >>> import numpy as np
+    >>> from evaluator.metrics.inputs import TrackingInput
+    >>> a = np.array  # one GT track (id 7) of joint 0 in two frames, predicted as id 1 then id 2
+    >>> inp = TrackingInput(num_frames=2, gt_joint=a([0, 0]), gt_frame=a([0, 1]), gt_id=a([7, 7]),
+    ...     gt_occluded=a([False, False]), pred_joint=a([0, 0]), pred_frame=a([0, 1]), pred_id=a([1, 2]),
+    ...     pred_score=a([0.9, 0.4]), pair_gt=a([0, 1]), pair_pred=a([0, 1]), pair_dist=a([0.1, 0.2]))
+    >>> trajectory_counts(inp, np.array([True, True]))[:, 0]  # tracked in both frames: MT
+    array([1, 1, 0, 0, 0])
+    """
     out = np.zeros((len(FIELDS), NUM_JOINTS), dtype=np.int64)
     if inp.gt_joint.size == 0:
         return out
