@@ -17,7 +17,7 @@ Node costs enter after partitioning: a node is dropped when keeping it costs mor
 ``c_d - sum_{d' in C(d)} w_dd' > 0`` (c_d = log((1 - p_d) / p_d), p_d the calibrated unary
 probability). Partitions present in fewer than 7 frames or with fewer than 6 nodes per frame on
 average are removed. Same-type detections of one partition in one frame are merged by the
-confidence-weighted mean (:func:`baselines.ljpa.merge_by_joint`); partition = track id.
+confidence-weighted mean (:func:`baselines.ljpa.boxes.merge_by_joint`); partition = track id.
 """
 
 from __future__ import annotations

@@ -33,12 +33,13 @@ import numpy as np  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from baselines import ljpa_flow, ljpa_search  # noqa: E402
+from baselines.ljpa import flow as ljpa_flow, search as ljpa_search  # noqa: E402
 from baselines.bbox_tracking import frame_boxes  # noqa: E402
 from baselines.evidence import evidence_path, read_evidence  # noqa: E402
 from baselines.ljpa import (  # noqa: E402
-    _cost_matrix, argmax_pose, associate_box, box_problem, objective, select_in_box, solve_full, solve_reduced,
+    argmax_pose, associate_box, box_problem, objective, select_in_box, solve_full, solve_reduced,
 )
+from baselines.ljpa import cost_matrix as _cost_matrix  # noqa: E402
 from baselines.pairwise import train_from_benchmark  # noqa: E402
 from baselines.runner import split_sequences  # noqa: E402
 

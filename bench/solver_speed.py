@@ -49,7 +49,7 @@ from baselines.multicut import (  # noqa: E402
     MulticutProblem, bioimage_available, compiled, first_occurrence_ids, gaec, join_cost, kernighan_lin, solve,
 )
 from baselines.multicut.gaec_numpy import _gaec_dict  # noqa: E402
-from baselines.multicut_ilp import solve_ilp  # noqa: E402
+from baselines.multicut.ilp import solve_ilp  # noqa: E402
 from baselines.pairwise import train_from_benchmark  # noqa: E402
 from baselines.runner import split_sequences  # noqa: E402
 from baselines.stgraph import build_graph, build_window  # noqa: E402

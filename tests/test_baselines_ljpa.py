@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 import baselines.ljpa as ljpa_module
-from baselines import ljpa_flow, ljpa_sums
+from baselines.ljpa import flow as ljpa_flow, flow_network, oracle, search as ljpa_search, solve as ljpa_solve
+from baselines.ljpa import sums as ljpa_sums
 from baselines.ljpa import (
     LjpaProblem,
     argmax_pose,
@@ -201,7 +202,7 @@ def test_branch_and_bound_gives_up_beyond_its_node_limit_and_highs_takes_over(mo
     problem = _random_problem(24, 201)
     assert branch_and_bound(problem, max_nodes=1) is None
     expected = solve_reduced(problem, solver="highs")
-    monkeypatch.setattr(ljpa_module, "BNB_MAX_NODES", 1)
+    monkeypatch.setattr(oracle, "BNB_MAX_NODES", 1)
     assert solve_reduced(problem, solver="bnb-numpy").tolist() == expected.tolist()
 
 
@@ -240,7 +241,7 @@ def test_compiled_search_finds_the_enumerated_optimum_whatever_the_groups(groupi
     for seed in range(80):
         problem = _random_problem(13, 300 + seed) if seed % 4 == 0 else _crowd_problem(14, seed)
         group = GROUPINGS[grouping](problem.size, np.random.default_rng(seed))
-        chosen, nodes = ljpa_module.ljpa_search.search(ljpa_module._cost_matrix(problem), problem.unary, group, 10**6)
+        chosen, nodes = ljpa_search.search(ljpa_module.cost_matrix(problem), problem.unary, group, 10**6)
         best = _enumerated_optimum(problem)
         assert objective(problem, chosen) == pytest.approx(objective(problem, best), abs=1e-9), (grouping, seed)
         assert nodes >= 1
@@ -252,7 +253,7 @@ def test_compiled_search_handles_empty_and_decided_problems():
     # Two strongly attractive candidates and one hopeless one: persistency alone decides.
     cost = np.array([[0.0, -9.0, 5.0], [-9.0, 0.0, 5.0], [5.0, 5.0, 0.0]])
     problem = LjpaProblem.complete(np.array([-1.0, -1.0, 4.0]), cost, np.array([0, 1, 1]))
-    chosen, nodes = ljpa_module.ljpa_search.search(cost, problem.unary, problem.group, 10)
+    chosen, nodes = ljpa_search.search(cost, problem.unary, problem.group, 10)
     assert chosen.tolist() == [True, True, False] and nodes == 1
 
 
@@ -278,18 +279,11 @@ def test_compiled_search_on_a_crowded_box_agrees_with_highs_and_the_numpy_search
 
 def test_compiled_search_gives_up_beyond_its_node_limit_and_highs_takes_over(monkeypatch):
     problem = _random_problem(24, 201)
-    cost = ljpa_module._cost_matrix(problem)
-    assert ljpa_module.ljpa_search.search(cost, problem.unary, np.arange(24), 1)[0] is None
+    cost = ljpa_module.cost_matrix(problem)
+    assert ljpa_search.search(cost, problem.unary, np.arange(24), 1)[0] is None
     expected = solve_reduced(problem, solver="highs")
-    monkeypatch.setattr(ljpa_module, "COMPILED_MAX_NODES", 1)
+    monkeypatch.setattr(ljpa_solve, "COMPILED_MAX_NODES", 1)
     assert solve_reduced(problem).tolist() == expected.tolist()
-
-
-def test_without_numba_the_default_solver_is_the_numpy_search(monkeypatch):
-    problem = _random_problem(24, 202)
-    monkeypatch.setattr(ljpa_module.ljpa_search, "available", lambda: False)
-    monkeypatch.setattr(ljpa_module.ljpa_search, "search", None)  # must not be called
-    assert solve_reduced(problem).tolist() == solve_reduced(problem, solver="bnb-numpy").tolist()
 
 
 def test_unknown_ljpa_solver_is_rejected():
@@ -314,7 +308,7 @@ def test_roof_dual_equals_the_lp_relaxation():
     # The max-flow bound is the LP optimum (the frustrated problems: half-integral, below the optimum).
     for seed in range(12):
         problem = _random_problem(18, 400 + seed) if seed % 3 == 0 else _crowd_problem(20, 400 + seed)
-        cost = ljpa_module._cost_matrix(problem)
+        cost = ljpa_module.cost_matrix(problem)
         bound = ljpa_flow.root_bound(cost, problem.unary)
         assert bound == pytest.approx(_lp_relaxation(problem), abs=1e-7)
         assert bound <= objective(problem, solve_reduced(problem, solver="highs")) + 1e-9
@@ -341,7 +335,7 @@ def test_roof_dual_search_finds_the_enumerated_optimum(start):
     branched = 0
     for seed in range(60):
         problem = _random_problem(13, 500 + seed) if seed % 4 == 0 else _crowd_problem(14, 500 + seed)
-        cost = ljpa_module._cost_matrix(problem)
+        cost = ljpa_module.cost_matrix(problem)
         best = _enumerated_optimum(problem)
         incumbent = {"none": None, "optimum": best,
                      "worst single": np.eye(problem.size, dtype=bool)[int(np.argmax(problem.unary))]}[start]
@@ -356,7 +350,7 @@ def test_roof_dual_search_finds_the_enumerated_optimum(start):
 def test_roof_dual_search_on_a_crowded_box_agrees_with_highs():
     for seed in range(3):
         problem = _crowd_problem(40, 600 + seed, people=4)
-        cost = ljpa_module._cost_matrix(problem)
+        cost = ljpa_module.cost_matrix(problem)
         chosen, _ = ljpa_flow.search(cost, problem.unary, 10**6)
         assert objective(problem, chosen) == pytest.approx(objective(problem, solve_reduced(problem, solver="highs")),
                                                            abs=1e-6)
@@ -364,13 +358,13 @@ def test_roof_dual_search_on_a_crowded_box_agrees_with_highs():
 
 def test_roof_dual_search_gives_up_beyond_its_node_limit():
     problem = _crowd_problem(30, 719, people=4)  # 33 nodes
-    assert ljpa_flow.search(ljpa_module._cost_matrix(problem), problem.unary, 1)[0] is None
+    assert ljpa_flow.search(ljpa_module.cost_matrix(problem), problem.unary, 1)[0] is None
 
 
 def test_the_tree_search_hands_over_to_the_roof_dual_search(monkeypatch):
     # With the first stage cut to one node every problem is proved by the second, from whatever
     # the first found; the optimum must not change.
-    monkeypatch.setattr(ljpa_module.ljpa_search, "TREE_NODES", 1)
+    monkeypatch.setattr(ljpa_search, "TREE_NODES", 1)
     calls = []
     original = ljpa_flow.search
 
@@ -378,11 +372,11 @@ def test_the_tree_search_hands_over_to_the_roof_dual_search(monkeypatch):
         calls.append(args)
         return original(*args, **kwargs)
 
-    monkeypatch.setattr(ljpa_module.ljpa_search.ljpa_flow, "search", spy)
+    monkeypatch.setattr(ljpa_search.flow, "search", spy)
     for seed in range(20):
         problem = _crowd_problem(14, 800 + seed)
         group = GROUPINGS["joint types of <= 5"](problem.size, np.random.default_rng(seed))
-        chosen, nodes = ljpa_module.ljpa_search.search(ljpa_module._cost_matrix(problem), problem.unary, group, 10**6)
+        chosen, nodes = ljpa_search.search(ljpa_module.cost_matrix(problem), problem.unary, group, 10**6)
         best = _enumerated_optimum(problem)
         assert objective(problem, chosen) == pytest.approx(objective(problem, best), abs=1e-9), seed
     assert calls, "the second stage never ran"
@@ -391,9 +385,9 @@ def test_the_tree_search_hands_over_to_the_roof_dual_search(monkeypatch):
 def test_single_flips_only_improve_and_end_in_a_local_optimum():
     for seed in range(20):
         problem = _crowd_problem(16, 900 + seed)
-        cost = ljpa_module._cost_matrix(problem)
+        cost = ljpa_module.cost_matrix(problem)
         start = np.random.default_rng(seed).random(problem.size) < 0.5
-        better = ljpa_module.ljpa_search.improve_by_flips(cost, problem.unary, start)
+        better = ljpa_search.improve_by_flips(cost, problem.unary, start)
         assert objective(problem, better) <= objective(problem, start) + 1e-12
         for d in range(problem.size):  # no single flip improves any more
             flipped = better.copy()
@@ -402,16 +396,16 @@ def test_single_flips_only_improve_and_end_in_a_local_optimum():
     # An optimum is left as it is.
     problem = _crowd_problem(14, 950)
     best = _enumerated_optimum(problem)
-    kept = ljpa_module.ljpa_search.improve_by_flips(ljpa_module._cost_matrix(problem), problem.unary, best)
+    kept = ljpa_search.improve_by_flips(ljpa_module.cost_matrix(problem), problem.unary, best)
     assert kept.tolist() == best.tolist()
 
 
 def test_roof_dual_search_gives_up_when_its_undo_trail_is_full_and_highs_takes_over(monkeypatch):
     problem = _crowd_problem(30, 719, people=4)  # 33 nodes with the full trail
-    cost = ljpa_module._cost_matrix(problem)
+    cost = ljpa_module.cost_matrix(problem)
     monkeypatch.setattr(ljpa_flow, "TRAIL_SIZE", 50)
     assert ljpa_flow.search(cost, problem.unary, 10**6)[0] is None
-    monkeypatch.setattr(ljpa_module.ljpa_search, "TREE_NODES", 1)
+    monkeypatch.setattr(ljpa_search, "TREE_NODES", 1)
     expected = solve_reduced(problem, solver="highs")
     assert objective(problem, solve_reduced(problem)) == pytest.approx(objective(problem, expected), abs=1e-9)
 
@@ -419,49 +413,49 @@ def test_roof_dual_search_gives_up_when_its_undo_trail_is_full_and_highs_takes_o
 def test_roof_dual_undo_trail_restores_the_residual_and_its_bitsets():
     # A flow and two merges, undone: the matrix and its bitset rows must be the network again.
     problem = _crowd_problem(20, 960, people=3)
-    cost = ljpa_module._cost_matrix(problem)
+    cost = ljpa_module.cost_matrix(problem)
     n = problem.size
     V, W = 2 * n + 2, (2 * n + 2 + 63) // 64
     R = np.empty((V, V))
     A = np.empty((V, W), dtype=np.uint64)
-    ljpa_flow._network(problem.unary, cost, R)
-    ljpa_flow._set_bits(R, V, A)
+    flow_network._network(problem.unary, cost, R)
+    flow_network._set_bits(R, V, A)
     R0, A0 = R.copy(), A.copy()
     trail_at, trail_old, trail = np.empty(1 << 16, dtype=np.int64), np.empty(1 << 16), np.zeros(2, dtype=np.int64)
     work = [np.empty((V + 1, W), dtype=np.uint64), np.empty(V + 1, dtype=np.intp)] + [
         np.empty(W, dtype=np.uint64) for _ in range(3)]
-    flow = ljpa_flow._max_flow(R, V, np.inf, A, *work, trail_at, trail_old, trail)
+    flow = flow_network._max_flow(R, V, np.inf, A, *work, trail_at, trail_old, trail)
     assert flow > 0
     middle = int(trail[0])
-    ljpa_flow._merge(R, A, V, 3, 1, trail_at, trail_old, trail)
-    ljpa_flow._merge(R, A, V, 7, 0, trail_at, trail_old, trail)
-    ljpa_flow._max_flow(R, V, np.inf, A, *work, trail_at, trail_old, trail)
+    flow_network._merge(R, A, V, 3, 1, trail_at, trail_old, trail)
+    flow_network._merge(R, A, V, 7, 0, trail_at, trail_old, trail)
+    flow_network._max_flow(R, V, np.inf, A, *work, trail_at, trail_old, trail)
     # Pair 3 kept: row 6 (its true literal) and column 7 empty; pair 7 dropped: row 15, column 14.
     assert not R[6].any() and not R[:, 7].any() and not R[15].any() and not R[:, 14].any()
-    ljpa_flow._undo(R, A, V, middle, trail_at, trail_old, trail)
+    flow_network._undo(R, A, V, middle, trail_at, trail_old, trail)
     expected_bits = np.empty_like(A)
-    ljpa_flow._set_bits(R, V, expected_bits)
+    flow_network._set_bits(R, V, expected_bits)
     assert np.array_equal(A, expected_bits)
-    ljpa_flow._undo(R, A, V, 0, trail_at, trail_old, trail)
+    flow_network._undo(R, A, V, 0, trail_at, trail_old, trail)
     assert trail[1] == 0 and trail[0] == 0
     assert np.array_equal(R, R0) and np.array_equal(A, A0)
 
 
 def test_lowest_set_bit_by_intrinsic_and_by_de_bruijn_look_up():
     numba = pytest.importorskip("numba")
-    de_bruijn = numba.njit(ljpa_flow._lowbit_de_bruijn)  # the fallback when the intrinsic is missing
+    de_bruijn = numba.njit(flow_network._lowbit_de_bruijn)  # the fallback when the intrinsic is missing
     rng = np.random.default_rng(5)
     words = [np.uint64(1) << np.uint64(b) for b in range(64)]
     words += [np.uint64(w) | np.uint64(1 << 63) for w in rng.integers(1, 2**62, 200)]
     for x in words:
         expected = (int(x) & -int(x)).bit_length() - 1
         assert de_bruijn(x) == expected
-        assert ljpa_flow._lowbit(x) == expected  # whichever the compiled search uses
+        assert flow_network._lowbit(x) == expected  # whichever the compiled search uses
 
 
 def test_branching_takes_the_open_pair_most_pulled_and_pushed_beyond_its_own_cost():
     problem = _crowd_problem(20, 961, people=3)
-    cost = ljpa_module._cost_matrix(problem)
+    cost = ljpa_module.cost_matrix(problem)
     n = problem.size
     neg, pos = np.minimum(cost, 0.0), np.maximum(cost, 0.0)
     kp, on, op = np.empty(n), np.empty(n), np.empty(n)
@@ -489,10 +483,10 @@ def test_roof_dual_search_rejects_more_variables_than_its_trail_can_name():
 
 
 def test_tree_nodes_equal_to_the_node_limit_keeps_the_tree_bound_search_alone(monkeypatch):
-    monkeypatch.setattr(ljpa_module.ljpa_search.ljpa_flow, "search", None)  # must not be called
+    monkeypatch.setattr(ljpa_search.flow, "search", None)  # must not be called
     for seed in range(10):
         problem = _crowd_problem(14, 970 + seed)
-        cost = ljpa_module._cost_matrix(problem)
+        cost = ljpa_module.cost_matrix(problem)
         group = GROUPINGS["joint types of <= 5"](problem.size, np.random.default_rng(seed))
-        chosen, _ = ljpa_module.ljpa_search.search(cost, problem.unary, group, 10**6, tree_nodes=10**6)
+        chosen, _ = ljpa_search.search(cost, problem.unary, group, 10**6, tree_nodes=10**6)
         assert objective(problem, chosen) == pytest.approx(objective(problem, _enumerated_optimum(problem)), abs=1e-9)

@@ -15,7 +15,7 @@ from baselines.multicut import (
     kernighan_lin,
     solve,
 )
-from baselines.multicut_ilp import solve_ilp
+from baselines.multicut.ilp import solve_ilp
 
 
 def _random_problem(seed: int, n: int = 14, density: float = 0.6) -> MulticutProblem:

@@ -14,7 +14,7 @@ Modules:
     (kernels in :mod:`.numba_kernels`, imported on first use; the numpy modules are their test
     oracle and the fallback without numba);
   * :mod:`.bioimage` -- GAEC + KLj from the MIT-licensed ``bioimage-cpp`` package;
-  * :mod:`baselines.multicut_ilp` -- exact cutting-plane ILP with HiGHS for small windows.
+  * :mod:`.ilp` -- exact cutting-plane ILP with HiGHS for small windows.
 
 Solvers of :func:`solve`: ``"numba"`` (default; the numpy code when numba is not importable),
 ``"numpy"`` and ``"bioimage"``.

@@ -1,6 +1,6 @@
 """Compiled exact branch and bound for the L-JPA program ``min c.v + sum_{d<d'} c_dd' v_d v_d'``.
 
-The search of :func:`baselines.ljpa.branch_and_bound` (depth first, keep-branch first, the
+The search of :func:`baselines.ljpa.oracle.branch_and_bound` (depth first, keep-branch first, the
 persistency rules at every node, the same branching rule), compiled with numba, with incremental
 sums and two stronger bounds that use the candidates' **groups** (in L-JPA: the joint types, at
 most 5 candidates each):
@@ -21,11 +21,11 @@ most 5 candidates each):
   another's head stays in the bound when neck and head are tree neighbours.
 
 Each search node carries ``kept_part = C @ kept`` and the open candidates' negative / positive
-pair sums (:mod:`baselines.ljpa_sums`), updated in O(n) per fixed candidate. Exact: it returns an optimum (ties between equal
+pair sums (:mod:`baselines.ljpa.sums`), updated in O(n) per fixed candidate. Exact: it returns an optimum (ties between equal
 costs keep the first found) or reports that the node limit was reached.
 
 :func:`search` hands problems this search has not finished within ``TREE_NODES`` nodes to the
-roof-dual search of :mod:`baselines.ljpa_flow` (the LP bound re-solved at every node by max flow),
+roof-dual search of :mod:`baselines.ljpa.flow` (the LP bound re-solved at every node by max flow),
 which proves them in far fewer nodes.
 """
 
@@ -33,13 +33,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import ljpa_flow
-from .ljpa_sums import fix_sums, init_sums
-
-try:
-    from numba import njit
-except ImportError:  # pragma: no cover - numba is a declared dependency; the numpy search remains
-    njit = None
+from . import flow
+from ..jit import jit
+from .sums import fix_sums, init_sums
 
 # Nodes of the tree-bound search before the roof-dual search takes over (see ``search``).
 TREE_NODES = 100
@@ -47,10 +43,6 @@ TREE_NODES = 100
 # Groups are bounded by enumerating their open candidates' subsets up to this size; larger open
 # groups are bounded candidate by candidate and never take part in the tree.
 MAX_GROUP = 6
-
-
-def available() -> bool:
-    return njit is not None
 
 
 def _fix(unary, cost, neg, pos, state, kp, on, op, kc, f, d, value):  # pragma: no cover - compiled
@@ -331,16 +323,15 @@ def _kernel(unary, cost, group_of, gorder, gstart, max_nodes):  # pragma: no cov
     return best_state, True, visited, best
 
 
-if njit is not None:
-    _fix = njit(cache=True)(_fix)
-    _propagate = njit(cache=True)(_propagate)
-    _subset_values = njit(cache=True)(_subset_values)
-    _candidate_bounds = njit(cache=True)(_candidate_bounds)
-    _open_members = njit(cache=True)(_open_members)
-    _group_bound = njit(cache=True)(_group_bound)
-    _tree_bound = njit(cache=True)(_tree_bound)
-    _spanning_tree = njit(cache=True)(_spanning_tree)
-    _kernel = njit(cache=True)(_kernel)
+_fix = jit(_fix)
+_propagate = jit(_propagate)
+_subset_values = jit(_subset_values)
+_candidate_bounds = jit(_candidate_bounds)
+_open_members = jit(_open_members)
+_group_bound = jit(_group_bound)
+_tree_bound = jit(_tree_bound)
+_spanning_tree = jit(_spanning_tree)
+_kernel = jit(_kernel)
 
 
 def improve_by_flips(cost: np.ndarray, unary: np.ndarray, keep: np.ndarray) -> np.ndarray:
@@ -353,7 +344,7 @@ def improve_by_flips(cost: np.ndarray, unary: np.ndarray, keep: np.ndarray) -> n
     for _ in range(x.shape[0] * 4):
         gain = (1.0 - 2.0 * x) * field
         d = int(np.argmin(gain))
-        if gain[d] >= -ljpa_flow.REL_TOL * (1.0 + abs(value)):
+        if gain[d] >= -flow.REL_TOL * (1.0 + abs(value)):
             break
         step = 1.0 - 2.0 * x[d]
         x[d] += step
@@ -369,12 +360,10 @@ def search(cost: np.ndarray, unary: np.ndarray, group: np.ndarray, max_nodes: in
     diagonal; ``group``: (n,) group labels (any integers; candidates bounded together).
 
     The tree-bound search runs first; a problem it has not finished within ``tree_nodes``
-    (default ``TREE_NODES``; ``max_nodes``: the tree-bound search alone) nodes is proved by the roof-dual search of :mod:`baselines.ljpa_flow`, which starts from the best
+    (default ``TREE_NODES``; ``max_nodes``: the tree-bound search alone) nodes is proved by the roof-dual search of :mod:`baselines.ljpa.flow`, which starts from the best
     solution found so far, improved by single flips (its bound costs several times more per node
     and needs far fewer nodes on such problems: ``bench/ljpa_speed.py`` prints both searches'
     node counts on the hardest boxes and how many boxes reach the second stage)."""
-    if njit is None:
-        raise RuntimeError("the compiled L-JPA search needs numba (pip install numba)")
     n = int(np.asarray(unary).shape[0])
     if n == 0:
         return np.zeros(0, dtype=bool), 0
@@ -390,5 +379,5 @@ def search(cost: np.ndarray, unary: np.ndarray, group: np.ndarray, max_nodes: in
         return state == 1, int(visited)
     visited = min(int(visited), first)  # the node over the limit was not searched
     incumbent = improve_by_flips(cost, unary, state == 1) if np.isfinite(best) else None
-    chosen, more = ljpa_flow.search(cost, unary, int(max_nodes) - visited, incumbent)
+    chosen, more = flow.search(cost, unary, int(max_nodes) - visited, incumbent)
     return chosen, visited + more

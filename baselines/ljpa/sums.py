@@ -1,5 +1,5 @@
-"""The per-node sums both compiled L-JPA searches carry (:mod:`baselines.ljpa_search`,
-:mod:`baselines.ljpa_flow`).
+"""The per-node sums both compiled L-JPA searches carry (:mod:`baselines.ljpa.search`,
+:mod:`baselines.ljpa.flow`).
 
 For every candidate d: ``kp[d]``, the sum of its pair costs to the kept candidates (so its cost
 given them is ``c_d + kp[d]``), and ``on[d] <= 0`` / ``op[d] >= 0``, the sums of its negative and
@@ -8,10 +8,7 @@ of its positive pair costs to the open candidates. Fixing a candidate updates th
 
 from __future__ import annotations
 
-try:
-    from numba import njit
-except ImportError:  # pragma: no cover - numba is a declared dependency; the numpy search remains
-    njit = None
+from ..jit import jit
 
 
 def init_sums(neg, pos, kp, on, op):  # pragma: no cover - compiled
@@ -34,6 +31,5 @@ def fix_sums(cost, neg, pos, kp, on, op, d, value):  # pragma: no cover - compil
         op[e] -= pos[e, d]
 
 
-if njit is not None:
-    init_sums = njit(cache=True)(init_sums)
-    fix_sums = njit(cache=True)(fix_sums)
+init_sums = jit(init_sums)
+fix_sums = jit(fix_sums)

@@ -15,7 +15,7 @@ import scipy.sparse as sp
 from scipy.optimize import Bounds, LinearConstraint, milp
 from scipy.sparse.csgraph import connected_components, shortest_path
 
-from .multicut import MulticutProblem, energy, first_occurrence_ids
+from .problem import MulticutProblem, energy, first_occurrence_ids
 
 @dataclass(frozen=True)
 class IlpResult:
