@@ -18,7 +18,8 @@ from .joints import NUM_JOINTS
 from .matching import (
     THRESHOLD, assign_persons, detection_input, frame_pairs, restrict, tracking_input,
 )
-from .metrics.clear_mot import MotCounts, clear_mot, clear_mot_sweep
+from .metrics.clear_mot import MotCounts, clear_mot
+from .metrics.clear_mot_sweep import clear_mot_sweep
 from .metrics.hota import hota_stats
 from .metrics.idf1 import idf1_stats
 from .metrics.oks_stats import oks_sequence_stats

@@ -14,8 +14,9 @@ from evaluator.formats import load_collection
 from evaluator.formats.posetrack18 import read_posetrack18
 from evaluator.errors import Report
 from evaluator.matching import filter_predictions, frame_pairs, tracking_input
-from evaluator.metrics.clear_mot import clear_mot, clear_mot_sweep
-from evaluator.metrics.oks import posetrack_oks_ap
+from evaluator.metrics.clear_mot import clear_mot
+from evaluator.metrics.clear_mot_sweep import clear_mot_sweep
+from evaluator.metrics.oks_posetrack import posetrack_oks_ap
 from evaluator.prepare import prepare
 from evaluator.protocols import POSETRACK
 from posetrack_builders import person, sequence, write

@@ -25,8 +25,8 @@ from evaluator.metrics.oks import (
     POSETRACK_SIGMAS,
     STAT_NAMES,
     coco_keypoint_eval,
-    posetrack_oks_ap,
 )
+from evaluator.metrics.oks_posetrack import posetrack_oks_ap
 from evaluator.model import Sequence
 
 

@@ -4,7 +4,7 @@ Per sequence, the COCO matching of ``oks.py`` gives, for every kept detection (s
 matched / ignored flags per (area range, OKS threshold), and the number of relevant GT persons per
 area range. Concatenating sequences in name order and sorting stably by score reproduces the
 pooled order of one COCO evaluation over all sequences, so the merged summary equals
-``oks.posetrack_oks_ap`` on the whole collection.
+``oks_posetrack.posetrack_oks_ap`` on the whole collection.
 """
 
 from __future__ import annotations
@@ -23,8 +23,8 @@ from .oks import (
     _evaluate_category,
     _stable_order,
     _summary,
-    posetrack_keypoint_sets,
 )
+from .oks_posetrack import posetrack_keypoint_sets
 
 
 @dataclass(frozen=True, eq=False)
