@@ -87,10 +87,6 @@ class Evidence:
         """(F + 1,) offsets: candidates of frame f are ``offsets[f]:offsets[f + 1]``."""
         return np.searchsorted(self.cand_frame, np.arange(self.num_frames + 1), side="left")
 
-    def box_slices(self) -> np.ndarray:
-        """(F + 1,) offsets: boxes of frame f are ``offsets[f]:offsets[f + 1]``."""
-        return np.searchsorted(self.box_frame, np.arange(self.num_frames + 1), side="left")
-
 
 def evidence_path(benchmark_dir: str | Path, split: str, sequence: str) -> Path:
     return Path(benchmark_dir) / split / "evidence" / f"{sequence}{EXTENSION}"

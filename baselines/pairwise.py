@@ -41,121 +41,21 @@ import numpy as np
 
 from evaluator.joints import NUM_JOINTS
 
-PCKH_THRESHOLD = 0.5
+from .pairwise_features import (  # noqa: F401  (re-exported: the models' feature set)
+    _logit, SPATIAL_DIM, TEMPORAL_DIM, UNARY_DIM, candidate_scales, quadratic_features, spatial_offsets, temporal_features,
+    tree_features, unary_features,
+)
+from .pairwise_labels import (  # noqa: F401  (re-exported: the training labels)
+    PCKH_THRESHOLD, _box_pair_labels, _frame_pairs, _in_box_candidates, match_candidates,
+)
+
 TRAIN_TAU = 0.2  # train on the candidates the baselines keep
 MAX_SAMPLES = 40_000  # per logistic model; larger sets are subsampled with a fixed seed
 MAX_TREE_SAMPLES = 200_000
-SPATIAL_DIM = 9
-TEMPORAL_DIM = 10
-UNARY_DIM = 2
 
 
 def _sigmoid(z: np.ndarray) -> np.ndarray:
     return 0.5 * (1.0 + np.tanh(0.5 * z))
-
-
-def _logit(p: np.ndarray) -> np.ndarray:
-    p = np.clip(p, 1e-6, 1 - 1e-6)
-    return np.log(p) - np.log1p(-p)
-
-
-# --------------------------------------------------------------------------- features
-
-
-def unary_features(score: np.ndarray) -> np.ndarray:
-    score = np.asarray(score, dtype=np.float64)
-    return np.stack([_logit(score), score], axis=-1)
-
-
-def spatial_offsets(
-    joint_a: np.ndarray, xy_a: np.ndarray, joint_b: np.ndarray, xy_b: np.ndarray, scale: np.ndarray
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(low type, high type, (P, 2) offset from the low type's candidate to the high one's / scale)."""
-    joint_a = np.asarray(joint_a, dtype=np.intp)
-    joint_b = np.asarray(joint_b, dtype=np.intp)
-    swap = joint_a > joint_b
-    lo = np.where(swap, joint_b, joint_a)
-    hi = np.where(swap, joint_a, joint_b)
-    sign = np.where(swap, -1.0, 1.0)
-    d = (np.asarray(xy_b, dtype=np.float64) - np.asarray(xy_a, dtype=np.float64)) * (
-        sign / np.asarray(scale, dtype=np.float64)
-    )[:, None]
-    return lo, hi, d
-
-
-def quadratic_features(lo: np.ndarray, hi: np.ndarray, d: np.ndarray) -> np.ndarray:
-    """(P, 9) ``(dx, dy, r, dx/r, dy/r, dx^2, dy^2, dx dy, r^2)``; same type ``(r, r^2, |dx|, |dy|, 0...)``."""
-    dx, dy = d[:, 0], d[:, 1]
-    r = np.hypot(dx, dy)
-    safe = np.maximum(r, 1e-9)
-    feats = np.stack([dx, dy, r, dx / safe, dy / safe, dx * dx, dy * dy, dx * dy, r * r], axis=1)
-    same = lo == hi
-    feats[same] = 0.0
-    feats[same, :4] = np.stack([r, r * r, np.abs(dx), np.abs(dy)], axis=1)[same]
-    return feats
-
-
-def tree_features(lo: np.ndarray, hi: np.ndarray, d: np.ndarray) -> np.ndarray:
-    """(P, 5) ``(lo, hi, dx, dy, r)``, with ``|dx|, |dy|`` for same-type pairs."""
-    same = lo == hi
-    dx = np.where(same, np.abs(d[:, 0]), d[:, 0])
-    dy = np.where(same, np.abs(d[:, 1]), d[:, 1])
-    return np.column_stack([lo, hi, dx, dy, np.hypot(dx, dy)])
-
-
-def temporal_features(
-    corr: np.ndarray, gap: np.ndarray, xy_a: np.ndarray, xy_b: np.ndarray, score_a: np.ndarray,
-    score_b: np.ndarray, scale: np.ndarray,
-) -> np.ndarray:
-    m = np.asarray(corr, dtype=np.float64)
-    r = np.hypot(*((np.asarray(xy_b) - np.asarray(xy_a)) / np.asarray(scale)[:, None]).T)
-    gap = np.asarray(gap)
-    return np.stack(
-        [m, m * m, r, r * r, np.minimum(score_a, score_b), score_a * score_b, m * r,
-         (gap == 1).astype(float), (gap == 2).astype(float), (gap == 3).astype(float)],
-        axis=1,
-    )
-
-
-def candidate_scales(evidence) -> np.ndarray:
-    """Person-height proxy per candidate (px), from the simulated person boxes only.
-
-    The height of the highest-scoring box containing the candidate; else the median box height of
-    its frame; else of the sequence; else a third of the image height.
-    """
-    c = evidence.cand_xy.shape[0]
-    fallback = evidence.image_size[1] / 3.0
-    if evidence.box_xyxy.shape[0] == 0:
-        return np.full(c, fallback)
-    heights = evidence.box_xyxy[:, 3] - evidence.box_xyxy[:, 1]
-    seq_median = float(np.median(heights))
-    num_frames = int(evidence.image_ids.shape[0])
-    frame_median = np.full(num_frames, seq_median)
-    order = np.argsort(evidence.box_frame, kind="stable")
-    bf = evidence.box_frame[order]
-    starts = np.searchsorted(bf, np.arange(num_frames + 1))
-    scale = np.empty(c)
-    cand_starts = np.searchsorted(evidence.cand_frame, np.arange(num_frames + 1))
-    for f in range(num_frames):
-        boxes = order[starts[f] : starts[f + 1]]
-        lo, hi = cand_starts[f], cand_starts[f + 1]
-        if hi == lo:
-            continue
-        if boxes.size == 0:
-            scale[lo:hi] = seq_median
-            continue
-        frame_median[f] = np.median(heights[boxes])
-        xy = evidence.cand_xy[lo:hi]
-        b = evidence.box_xyxy[boxes]
-        inside = (
-            (xy[:, None, 0] >= b[None, :, 0]) & (xy[:, None, 0] <= b[None, :, 2])
-            & (xy[:, None, 1] >= b[None, :, 1]) & (xy[:, None, 1] <= b[None, :, 3])
-        )
-        ranked = np.where(inside, evidence.box_score[boxes][None, :], -np.inf)
-        best = np.argmax(ranked, axis=1)
-        has = inside.any(axis=1)
-        scale[lo:hi] = np.where(has, heights[boxes][best], frame_median[f])
-    return np.maximum(scale, 1.0) if seq_median > 0 else np.full(c, fallback)
 
 
 # --------------------------------------------------------------------------- models
@@ -304,79 +204,6 @@ def _fit_logistic(x: np.ndarray, y: np.ndarray, seed: int) -> tuple[np.ndarray, 
     coef = model.coef_[0] / std
     intercept = float(model.intercept_[0] - coef @ mean)
     return coef, intercept
-
-
-# --------------------------------------------------------------------------- training labels
-
-
-def match_candidates(evidence, gt) -> np.ndarray:
-    """(C,) GT track id matched to each candidate, -1 when none (or its frame is unlabeled).
-
-    A candidate of type j in frame f matches the GT person of that frame minimising
-    ``d = ||x - gt_j|| / h`` over persons annotating j, when ``d <= 0.5``; h = 0.6 x head diagonal.
-    """
-    labels = np.full(evidence.cand_xy.shape[0], -1, dtype=np.int64)
-    frame_of_image = {int(i): f for f, i in enumerate(gt.image_ids.tolist())}
-    gt_frame_of = np.array([frame_of_image.get(int(i), -1) for i in evidence.image_ids.tolist()])
-    hb = gt.head_boxes
-    head = 0.6 * np.hypot(hb[:, 2] - hb[:, 0], hb[:, 3] - hb[:, 1])
-    slices = gt.frame_slices()
-    cand_starts = np.searchsorted(evidence.cand_frame, np.arange(evidence.image_ids.shape[0] + 1))
-    for f in range(evidence.image_ids.shape[0]):
-        g = gt_frame_of[f]
-        lo, hi = cand_starts[f], cand_starts[f + 1]
-        if g < 0 or hi == lo or not gt.is_labeled[g]:
-            continue
-        persons = np.arange(slices[g], slices[g + 1])
-        if persons.size == 0:
-            continue
-        joints = evidence.cand_joint[lo:hi].astype(np.intp)
-        gt_xy = gt.keypoints[persons][:, joints, :]  # (P, c, 2)
-        dist = np.linalg.norm(gt_xy - evidence.cand_xy[lo:hi][None], axis=2) / head[persons][:, None]
-        dist = np.where(np.isfinite(dist), dist, np.inf)
-        best = np.argmin(dist, axis=0)
-        ok = dist[best, np.arange(hi - lo)] <= PCKH_THRESHOLD
-        labels[lo:hi] = np.where(ok, gt.track_ids[persons][best], -1)
-    return labels
-
-
-def _frame_pairs(cand_frame: np.ndarray, keep: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """All pairs (a < b) of kept candidates sharing a frame."""
-    idx = np.flatnonzero(keep)
-    frames = cand_frame[idx]
-    starts = np.searchsorted(frames, np.unique(frames))
-    ends = np.r_[starts[1:], idx.size]
-    ia, ib = [], []
-    for s, e in zip(starts, ends):
-        a, b = np.triu_indices(e - s, k=1)
-        ia.append(idx[s + a])
-        ib.append(idx[s + b])
-    if not ia:
-        return np.zeros(0, dtype=np.intp), np.zeros(0, dtype=np.intp)
-    return np.concatenate(ia), np.concatenate(ib)
-
-
-def _in_box_candidates(evidence, usable: np.ndarray) -> list[np.ndarray]:
-    """For each person box (score >= 0.5), the usable candidates of its frame inside it."""
-    out = []
-    starts = evidence.candidate_slices()
-    for b in np.flatnonzero(evidence.box_score >= 0.5):
-        f = int(evidence.box_frame[b])
-        idx = np.arange(starts[f], starts[f + 1])
-        idx = idx[usable[idx]]
-        x1, y1, x2, y2 = evidence.box_xyxy[b]
-        xy = evidence.cand_xy[idx]
-        out.append(idx[(xy[:, 0] >= x1) & (xy[:, 0] <= x2) & (xy[:, 1] >= y1) & (xy[:, 1] <= y2)])
-    return out
-
-
-def _box_pair_labels(evidence, labels: np.ndarray, usable: np.ndarray) -> np.ndarray:
-    """Same-person labels of the pairs of usable candidates inside each person box (score >= 0.5)."""
-    out = []
-    for idx in _in_box_candidates(evidence, usable):
-        i, j = np.triu_indices(idx.size, k=1)
-        out.append(labels[idx[i]] == labels[idx[j]])
-    return np.concatenate(out) if out else np.zeros(0, dtype=bool)
 
 
 def train_models(pairs_of_evidence_and_gt, *, seed: int = 0, info: dict | None = None) -> PairwiseModels:

@@ -28,6 +28,7 @@ import numpy as np
 
 from evaluator.joints import JOINT_INDEX
 
+from .frame_pairs import same_frame_pairs
 from .ljpa import TAU, cost_from_probability, merge_by_joint
 from .multicut import DEFAULT_SOLVER, MulticutProblem, solve
 from .pairwise import candidate_scales
@@ -87,17 +88,9 @@ def build_graph(evidence, models, *, tau: float = TAU) -> Graph:
 
 def spatial_edges(graph: Graph, models, nodes: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """All same-frame pairs among ``nodes`` (sorted by frame) with their attractive weights."""
-    frames = graph.frame[nodes]
-    starts = np.flatnonzero(np.r_[True, frames[1:] != frames[:-1]])
-    ends = np.r_[starts[1:], nodes.size]
-    us, vs = [], []
-    for s, e in zip(starts, ends):
-        i, j = np.triu_indices(e - s, k=1)
-        us.append(nodes[s + i])
-        vs.append(nodes[s + j])
-    if not us:
+    u, v = same_frame_pairs(nodes, graph.frame[nodes])
+    if not u.size:
         return np.zeros(0, np.intp), np.zeros(0, np.intp), np.zeros(0)
-    u, v = np.concatenate(us), np.concatenate(vs)
     p = models.spatial_probability(graph.joint[u], graph.xy[u], graph.joint[v], graph.xy[v],
                                    0.5 * (graph.scale[u] + graph.scale[v]))
     return u, v, _logit(p)
