@@ -13,103 +13,48 @@ Statistics per metric (Total values, the ones headline tables show):
 * MOTA: per joint 100 (1 - (misses + FP + switches) / objects), Total = nan-mean over joints.
 * IDF1: pooled over joints, 100 * 2 IDTP / (2 IDTP + IDFP + IDFN).
 * HOTA: TP, FN, FP, AssA and LocA sums pooled over joints (``hota.hota_values``), mean over alphas.
-* Total mAP: per joint the VOC all-points AP with tied scores as one threshold step (the
-  ``posetrack`` protocol's AP) of the weighted detections, Total = nan-mean over joints.
+* Total mAP: per joint the VOC all-points AP of the weighted detections under the protocol's
+  tie rule (``Protocol.ap_ties``), Total = nan-mean over joints.
 
-AP needs the ranked detections of a resample, not only sums. Detections are ranked once (per
-joint, descending score, ties grouped); with weights, the cumulative TP and FP counts at each rank
-are weighted sums, so a resample's AP is AP = sum_k TP_k * max_{k' >= k} p_k' / N_gt over bins k
-of the ranked list, p_k = cumTP_k / cumAll_k, with TP_k, FP_k = W @ (per-sequence bin counts).
-
-* Exact bins (``resolution=None``): "units" -- the FP-only tie groups before a group with a TP,
-  that group, and the TP-only groups after it. All TPs of a unit share one interpolated precision
-  (precision only rises after the unit's first TP group), so units give exactly the tie-group AP
-  with far fewer bins than detections (about 1 in 5 at val scale); still n x units work.
-* Binned (default, ``resolution=128`` bins per joint): equal rank steps, each bin end moved
-  forward to the next precision peak of the full-data curve (a TP group followed by an FP), tie
-  groups never split; inside a bin the envelope is taken as the mean of the bin's and the previous
-  bin's (trapezoid rule). Binned AP misses the envelope's fine structure and sits slightly low, by
-  an amount that is nearly the same for every resample (standard deviation ~0.005 AP points at
-  val scale) but larger for resamples than for the full data, so the first ``calibration`` (8)
-  resamples are also computed exactly and every binned value is shifted by their mean
-  exact-minus-binned difference. At val scale the calibrated bounds agree with the exact ones to
-  ~0.005 AP points, below the Monte-Carlo error of 1,000 resamples (~0.01).
+Total mAP, which needs the ranked detections of a resample and not only sums, is computed in
+:mod:`.bootstrap_map`; the resampling itself is :mod:`.resampling`.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
-from collections.abc import Sequence as Seq
+from typing import Sequence as Seq
 
 import numpy as np
 
-from ..joints import NUM_JOINTS
+from .average_precision import joint_totals
+from .bootstrap_map import DEFAULT_AP_RESOLUTION, DEFAULT_CALIBRATION, map_ci, weighted_total_map  # noqa: F401
+from .clear_mot import mota
 from .hota import HotaStats, hota_values
-from .idf1 import IdStats
+from .idf1 import IdStats, idf1_values
 from .inputs import DetectionInput
-
-DEFAULT_RESAMPLES = 1000
-DEFAULT_LEVEL = 0.95
-DEFAULT_AP_RESOLUTION = 128
-DEFAULT_CALIBRATION = 8  # exact resamples that calibrate the binned mAP
-_CHUNK_ELEMENTS = 1_000_000  # resamples x bins per chunk: bounds memory to a few tens of MB
-
-
-def resample_weights(num_sequences: int, n: int = DEFAULT_RESAMPLES, seed: int = 0) -> np.ndarray:
-    """(n, S) float64 multiplicities of n bootstrap resamples of S sequences."""
-    if num_sequences <= 0:
-        return np.zeros((n, 0))
-    rng = np.random.default_rng(seed)
-    picks = rng.integers(0, num_sequences, size=(n, num_sequences))
-    flat = picks + (np.arange(n) * num_sequences)[:, None]
-    return np.bincount(flat.ravel(), minlength=n * num_sequences).reshape(n, num_sequences).astype(np.float64)
-
-
-def percentile_interval(values: np.ndarray, level: float = DEFAULT_LEVEL) -> tuple[float, float]:
-    """(low, high) quantiles (1 - level) / 2 and (1 + level) / 2 of the finite values; NaN if none."""
-    finite = np.asarray(values, dtype=np.float64)
-    finite = finite[np.isfinite(finite)]
-    if finite.size == 0:
-        return float("nan"), float("nan")
-    low, high = np.quantile(finite, [(1 - level) / 2, (1 + level) / 2])
-    return float(low), float(high)
-
-
-def bootstrap_ci(
-    per_sequence_stats: np.ndarray,
-    statistic_fn: Callable[[np.ndarray], np.ndarray],
-    n: int = DEFAULT_RESAMPLES,
-    seed: int = 0,
-    level: float = DEFAULT_LEVEL,
-) -> tuple[float, float]:
-    """Interval of any statistic of additive per-sequence statistics.
-
-    ``per_sequence_stats`` is (S, ...); ``statistic_fn`` maps summed statistics (n, ...) to (n,)
-    values (it must be vectorised over the first axis).
-    """
-    stats = np.asarray(per_sequence_stats, dtype=np.float64)
-    weights = resample_weights(stats.shape[0], n, seed)
-    width = int(np.prod(stats.shape[1:]))
-    sums = (weights @ stats.reshape(stats.shape[0], width)).reshape((n,) + stats.shape[1:])
-    return percentile_interval(statistic_fn(sums), level)
-
-
-# --- MOTA, IDF1, HOTA --------------------------------------------------------------------------
+from .resampling import (  # noqa: F401  (re-exported: the resampling primitives)
+    DEFAULT_LEVEL, DEFAULT_RESAMPLES, bootstrap_ci, percentile_interval, resample_weights,
+)
 
 
 def mota_total(counts: np.ndarray) -> np.ndarray:
     """Total MOTA (percent) from (..., 4, 15) summed objects, misses, false positives, switches."""
     objects, misses, false_positives, switches = (counts[..., i, :] for i in range(4))
-    with np.errstate(invalid="ignore", divide="ignore"):
-        per_joint = 100.0 * (1.0 - (misses + false_positives + switches) / np.where(objects > 0, objects, np.nan))
-    defined = np.isfinite(per_joint)
-    counted = np.where(defined.any(axis=-1), defined.sum(axis=-1), np.nan)
-    return np.where(defined, per_joint, 0.0).sum(axis=-1) / counted
+    return joint_totals(mota(objects, misses, false_positives, switches))
 
 
 def mota_ci(objects, misses, false_positives, switches, n: int = DEFAULT_RESAMPLES, seed: int = 0,
             level: float = DEFAULT_LEVEL) -> tuple[float, float]:
-    """Interval of Total MOTA from (S, 15) per-sequence, per-joint counts."""
+    """Interval of Total MOTA (``mota`` per joint, nan-mean over joints) from (S, 15)
+    per-sequence, per-joint counts.
+
+    >>> import numpy as np
+    >>> objects = np.full((3, 15), 10.0); misses = np.array([[1.0], [3.0], [5.0]]) * np.ones(15)
+    >>> zero = np.zeros((3, 15))
+    >>> low, high = mota_ci(objects, misses, zero, zero, n=200, seed=0)
+    >>> 50.0 <= low <= 70.0 <= high <= 90.0  # MOTA 70 of the three sequences together
+    True
+    """
     stats = np.stack([np.asarray(a, dtype=np.float64) for a in (objects, misses, false_positives, switches)], axis=1)
     return bootstrap_ci(stats, mota_total, n, seed, level)
 
@@ -117,246 +62,53 @@ def mota_ci(objects, misses, false_positives, switches, n: int = DEFAULT_RESAMPL
 def idf1_total(counts: np.ndarray) -> np.ndarray:
     """Total IDF1 (percent) from (..., 3, 15) summed IDTP, IDFP, IDFN (pooled over joints)."""
     idtp, idfp, idfn = (counts[..., i, :].sum(axis=-1) for i in range(3))
-    denom = 2 * idtp + idfp + idfn
-    with np.errstate(invalid="ignore", divide="ignore"):
-        return np.where(denom > 0, 100.0 * 2 * idtp / np.where(denom > 0, denom, 1), np.nan)
+    return idf1_values(idtp, idfp, idfn)["idf1"]
 
 
 def idf1_ci(
     stats: Seq[IdStats], n: int = DEFAULT_RESAMPLES, seed: int = 0, level: float = DEFAULT_LEVEL
 ) -> tuple[float, float]:
-    """Interval of Total IDF1 from per-sequence ``IdStats``."""
+    """Interval of Total IDF1, 100 * 2 sum IDTP / sum (2 IDTP + IDFP + IDFN) pooled over joints,
+    from per-sequence ``IdStats``.
+
+    >>> import numpy as np
+    >>> from evaluator.metrics.idf1 import IdStats
+    >>> ids = [IdStats(np.full(15, k), np.full(15, 10 - k), np.full(15, 10 - k)) for k in (4, 6, 8)]
+    >>> low, high = idf1_ci(ids, n=100, seed=0)
+    >>> 40.0 <= low <= 60.0 <= high <= 80.0  # IDF1 60 of the three together
+    True
+    """
     if not stats:
         return float("nan"), float("nan")
     return bootstrap_ci(np.stack([s.to_array() for s in stats]), idf1_total, n, seed, level)
 
 
 def hota_total(counts: np.ndarray) -> np.ndarray:
-    """Total HOTA (percent) from (..., 7, 19) statistics already pooled over joints."""
+    """Total HOTA (percent) from (..., 7, 19) statistics already pooled over joints; NaN where
+    there is nothing to score (no TP, FN or FP), as ``hota_result`` reports it."""
     values = hota_values(np.moveaxis(counts, -2, 0))["hota"]
-    return 100.0 * values.mean(axis=-1)
+    empty = counts[..., :3, :].sum(axis=(-2, -1)) == 0
+    return np.where(empty, np.nan, 100.0 * values.mean(axis=-1))
 
 
 def hota_ci(
     stats: Seq[HotaStats], n: int = DEFAULT_RESAMPLES, seed: int = 0, level: float = DEFAULT_LEVEL
 ) -> tuple[float, float]:
-    """Interval of Total HOTA from per-sequence ``HotaStats`` (pooled over joints first)."""
+    """Interval of Total HOTA (mean over alphas of sqrt(DetA AssA), counts pooled over joints
+    first) from per-sequence ``HotaStats``.
+
+    >>> import numpy as np
+    >>> from evaluator.metrics.hota import HotaStats
+    >>> empty = HotaStats(*(np.zeros((15, 19)) for _ in range(7)))
+    >>> hota_ci([empty, empty])  # nothing to score anywhere
+    (nan, nan)
+    """
     if not stats:
         return float("nan"), float("nan")
     pooled = np.stack([s.to_array().sum(axis=1) for s in stats])  # (S, 7, 19)
     if pooled[:, :3].sum() == 0:  # no GT and no prediction anywhere: nothing to score
         return float("nan"), float("nan")
     return bootstrap_ci(pooled, hota_total, n, seed, level)
-
-
-# --- Total mAP ----------------------------------------------------------------------------------
-
-
-class _RankedDetections:
-    """All sequences' detections ranked once: per joint by descending score, ties grouped."""
-
-    def __init__(self, detections: Seq[DetectionInput]):
-        self.num_sequences = len(detections)
-        self.num_gt = (
-            np.stack([d.num_gt for d in detections]).astype(np.float64) if detections else np.zeros((0, NUM_JOINTS))
-        )
-        sizes = [d.joint.size for d in detections]
-        joint = np.concatenate([d.joint for d in detections]) if detections else np.zeros(0, np.intp)
-        score = np.concatenate([d.score for d in detections]) if detections else np.zeros(0)
-        is_tp = np.concatenate([d.is_tp for d in detections]) if detections else np.zeros(0, bool)
-        seq = np.repeat(np.arange(self.num_sequences), sizes)
-        # Order inside a tie group never matters (a group is one threshold step), so the score sort
-        # need not be stable; the joint key (small integers) is sorted stably by radix sort.
-        order = np.argsort(-score)
-        order = order[np.argsort(joint[order].astype(np.int16), kind="stable")]
-        self.joint, self.score, self.is_tp, self.seq = joint[order], score[order], is_tp[order], seq[order]
-        new_group = np.ones(self.joint.size, dtype=bool)
-        new_group[1:] = (self.joint[1:] != self.joint[:-1]) | (self.score[1:] != self.score[:-1])
-        self.group = np.cumsum(new_group) - 1  # tie-group index of each detection
-        self.joint_bounds = np.searchsorted(self.joint, np.arange(NUM_JOINTS + 1))
-        num_groups = int(self.group[-1]) + 1 if self.group.size else 0
-        self.group_tp = np.bincount(self.group, weights=self.is_tp, minlength=num_groups) > 0
-        self.group_fp = np.bincount(self.group, weights=~self.is_tp, minlength=num_groups) > 0
-        self._bins: dict = {}
-
-    def units(self) -> tuple[np.ndarray, int]:
-        """Exact compression of the ranked list into units: local unit of each detection, width.
-
-        A unit is: the FP-only tie groups before it, one group with a TP, and the TP-only groups
-        that follow it. Precision only rises inside a unit after its first TP group, and FP-only
-        groups only lower it, so every TP of a unit has the same interpolated precision, the
-        envelope at the unit's end: AP computed over units equals AP over tie groups.
-        """
-        if "units" in self._bins:
-            return self._bins["units"]
-        if not self.group.size:
-            return np.zeros(0, dtype=np.int64), 1
-        has_tp, has_fp = self.group_tp, self.group_fp
-        group_joint = np.zeros(has_tp.size, dtype=np.intp)
-        group_joint[self.group] = self.joint
-        first_in_joint = np.ones(has_tp.size, dtype=bool)
-        first_in_joint[1:] = group_joint[1:] != group_joint[:-1]
-        prev_fp_only = np.zeros(has_tp.size, dtype=bool)
-        prev_fp_only[1:] = has_fp[:-1] & ~has_tp[:-1]
-        starts = has_tp & (has_fp | first_in_joint | prev_fp_only)
-        # Starts counted within the joint up to and including each group.
-        running = np.cumsum(starts)
-        joint_first_group = np.searchsorted(group_joint, np.arange(NUM_JOINTS))
-        before_joint = np.where(joint_first_group > 0, running[np.maximum(joint_first_group - 1, 0)], 0)
-        count: np.ndarray = running - before_joint[group_joint]
-        # TP groups belong to the latest start; FP-only groups to the next one (or a trailing bin).
-        unit = np.where(has_tp, count - 1, count)
-        self._bins["units"] = (unit[self.group].astype(np.int64), int(unit.max()) + 1)
-        return self._bins["units"]
-
-    def rank_bins(self, resolution: int) -> np.ndarray:
-        """Local bin of each detection: ``resolution`` equal rank steps per joint, each bin end moved
-        forward to the next precision peak of the full-data curve (a tie group with a TP followed
-        by one with an FP, or the joint's end); tie groups are never split."""
-        k = self.joint.size
-        local = np.zeros(k, dtype=np.int64)
-        if not k:
-            return local
-        last_of_group = np.append(self.group[1:] != self.group[:-1], True)
-        next_has_fp = np.append(self.group_fp[1:], True)
-        joint_end = np.zeros(k, dtype=bool)
-        joint_end[self.joint_bounds[1:][np.diff(self.joint_bounds) > 0] - 1] = True
-        is_cut = (last_of_group & self.group_tp[self.group] & next_has_fp[self.group]) | joint_end
-        for j in range(NUM_JOINTS):
-            lo, hi = self.joint_bounds[j], self.joint_bounds[j + 1]
-            if hi == lo:
-                continue
-            cuts = np.flatnonzero(is_cut[lo:hi])  # ranks that may end a bin; the last one always can
-            targets = (np.arange(1, resolution + 1) * (hi - lo)) // resolution - 1
-            ends = np.unique(cuts[np.minimum(np.searchsorted(cuts, targets), cuts.size - 1)])
-            local[lo:hi] = np.searchsorted(ends, np.arange(hi - lo), side="left")
-        return local
-
-    def counts(self, resolution: int | None):
-        """TP and FP counts per (sequence, joint * width + bin) and the width; cached.
-
-        Exact units give sparse matrices; rank bins give dense float32 *cumulative* counts (summed
-        over the joint's bins up to each bin), so one matrix product yields cumulative sums.
-        """
-        if resolution in self._bins:
-            return self._bins[resolution]
-        from scipy import sparse
-
-        local, width = self.units() if resolution is None else (self.rank_bins(resolution), int(resolution))
-        column = self.joint.astype(np.int64) * width + local
-        shape = (self.num_sequences, NUM_JOINTS * width)
-        out = []
-        for mask in (self.is_tp, ~self.is_tp):
-            if resolution is None:
-                values = np.ones(int(mask.sum()))
-                out.append(sparse.coo_matrix((values, (self.seq[mask], column[mask])), shape=shape).tocsr())
-            else:
-                flat = np.bincount(self.seq[mask] * shape[1] + column[mask], minlength=shape[0] * shape[1])
-                cumulative = np.cumsum(flat.reshape(shape[0], NUM_JOINTS, width), axis=2)
-                out.append(cumulative.reshape(shape).astype(np.float32))
-        if resolution is not None:
-            out[1] += out[0]  # cumulative TP + FP = all detections so far
-        self._bins[resolution] = (out[0], out[1], width)
-        return self._bins[resolution]
-
-
-def _total_from_joint_sums(sums: np.ndarray, weights: np.ndarray, num_gt: np.ndarray) -> np.ndarray:
-    """Total mAP (percent): per joint sums / weighted GT count, nan-mean over joints with GT."""
-    gt = weights @ num_gt  # (n, 15)
-    ap = np.full_like(gt, np.nan)
-    np.divide(100.0 * sums, gt, out=ap, where=gt > 0)
-    defined = np.isfinite(ap)
-    counted = defined.sum(axis=1)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        return np.where(counted > 0, np.where(defined, ap, 0.0).sum(axis=1) / np.maximum(counted, 1), np.nan)
-
-
-def _exact_map(weights: np.ndarray, tp_counts, fp_counts, width: int, num_gt: np.ndarray) -> np.ndarray:
-    """Total mAP of each row of weights over exact units (float64).
-
-    With per-unit weighted TP_k, FP_k of a joint: p_k = cumTP_k / cumAll_k (0 while nothing is
-    counted), AP = sum_k TP_k * max_{k' >= k} p_k' / N_gt.
-    """
-    n = weights.shape[0]
-    tp = np.asarray((tp_counts.T @ weights.T).T).reshape(n, NUM_JOINTS, width)
-    fp = np.asarray((fp_counts.T @ weights.T).T).reshape(n, NUM_JOINTS, width)
-    cum_tp = np.cumsum(tp, axis=2)
-    cum_all = np.cumsum(fp, axis=2)
-    cum_all += cum_tp
-    precision = np.zeros_like(cum_tp)
-    np.divide(cum_tp, cum_all, out=precision, where=cum_all > 0)
-    envelope = np.maximum.accumulate(precision[:, :, ::-1], axis=2)[:, :, ::-1]
-    return _total_from_joint_sums(np.einsum("njk,njk->nj", tp, envelope), weights, num_gt)
-
-
-def _binned_map(weights: np.ndarray, cum_tp_counts: np.ndarray, cum_all_counts: np.ndarray, width: int,
-                num_gt: np.ndarray) -> np.ndarray:
-    """Total mAP of each row of weights over rank bins (float32: counts stay exact integers).
-
-    The same sum as ``_exact_map`` with the envelope inside bin k taken as the mean of the
-    envelopes at the ends of bins k - 1 and k (trapezoid rule).
-    """
-    n = weights.shape[0]
-    w32 = weights.astype(np.float32)
-    cum_tp = (w32 @ cum_tp_counts).reshape(n, NUM_JOINTS, width)
-    cum_all = (w32 @ cum_all_counts).reshape(n, NUM_JOINTS, width)
-    np.maximum(cum_all, np.float32(0.5), out=cum_all)  # counts are integers: 0 -> 0.5 keeps p = 0
-    precision = np.divide(cum_tp, cum_all, out=cum_all)
-    envelope = np.maximum.accumulate(precision[:, :, ::-1], axis=2)[:, :, ::-1]
-    trapezoid = envelope.copy()
-    trapezoid[:, :, 1:] += envelope[:, :, :-1]
-    trapezoid[:, :, 1:] *= np.float32(0.5)
-    tp = np.diff(cum_tp, axis=2, prepend=np.float32(0))
-    sums = np.einsum("njk,njk->nj", tp, trapezoid, dtype=np.float64)
-    return _total_from_joint_sums(sums, weights, num_gt)
-
-
-def _map_values(ranked: _RankedDetections, weights: np.ndarray, resolution: int | None) -> np.ndarray:
-    tp_counts, other_counts, width = ranked.counts(resolution)
-    compute = _exact_map if resolution is None else _binned_map
-    rows = max(1, _CHUNK_ELEMENTS // (NUM_JOINTS * width))
-    values = [
-        compute(weights[i : i + rows], tp_counts, other_counts, width, ranked.num_gt)
-        for i in range(0, weights.shape[0], rows)
-    ]
-    return np.concatenate(values) if values else np.zeros(0)
-
-
-def weighted_total_map(
-    detections: Seq[DetectionInput], weights: np.ndarray, resolution: int | None = None
-) -> np.ndarray:
-    """Total mAP (percent) for each row of (n, S) sequence weights; exact when resolution is None."""
-    ranked = _RankedDetections(detections)
-    return _map_values(ranked, np.atleast_2d(np.asarray(weights, dtype=np.float64)), resolution)
-
-
-def map_ci(
-    detections: Seq[DetectionInput],
-    n: int = DEFAULT_RESAMPLES,
-    seed: int = 0,
-    level: float = DEFAULT_LEVEL,
-    resolution: int | None = DEFAULT_AP_RESOLUTION,
-    calibration: int = DEFAULT_CALIBRATION,
-) -> tuple[float, float]:
-    """Interval of Total mAP from per-sequence ``DetectionInput`` (see the module docstring).
-
-    ``resolution=None`` (or a problem small enough that exact costs no more than binned) computes
-    every resample exactly. Otherwise every resample is binned and the values are shifted by the
-    mean exact-minus-binned difference over the first ``calibration`` resamples.
-    """
-    ranked = _RankedDetections(detections)
-    weights = resample_weights(ranked.num_sequences, n, seed)
-    _, exact_width = ranked.units()
-    if resolution is None or exact_width <= resolution:
-        return percentile_interval(_map_values(ranked, weights, None), level)
-    values = _map_values(ranked, weights, resolution)
-    m = min(max(int(calibration), 0), n)
-    if m:
-        difference = _map_values(ranked, weights[:m], None) - values[:m]
-        difference = difference[np.isfinite(difference)]
-        if difference.size:
-            values = values + difference.mean()
-    return percentile_interval(values, level)
 
 
 def headline_cis(
@@ -368,19 +120,64 @@ def headline_cis(
     n: int = DEFAULT_RESAMPLES,
     seed: int = 0,
     level: float = DEFAULT_LEVEL,
+    ap_ties: str = "grouped",
 ) -> dict[str, list[float]]:
     """``ci95``-style dict of [low, high] for the headline numbers that were given.
 
     ``mot_counts`` are the (S, 15) objects, misses, false positives and switches; all inputs list
-    the same sequences in the same order, so every interval uses the same resamples.
+    the same sequences in the same order, so every interval uses the same resamples. ``ap_ties``
+    is the protocol's AP rule, so that every interval follows the rules of its point value.
+
+    >>> import numpy as np
+    >>> from evaluator.metrics.idf1 import IdStats
+    >>> ids = [IdStats(np.full(15, k), np.full(15, 10 - k), np.full(15, 10 - k)) for k in (4, 6, 8)]
+    >>> cis = headline_cis(idf1=ids, n=100, seed=0)
+    >>> list(cis), 40.0 <= cis["idf1"][0] <= 60.0 <= cis["idf1"][1] <= 80.0
+    (['idf1'], True)
     """
     out: dict[str, list[float]] = {}
     if detections is not None:
-        out["total_map"] = list(map_ci(detections, n, seed, level))
+        out["total_map"] = list(map_ci(detections, n, seed, level, ties=ap_ties))
     if mot_counts is not None:
         out["mota"] = list(mota_ci(*mot_counts, n=n, seed=seed, level=level))
     if hota is not None:
         out["hota"] = list(hota_ci(hota, n, seed, level))
     if idf1 is not None:
         out["idf1"] = list(idf1_ci(idf1, n, seed, level))
+    return out
+
+
+def headline_values(
+    weights: np.ndarray,
+    *,
+    detections: Seq[DetectionInput] | None = None,
+    mot_counts: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None,
+    hota: Seq[HotaStats] | None = None,
+    idf1: Seq[IdStats] | None = None,
+    ap_ties: str = "grouped",
+) -> dict[str, np.ndarray]:
+    """The statistic behind each ``headline_cis`` interval for every row of (n, S) ``weights``
+    (mAP exact): with all weights 1 each equals the reported Total of the unweighted evaluation.
+
+    >>> import numpy as np
+    >>> objects = np.full((2, 15), 10.0); misses = np.stack([np.full(15, 2.0), np.full(15, 6.0)])
+    >>> zero = np.zeros((2, 15))
+    >>> headline_values(np.array([[1.0, 1.0], [2.0, 0.0]]), mot_counts=(objects, misses, zero, zero))["mota"]
+    array([60., 80.])
+    """
+    weights = np.atleast_2d(np.asarray(weights, dtype=np.float64))
+
+    def summed(per_sequence: np.ndarray) -> np.ndarray:
+        flat = per_sequence.reshape(per_sequence.shape[0], -1)
+        return (weights @ flat).reshape((weights.shape[0],) + per_sequence.shape[1:])
+
+    out: dict[str, np.ndarray] = {}
+    if detections is not None:
+        out["total_map"] = weighted_total_map(detections, weights, None, ap_ties)
+    if mot_counts is not None:
+        out["mota"] = mota_total(summed(np.stack([np.asarray(a, dtype=np.float64) for a in mot_counts], axis=1)))
+    if hota is not None:
+        out["hota"] = hota_total(summed(np.stack([s.to_array().sum(axis=1) for s in hota])))
+    if idf1 is not None:
+        out["idf1"] = idf1_total(summed(np.stack([s.to_array() for s in idf1]).astype(np.float64)))
     return out
