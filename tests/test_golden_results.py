@@ -112,7 +112,8 @@ def test_guard_passes_after_the_bump_command(tmp_path):
         except SystemExit as exit:
             assert not exit.code, exit.code
         import golden_results
-        new = open({str(root / "evaluator" / "__init__.py")!r}).read().split('"')[1]
+        import re
+        new = re.search(r'__version__ = "(.*)"', open({str(root / "evaluator" / "__init__.py")!r}).read()).group(1)
         problems = golden_results.check(golden_results.Path({str(root)!r}) / "tests/golden/evaluator_results.json",
                                         new, [{CHEAP_CASE!r}])
         print("\\n".join(problems) or "passes at " + new)
