@@ -20,6 +20,7 @@ from sqlalchemy import (
     Text,
     UniqueConstraint,
 )
+from sqlalchemy import false as sa_false
 from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column, relationship
 
 # Deterministic constraint names, so migrations can drop and batch-alter them on every backend.
@@ -35,6 +36,7 @@ TASK_KINDS = ("pose-estimation", "pose-tracking", "body-3d", "hand-3d")
 SPLIT_NAMES = ("val", "test")
 PROTOCOLS = ("posetrack", "poseval")
 STATUSES = ("queued", "running", "finished", "failed", "cancelled")
+# An evaluation (never a submission) may also be "pending": a rescore waiting for idle capacity.
 ACTIVE_STATUSES = ("queued", "running")
 
 
@@ -182,6 +184,24 @@ class Evaluation(Base):
     finished_at: Mapped[datetime | None] = mapped_column(DateTime(timezone=True))
     results_json: Mapped[str | None] = mapped_column(Text)  # the evaluator's JSON, NaN as null
     created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
+    # Liveness of a running claim (services/evaluation/liveness.py): the worker's last heartbeat;
+    # for a chord, its chunk count, the chunks finished and the broker's run id at launch.
+    heartbeat_at: Mapped[datetime | None] = mapped_column(DateTime(timezone=True))
+    chunks_total: Mapped[int | None] = mapped_column(Integer)
+    chunks_done: Mapped[int] = mapped_column(Integer, default=0, server_default="0")
+    broker_run_id: Mapped[str | None] = mapped_column(String(64))
+    # Made by an automatic rescore (services/evaluation/rescore.py), not by an upload.
+    is_rescore: Mapped[bool] = mapped_column(Boolean, default=False, server_default=sa_false())
+
+
+class RescoreControl(Base):
+    """One row (id 1): whether automatic rescoring is paused, by whom and since when."""
+
+    __tablename__ = "rescore_control"
+    id: Mapped[int] = mapped_column(primary_key=True)
+    paused: Mapped[bool] = mapped_column(Boolean, default=False)
+    changed_at: Mapped[datetime | None] = mapped_column(DateTime(timezone=True))
+    changed_by: Mapped[str | None] = mapped_column(String(100))
 
 
 class ResultRow(Base):

@@ -14,7 +14,8 @@ from server.models import Base
 from server_helpers import fresh_postgres_database
 
 TABLES = {"teams", "users", "api_tokens", "challenges", "tasks", "splits", "gt_versions", "submissions",
-          "evaluations", "results", "quota_overrides", "outbox", "audit_log", "alembic_version"}
+          "evaluations", "results", "quota_overrides", "outbox", "audit_log", "rescore_control",
+          "alembic_version"}
 
 
 @pytest.fixture(params=["sqlite", "postgresql"])
@@ -61,7 +62,7 @@ def test_downgrade_upgrade_round_trip_restores_the_schema(database_url):
     migrate.upgrade(database_url)
     engine = create_engine(database_url)
     try:
-        assert migrate.current_revision(engine) == migrate.head_revision() == "0002"
+        assert migrate.current_revision(engine) == migrate.head_revision() == "0003"
         assert {ix["name"] for ix in inspect(engine).get_indexes("evaluations")} >= {"ix_evaluations_status_lease"}
     finally:
         engine.dispose()

@@ -25,6 +25,7 @@ from sqlalchemy.exc import OperationalError
 
 from ..db import Database
 from ..services import evaluation, outbox
+from ..services.evaluation import liveness
 from ..settings import Settings, get_settings
 
 log = logging.getLogger(__name__)
@@ -109,6 +110,17 @@ class CeleryDispatcher:
         redis.Redis.from_url(self.celery.conf.broker_url, socket_timeout=1, socket_connect_timeout=1).ping()
         return "ok"
 
+    def broker_run_id(self) -> str | None:
+        """Redis' id of its server process (new after every restart); None when unreachable."""
+        import redis
+
+        try:
+            client = redis.Redis.from_url(self.celery.conf.broker_url, socket_timeout=1, socket_connect_timeout=1)
+            return str(client.info("server")["run_id"])
+        except Exception as exc:  # noqa: BLE001 - no restart is detected while the broker is down
+            log.warning("broker run id unavailable: %s", exc)
+            return None
+
 
 def _plan_args(plan: evaluation.Plan) -> dict:
     return {"evaluation_id": plan.evaluation_id, "submission_id": plan.submission_id,
@@ -143,20 +155,24 @@ def evaluate_task(self, evaluation_id: int) -> str:
     plan = evaluation.claim(database(), settings, evaluation_id, self.request.id)
     if plan is None:
         return "skipped"
-    try:
-        chunks = evaluation.chunks_of(plan, settings)
-        if chunks is not None:
-            args = _plan_args(plan)
-            chord(evaluate_chunk_task.s(args, names) for names in chunks)(merge_chunks_task.s(args))
-            return f"chord of {len(chunks)} chunks"
-        results = evaluation.evaluate_whole(plan)
-    except OperationalError:
-        raise
-    except (Exception, SoftTimeLimitExceeded) as exc:  # noqa: BLE001
-        log.exception("evaluation %s failed", evaluation_id)
-        evaluation.record_failure(database(), plan, evaluation.failure_message(exc))
-        return "failed"
-    return "finished" if evaluation.record_success(database(), plan, results) else "discarded"
+    with liveness.heartbeat(database(), plan):
+        try:
+            chunks = evaluation.chunks_of(plan, settings)
+            if chunks is not None:
+                # Counted before the chord exists, so a lost chord is recognised (liveness).
+                if not liveness.chord_started(database(), plan, len(chunks), CeleryDispatcher().broker_run_id()):
+                    return "discarded"
+                args = _plan_args(plan)
+                chord(evaluate_chunk_task.s(args, names) for names in chunks)(merge_chunks_task.s(args))
+                return f"chord of {len(chunks)} chunks"
+            results = evaluation.evaluate_whole(plan)
+        except OperationalError:
+            raise
+        except (Exception, SoftTimeLimitExceeded) as exc:  # noqa: BLE001
+            log.exception("evaluation %s failed", evaluation_id)
+            evaluation.record_failure(database(), plan, evaluation.failure_message(exc))
+            return "failed"
+        return "finished" if evaluation.record_success(database(), plan, results) else "discarded"
 
 
 class ChunkRequest(Request):
@@ -179,28 +195,51 @@ class ChunkRequest(Request):
 @app.task(name="server.evaluate_chunk", Request=ChunkRequest)
 def evaluate_chunk_task(args: dict, names: list[str]) -> dict:
     # Errors travel as values: a raising header task would leave the chord body never called.
+    plan = _plan(args)
     try:
-        return {"stats": base64.b64encode(evaluation.evaluate_chunk(_plan(args), names)).decode()}
+        if not liveness.beat(database(), plan.evaluation_id, plan.delivery_id):
+            return {"error": "the evaluation was re-queued; this chunk's chord is void"}  # skip at once
+    except OperationalError as exc:  # the database is down: compute anyway, the merge retries
+        log.warning("chunk of evaluation %s: heartbeat failed: %s", plan.evaluation_id, exc)
+    try:
+        with liveness.heartbeat(database(), plan):
+            stats = base64.b64encode(evaluation.evaluate_chunk(plan, names)).decode()
     except (Exception, SoftTimeLimitExceeded) as exc:  # noqa: BLE001
         log.exception("chunk of evaluation %s failed", args["evaluation_id"])
         return {"error": evaluation.failure_message(exc)}
-
-
-@app.task(name="server.merge_chunks")
-def merge_chunks_task(chunks: list[dict], args: dict) -> str:
-    plan = _plan(args)
-    errors = [c["error"] for c in chunks if "error" in c]
-    if errors:
-        evaluation.record_failure(database(), plan, errors[0])
-        return "failed"
     try:
-        results = evaluation.finish_chunks(plan, [base64.b64decode(c["stats"]) for c in chunks])
-    except (Exception, SoftTimeLimitExceeded) as exc:  # noqa: BLE001
-        evaluation.record_failure(database(), plan, evaluation.failure_message(exc))
-        return "failed"
-    return "finished" if evaluation.record_success(database(), plan, results) else "discarded"
+        liveness.chunk_finished(database(), plan.evaluation_id, plan.delivery_id)
+    except OperationalError as exc:  # the merge step counts every chunk as reported anyway
+        log.warning("chunk of evaluation %s: progress not recorded: %s", plan.evaluation_id, exc)
+    return {"stats": stats}
+
+
+@app.task(name="server.merge_chunks", bind=True, autoretry_for=(OperationalError,), retry_backoff=True,
+          max_retries=5)
+def merge_chunks_task(self, chunks: list[dict], args: dict) -> str:
+    plan = _plan(args)
+    # From here the chord has nothing outstanding: if this step's outcome is never recorded
+    # (PostgreSQL down beyond the retries, worker lost), the silent claim is re-queued promptly.
+    if not liveness.chunk_finished(database(), plan.evaluation_id, plan.delivery_id, all_done=True):
+        return "discarded"
+    with liveness.heartbeat(database(), plan):
+        errors = [c["error"] for c in chunks if "error" in c]
+        if errors:
+            evaluation.record_failure(database(), plan, errors[0])
+            return "failed"
+        try:
+            results = evaluation.finish_chunks(plan, [base64.b64decode(c["stats"]) for c in chunks])
+        except (Exception, SoftTimeLimitExceeded) as exc:  # noqa: BLE001
+            evaluation.record_failure(database(), plan, evaluation.failure_message(exc))
+            return "failed"
+        return "finished" if evaluation.record_success(database(), plan, results) else "discarded"
 
 
 @app.task(name="server.sweep")
 def sweep_task() -> dict:
-    return outbox.sweep(database(), CeleryDispatcher(), settings)
+    dispatcher = CeleryDispatcher()
+    counts = outbox.sweep(database(), dispatcher, settings)
+    fresh, gave_up = liveness.requeue_silent(database(), dispatcher.broker_run_id())
+    counts["silent_requeued"], counts["silent_gave_up"] = len(fresh), gave_up
+    counts["published"] += outbox.publish(database(), dispatcher, fresh)
+    return counts

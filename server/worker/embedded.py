@@ -9,6 +9,7 @@ import threading
 
 from ..db import Database
 from ..services import evaluation, outbox
+from ..services.evaluation import liveness
 from ..settings import Settings
 
 log = logging.getLogger(__name__)
@@ -80,6 +81,8 @@ class EmbeddedWorker:
         while not self._stop.wait(interval):
             try:
                 outbox.sweep(self.db, self.dispatcher, self.settings, redeliver_queued=self.poll_seconds is not None)
+                fresh, _gave_up = liveness.requeue_silent(self.db)
+                outbox.publish(self.db, self.dispatcher, fresh)
             except Exception:  # noqa: BLE001
                 log.exception("embedded sweep failed")
 
