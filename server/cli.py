@@ -1,4 +1,4 @@
-"""``posetrack-server``: serve, worker, migrate, create-user, load-gt, demo.
+"""``posetrack-server``: serve, worker, migrate, create-user, load-gt, rescore, demo.
 
 Every command takes ``--embedded``: SQLite in ``POSETRACK_DATA_DIR`` and an in-process worker,
 no Redis or PostgreSQL needed. Exit codes: 0 ok, 1 error, 2 invalid input (every problem printed).
@@ -156,6 +156,39 @@ def load_gt(settings: Settings, challenge: str, task: str, split: str, protocol:
         gt = catalog.load_gt(session, settings, challenge, task, split, gt_dir, protocol=protocol, title=title)
         click.echo(f"{challenge}/{task}/{split}: GT {gt.content_hash[:12]} ({gt.num_sequences} sequences, "
                    f"protocol {protocol})")
+
+
+@cli.command()
+@click.option("--status", "action", flag_value="status", default=True, help="Show the rescore's progress (default).")
+@click.option("--pause", "action", flag_value="pause", help="Queue no further rescore (running ones finish).")
+@click.option("--resume", "action", flag_value="resume", help="Continue (workers pick it up at their next job or sweep).")
+@click.option("--json", "as_json", is_flag=True, help="Print the progress as JSON (as GET /api/v1/admin/rescore).")
+@common
+@_fail_on_service_error
+def rescore(settings: Settings, action: str, as_json: bool) -> None:
+    """Automatic rescoring after a GT change or an evaluator upgrade: progress, pause, resume."""
+    import getpass
+
+    import orjson
+
+    from .services.evaluation import rescore as rescoring
+
+    _require_schema(settings)
+    db = _database(settings)
+    if action == "status":
+        progress = rescoring.progress(db)
+    else:
+        progress = rescoring.set_paused(db, action == "pause", f"cli:{getpass.getuser()}")
+    if as_json:
+        click.echo(orjson.dumps(progress, option=orjson.OPT_INDENT_2).decode())
+        return
+    total = progress["total"]
+    state = "paused" if progress["paused"] else ("done" if progress["done"] else "running")
+    click.echo(f"rescore to evaluator {progress['evaluator_version']}: {state}; " +
+               ", ".join(f"{total[s]} {s}" for s in total))
+    for entry in progress["splits"]:
+        click.echo(f"  {entry['challenge']}/{entry['task']}/{entry['split']}: " +
+                   ", ".join(f"{entry[s]} {s}" for s in total if entry[s]))
 
 
 @cli.command()

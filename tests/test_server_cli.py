@@ -20,7 +20,7 @@ def env(tmp_path):
 
 def test_migrate_reports_the_head_revision(env):
     done = run_cli(["migrate"], env)
-    assert (done.returncode, done.stdout.strip()) == (0, "database at revision 0002")
+    assert (done.returncode, done.stdout.strip()) == (0, "database at revision 0003")
 
 
 def test_migrate_downgrade_to_base(env):

@@ -29,6 +29,9 @@ def upgrade() -> None:
         sa.Column("changed_by", sa.String(length=100), nullable=True),
         sa.PrimaryKeyConstraint("id", name=op.f("pk_rescore_control")),
     )
+    # The one control row exists from the start, so concurrent first users never race to insert it.
+    control = sa.table("rescore_control", sa.column("id", sa.Integer()), sa.column("paused", sa.Boolean()))
+    op.bulk_insert(control, [{"id": 1, "paused": False}])
 
 
 def downgrade() -> None:

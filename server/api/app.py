@@ -15,7 +15,7 @@ import evaluator
 
 from ..db import Database
 from ..settings import Settings, get_settings
-from . import admin, errors, routes
+from . import admin, errors, rescore, routes
 from .runtime import Runtime
 
 log = logging.getLogger(__name__)
@@ -152,6 +152,7 @@ def create_app(settings: Settings | None = None, *, runtime: Runtime | None = No
     app.include_router(routes.router)
     app.include_router(routes.api)
     app.include_router(admin.router)
+    app.include_router(rescore.router)
     web = _web_router()
     if web is not None:
         app.include_router(web)

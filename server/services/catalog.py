@@ -131,6 +131,9 @@ def load_gt(session: Session, settings: Settings, challenge: str, task: str, spl
     else:
         existing.is_current = True
     session.flush()
+    from .evaluation import rescore  # a new current GT: its split's finished submissions are stale
+
+    rescore.plan(session, [split_row.id])
     audit.record(session, None, "gt.load", f"{challenge}/{task}/{split}", content_hash=content_hash,
                  protocol=protocol, sequences=num_sequences)
     return existing

@@ -27,7 +27,7 @@ from evaluator.errors import Problem
 from evaluator.joints import JOINT_NAMES
 
 from ..db import Database
-from ..models import Challenge, ResultRow, Split, Submission, Task, Team, as_utc
+from ..models import Challenge, Evaluation, GtVersion, ResultRow, Split, Submission, Task, Team, as_utc
 from . import tasks3d
 from .catalog import find_split
 from .errors import InvalidUpload
@@ -135,12 +135,18 @@ def build_rows(session: Session, split_id: int, task: str) -> list[dict]:
             if metric in wanted and joint != "total":
                 per_joint[evaluation_id].setdefault(short, {})[joint] = value
     joints = _seen_joint_names(task, {j for by_metric in per_joint.values() for js in by_metric.values() for j in js})
+    # What produced each number shown: evaluator version and GT version (content hash prefix).
+    versions = {e: (v, h[:12]) for e, v, h in session.execute(
+        select(Evaluation.id, Evaluation.evaluator_version, GtVersion.content_hash)
+        .join(GtVersion, GtVersion.id == Evaluation.gt_version_id)
+        .where(Evaluation.id.in_(list(by_evaluation))))} if by_evaluation else {}
     rows = []
     for evaluation_id, (s, team) in by_evaluation.items():
         rows.append({
             "submission_id": s.id, "method_name": s.method_name, "team": team, "is_baseline": s.is_baseline,
             "description": s.description, "paper_url": s.paper_url, "code_url": s.code_url,
             "extra_data": s.extra_data, "submitted_at": as_utc(s.created_at).isoformat(),
+            "evaluator_version": versions[evaluation_id][0], "gt_version": versions[evaluation_id][1],
             "metrics": {name: metrics[evaluation_id].get(name) for name in headlines},
             "per_joint": {name: {j: per_joint[evaluation_id].get(name, {}).get(j) for j in joints}
                           for name in PER_JOINT.get(task, ())},

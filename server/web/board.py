@@ -115,6 +115,7 @@ class BoardRow:
     paper_url: str
     code_url: str
     extra_data: str
+    scored_by: str = ""  # "evaluator 0.2.0, GT 1a2b3c4d5e6f": what produced the numbers shown
 
 
 @dataclass(frozen=True)
@@ -375,7 +376,8 @@ class BoardCache:
             values["_per_joint"] = r["per_joint"].get(per_joint_metric, {})
             intervals = {c.key: summary.ci95[c.ci] for c in columns if c.ci and summary and c.ci in summary.ci95}
             built.append(BoardRow(r["submission_id"], values, intervals, r["is_baseline"], r["description"] or "",
-                                  r["paper_url"] or "", r["code_url"] or "", r["extra_data"] or ""))
+                                  r["paper_url"] or "", r["code_url"] or "", r["extra_data"] or "",
+                                  f"evaluator {r['evaluator_version']}, GT {r['gt_version']}"))
         grouped = "." in sort_key
         if grouped:  # ordering by a column group needs it on every row
             for row in built:

@@ -19,13 +19,13 @@ import logging
 
 from celery import Celery, chord
 from celery.exceptions import SoftTimeLimitExceeded
-from celery.signals import worker_process_init
+from celery.signals import worker_process_init, worker_ready
 from celery.worker.request import Request
 from sqlalchemy.exc import OperationalError
 
 from ..db import Database
 from ..services import evaluation, outbox
-from ..services.evaluation import liveness
+from ..services.evaluation import liveness, rescore
 from ..settings import Settings, get_settings
 
 log = logging.getLogger(__name__)
@@ -81,6 +81,25 @@ def _import_the_evaluator(**_kwargs) -> None:
     # one is reported as an ImportError.
     for name in _TASK_MODULES:
         importlib.import_module(name)
+
+
+@worker_ready.connect
+def _rescore_on_start(**_kwargs) -> None:
+    # A worker with a newer evaluator than the one behind finished results starts their rescore.
+    try:
+        planned = rescore.plan_all(database())
+        log.info("rescore: %d submission(s) planned at start; %d queued", planned, rescore.feed(database(),
+                                                                                             CeleryDispatcher()))
+    except Exception:  # noqa: BLE001 - a worker must start even with the database down; beat feeds later
+        log.exception("planning the rescore at start failed")
+
+
+def _feed_rescore() -> None:
+    """After each job: the next rescore goes out if no upload waits (rescore.feed)."""
+    try:
+        rescore.feed(database(), CeleryDispatcher())
+    except Exception:  # noqa: BLE001 - the beat sweep feeds again
+        log.exception("feeding the rescore failed")
 
 
 def database() -> Database:
@@ -171,8 +190,11 @@ def evaluate_task(self, evaluation_id: int) -> str:
         except (Exception, SoftTimeLimitExceeded) as exc:  # noqa: BLE001
             log.exception("evaluation %s failed", evaluation_id)
             evaluation.record_failure(database(), plan, evaluation.failure_message(exc))
+            _feed_rescore()
             return "failed"
-        return "finished" if evaluation.record_success(database(), plan, results) else "discarded"
+        outcome = "finished" if evaluation.record_success(database(), plan, results) else "discarded"
+    _feed_rescore()
+    return outcome
 
 
 class ChunkRequest(Request):
@@ -231,8 +253,11 @@ def merge_chunks_task(self, chunks: list[dict], args: dict) -> str:
             results = evaluation.finish_chunks(plan, [base64.b64decode(c["stats"]) for c in chunks])
         except (Exception, SoftTimeLimitExceeded) as exc:  # noqa: BLE001
             evaluation.record_failure(database(), plan, evaluation.failure_message(exc))
+            _feed_rescore()
             return "failed"
-        return "finished" if evaluation.record_success(database(), plan, results) else "discarded"
+        outcome = "finished" if evaluation.record_success(database(), plan, results) else "discarded"
+    _feed_rescore()
+    return outcome
 
 
 @app.task(name="server.sweep")
@@ -242,4 +267,5 @@ def sweep_task() -> dict:
     fresh, gave_up = liveness.requeue_silent(database(), dispatcher.broker_run_id())
     counts["silent_requeued"], counts["silent_gave_up"] = len(fresh), gave_up
     counts["published"] += outbox.publish(database(), dispatcher, fresh)
+    counts["rescore_queued"] = rescore.feed(database(), dispatcher)
     return counts

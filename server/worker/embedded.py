@@ -9,7 +9,7 @@ import threading
 
 from ..db import Database
 from ..services import evaluation, outbox
-from ..services.evaluation import liveness
+from ..services.evaluation import liveness, rescore
 from ..settings import Settings
 
 log = logging.getLogger(__name__)
@@ -58,6 +58,9 @@ class EmbeddedWorker:
     def start(self) -> "EmbeddedWorker":
         # Messages of a previous process lived only in memory: publish every queued evaluation again.
         outbox.sweep(self.db, self.dispatcher, self.settings, redeliver_queued=True)
+        # A newer evaluator than the one behind finished results: rescore them (in the background).
+        rescore.plan_all(self.db)
+        self._feed()
         for thread in self._threads:
             thread.start()
         return self
@@ -75,6 +78,13 @@ class EmbeddedWorker:
                 log.exception("embedded worker: evaluation %s crashed", evaluation_id)
             finally:
                 self.processed += 1
+            self._feed()
+
+    def _feed(self) -> None:
+        try:
+            rescore.feed(self.db, self.dispatcher)
+        except Exception:  # noqa: BLE001 - the next job or sweep feeds again
+            log.exception("embedded worker: feeding the rescore failed")
 
     def _sweep(self) -> None:
         interval = self.poll_seconds or self.settings.sweep_interval_seconds
@@ -83,6 +93,7 @@ class EmbeddedWorker:
                 outbox.sweep(self.db, self.dispatcher, self.settings, redeliver_queued=self.poll_seconds is not None)
                 fresh, _gave_up = liveness.requeue_silent(self.db)
                 outbox.publish(self.db, self.dispatcher, fresh)
+                rescore.feed(self.db, self.dispatcher)
             except Exception:  # noqa: BLE001
                 log.exception("embedded sweep failed")
 
