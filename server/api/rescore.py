@@ -31,9 +31,9 @@ def rescore_pause(rt: Annotated[Runtime, Depends(runtime)], caller: Annotated[Pr
 
 @router.post("/rescore/resume")
 def rescore_resume(rt: Annotated[Runtime, Depends(runtime)], caller: Annotated[Principal, Depends(admin)]):
-    body = rescore.set_paused(rt.db, False, caller.user_name)
+    rescore.set_paused(rt.db, False, caller.user_name)
     rescore.feed(rt.db, rt.dispatcher)  # at once, not at the next sweep
-    return json_response(body)
+    return json_response(rescore.progress(rt.db))
 
 
 @router.get("/submissions/{submission_id}/evaluations")
