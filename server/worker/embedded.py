@@ -9,6 +9,7 @@ import threading
 
 from ..db import Database
 from ..services import evaluation, outbox
+from ..services.evaluation import liveness, rescore
 from ..settings import Settings
 
 log = logging.getLogger(__name__)
@@ -54,9 +55,12 @@ class EmbeddedWorker:
         self._threads.append(threading.Thread(target=self._sweep, name="posetrack-sweeper", daemon=True))
         self.processed = 0
 
-    def start(self) -> EmbeddedWorker:
+    def start(self) -> "EmbeddedWorker":
         # Messages of a previous process lived only in memory: publish every queued evaluation again.
         outbox.sweep(self.db, self.dispatcher, self.settings, redeliver_queued=True)
+        # A newer evaluator than the one behind finished results: rescore them (in the background).
+        rescore.plan_all(self.db)
+        self._feed()
         for thread in self._threads:
             thread.start()
         return self
@@ -70,17 +74,27 @@ class EmbeddedWorker:
             try:
                 outcome = evaluation.run_in_process(self.db, self.settings, evaluation_id, delivery)
                 log.info("evaluation %s: %s", evaluation_id, outcome)
-            except Exception:
+            except Exception:  # noqa: BLE001 - keep the worker alive; the sweep retries the claim
                 log.exception("embedded worker: evaluation %s crashed", evaluation_id)
             finally:
                 self.processed += 1
+            self._feed()
+
+    def _feed(self) -> None:
+        try:
+            rescore.feed(self.db, self.dispatcher)
+        except Exception:  # noqa: BLE001 - the next job or sweep feeds again
+            log.exception("embedded worker: feeding the rescore failed")
 
     def _sweep(self) -> None:
         interval = self.poll_seconds or self.settings.sweep_interval_seconds
         while not self._stop.wait(interval):
             try:
                 outbox.sweep(self.db, self.dispatcher, self.settings, redeliver_queued=self.poll_seconds is not None)
-            except Exception:
+                fresh, _gave_up = liveness.requeue_silent(self.db)
+                outbox.publish(self.db, self.dispatcher, fresh)
+                rescore.feed(self.db, self.dispatcher)
+            except Exception:  # noqa: BLE001
                 log.exception("embedded sweep failed")
 
     def join(self) -> None:
