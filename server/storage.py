@@ -7,12 +7,14 @@ database are relative to ``data_dir`` so a data directory can be moved or restor
 
 from __future__ import annotations
 
+import errno
 import hashlib
 import re
 import shutil
 import stat
 import uuid
 import zipfile
+import zlib
 from dataclasses import dataclass
 from pathlib import Path, PurePosixPath
 from typing import BinaryIO
@@ -24,6 +26,15 @@ from .services.errors import InvalidUpload, TooLarge
 CHUNK = 1 << 20
 ARCHIVE_SUFFIXES = (".zip", ".gz", ".tgz", ".tar", ".bz2", ".xz", ".7z", ".rar", ".zst")
 SAFE_NAME = re.compile(r"[^A-Za-z0-9._-]")
+# zipfile reads these (stored, deflate, bzip2, lzma); deflate64 (9), AES (99), ... it cannot.
+READABLE_METHODS = {zipfile.ZIP_STORED: "stored", zipfile.ZIP_DEFLATED: "deflate", zipfile.ZIP_BZIP2: "bzip2",
+                    zipfile.ZIP_LZMA: "lzma"}
+MAX_NAME_BYTES = 255  # a longer file name cannot be created on common file systems (ENAMETOOLONG)
+# What reading a member can raise on a corrupt or unsupported archive (CRC mismatch, a declared
+# size that lies, truncated streams, encryption, unknown methods): each one is the uploader's 422.
+# (OSError only as ENAMETOOLONG: a full disk is the server's fault, not the upload's.)
+MEMBER_READ_ERRORS = (zipfile.BadZipFile, zlib.error, EOFError, RuntimeError, NotImplementedError, OSError,
+                      ValueError)
 
 
 @dataclass(frozen=True)
@@ -113,12 +124,31 @@ def _member_problems(info: zipfile.ZipInfo, archive: str, limits: UploadLimits) 
         problems.append(Problem(where, "", "a nested archive", "JSON files only"))
     elif path.suffix.lower() != ".json":
         problems.append(Problem(where, "", f"file type {path.suffix or '(none)'!r}", "a .json file"))
+    if info.flag_bits & 0x1:
+        problems.append(Problem(where, "", "an encrypted member", "unencrypted JSON files"))
+    if info.compress_type not in READABLE_METHODS:
+        problems.append(Problem(where, "", f"compression method {info.compress_type}",
+                                "one of " + ", ".join(f"{n} ({m})" for m, n in READABLE_METHODS.items())))
+    name_bytes = len(safe_member_name(raw).encode())
+    if name_bytes > MAX_NAME_BYTES:
+        problems.append(Problem(where, "", f"a file name of {name_bytes} bytes", f"at most {MAX_NAME_BYTES} bytes"))
     if info.file_size > 0 and info.file_size / max(info.compress_size, 1) > limits.max_ratio:
         problems.append(
             Problem(where, "", f"compression ratio {info.file_size / max(info.compress_size, 1):.0f}",
                     f"at most {limits.max_ratio:.0f} (decompression bomb guard)")
         )
     return problems
+
+
+def safe_member_name(raw: str) -> str:
+    """The flat file name a member is extracted to (its base name, unsafe characters as ``_``)."""
+    return SAFE_NAME.sub("_", PurePosixPath(raw.replace("\\", "/")).name)
+
+
+def _read_error(exc: BaseException) -> str:
+    if isinstance(exc, OSError) and exc.errno == errno.ENAMETOOLONG:
+        return "a file name too long for the file system"
+    return f"a member that cannot be read ({type(exc).__name__}: {exc})"
 
 
 def unpack_zip(zip_path: Path, archive: str, target: Path, limits: UploadLimits) -> None:
@@ -147,27 +177,45 @@ def unpack_zip(zip_path: Path, archive: str, target: Path, limits: UploadLimits)
         if not members:
             problems.append(Problem(archive, "", "no files", "per-sequence JSON files"))
         seen: dict[str, str] = {}
+        extracted_as: dict[str, str] = {}
         for info in members:
             problems.extend(_member_problems(info, archive, limits))
             base = PurePosixPath(info.filename.replace("\\", "/")).name
+            safe = safe_member_name(info.filename)
             if base in seen:
                 problems.append(Problem(f"{archive}!{info.filename}", "", f"a second file named {base!r} (first: {seen[base]})", "unique sequence file names"))
+            elif safe in extracted_as:
+                # e.g. "000006 synth_test.json" beside "000006_synth_test.json": one would overwrite the other
+                problems.append(Problem(f"{archive}!{info.filename}", "",
+                                        f"a name that becomes {safe!r} once unsafe characters are replaced, "
+                                        f"like {extracted_as[safe]!r}",
+                                        "file names that stay distinct (letters, digits, '.', '_', '-')"))
             seen.setdefault(base, info.filename)
+            extracted_as.setdefault(safe, info.filename)
         if problems:
             raise InvalidUpload(f"{len(problems)} problem(s) in the uploaded archive", problems)
         written = 0
         for info in members:
-            base = SAFE_NAME.sub("_", PurePosixPath(info.filename.replace("\\", "/")).name)
-            with bundle.open(info) as source, open(target / base, "wb") as out:
-                # Declared sizes can lie; count what is actually inflated.
-                while chunk := source.read(CHUNK):
-                    written += len(chunk)
-                    if written > limits.max_uncompressed_bytes:
-                        raise InvalidUpload(
-                            "archive inflates beyond the limit",
-                            [Problem(archive, "", f"more than {limits.max_uncompressed_bytes} bytes uncompressed", f"at most {limits.max_uncompressed_bytes}")],
-                        )
-                    out.write(chunk)
+            try:
+                with bundle.open(info) as source, open(target / safe_member_name(info.filename), "wb") as out:
+                    # Declared sizes can lie; count what is actually inflated.
+                    member_bytes = 0
+                    while chunk := source.read(CHUNK):
+                        written += len(chunk)
+                        member_bytes += len(chunk)
+                        if written > limits.max_uncompressed_bytes:
+                            raise InvalidUpload(
+                                "archive inflates beyond the limit",
+                                [Problem(archive, "", f"more than {limits.max_uncompressed_bytes} bytes uncompressed", f"at most {limits.max_uncompressed_bytes}")],
+                            )
+                        out.write(chunk)
+                if member_bytes != info.file_size:  # zipfile stops early without a word when the stream ends first
+                    raise zipfile.BadZipFile(f"declared size {info.file_size} bytes, inflated {member_bytes}")
+            except MEMBER_READ_ERRORS as exc:
+                if isinstance(exc, OSError) and exc.errno != errno.ENAMETOOLONG:
+                    raise
+                raise InvalidUpload("a member of the uploaded archive cannot be read", [Problem(
+                    f"{archive}!{info.filename}", "", _read_error(exc), "a readable member (CRC and sizes as declared)")]) from exc
 
 
 def sequence_files(folder: Path) -> list[Path]:

@@ -13,6 +13,7 @@ import copy
 import io
 import json
 import stat
+import struct
 import tarfile
 import zipfile
 from dataclasses import dataclass, field
@@ -56,6 +57,24 @@ def _tar_gz(name: str, data: bytes) -> bytes:
         info.size = len(data)
         bundle.addfile(info, io.BytesIO(data))
     return buffer.getvalue()
+
+
+def _patched(payload: bytes, member: str, **fields: int) -> bytes:
+    """``payload`` (a zip) with header fields of ``member`` overwritten in its local header and
+    its central directory entry alike: ``flags``, ``method``, ``crc``, ``size`` (uncompressed)."""
+    local = {"flags": (6, "<H"), "method": (8, "<H"), "crc": (14, "<I"), "size": (22, "<I")}
+    central = {"flags": (8, "<H"), "method": (10, "<H"), "crc": (16, "<I"), "size": (24, "<I")}
+    data = bytearray(payload)
+    name = member.encode()
+    for signature, offsets, name_at in ((b"PK\x03\x04", local, 30), (b"PK\x01\x02", central, 46)):
+        start = 0
+        while (start := data.find(signature, start)) >= 0:
+            if data[start + name_at:start + name_at + len(name)] == name:
+                for field, value in fields.items():
+                    at, fmt = offsets[field]
+                    struct.pack_into(fmt, data, start + at, value)
+            start += 4
+    return bytes(data)
 
 
 class _Base:
@@ -157,6 +176,20 @@ def build_corpus(pred_dir: Path) -> list[HostileCase]:
     case("duplicate file names in two folders", base.zip_with(add={f"copy/{first}": base.files[first]}),
          422, "second file named")
     case("very long traversal member name", base.zip_with(add={"../" + "a" * 250 + ".json": b"{}"}), 422, "a" * 40)
+    # --- members zipfile cannot read (each was a 500: raised in the extraction loop) -------------
+    good = base.zip_with()
+    crc = zipfile.ZipFile(io.BytesIO(good)).getinfo(first).CRC
+    size = zipfile.ZipFile(io.BytesIO(good)).getinfo(first).file_size
+    case("CRC mismatch", _patched(good, first, crc=crc ^ 0xFFFF), 422, first, "crc")
+    case("declared size smaller than the data", _patched(good, first, size=size // 2), 422, first, "cannot be read")
+    case("declared size larger than the data", _patched(good, first, size=size + 1000), 422, first, "cannot be read")
+    case("encrypted flag", _patched(good, first, flags=0x1), 422, first, "encrypted")
+    case("compression method 9 (deflate64)", _patched(good, first, method=9), 422, first, "compression method 9")
+    case("compression method 99 (AES)", _patched(good, first, method=99), 422, first, "compression method 99")
+    case("member name of 300 bytes", base.zip_with(add={"s" * 295 + ".json": base.files[first]}), 422,
+         "s" * 40, "300 bytes")
+    twin = first.replace("_", " ", 1)
+    case("names that collide once sanitised", base.zip_with(add={twin: base.files[first]}), 422, first, twin)
     case("stored (uncompressed) member above the inflated limit",
          _zip([*base.files.items(), ("big.json", b" " * (9 * 1024 * 1024))], zipfile.ZIP_STORED), 413, "limit")
 
