@@ -9,13 +9,13 @@ import logging
 from contextlib import asynccontextmanager
 from urllib.parse import parse_qsl
 
-from fastapi import FastAPI
+from fastapi import Depends, FastAPI
 
 import evaluator
 
 from ..db import Database
 from ..settings import Settings, get_settings
-from . import admin, errors, routes
+from . import admin, errors, middleware, routes
 from .runtime import Runtime
 
 log = logging.getLogger(__name__)
@@ -146,7 +146,8 @@ def create_app(settings: Settings | None = None, *, runtime: Runtime | None = No
                 rt.worker = None
 
     app = FastAPI(title="posetrack-bench evaluation server", version=evaluator.__version__, lifespan=lifespan,
-                  description="Submit pose estimation and tracking results, read evaluations and leaderboards.")
+                  description="Submit pose estimation and tracking results, read evaluations and leaderboards.",
+                  dependencies=[Depends(middleware.reject_in_body)])
     app.state.runtime = rt
     errors.install(app)
     app.include_router(routes.router)
@@ -157,6 +158,7 @@ def create_app(settings: Settings | None = None, *, runtime: Runtime | None = No
         app.include_router(web)
     app.add_middleware(BodySizeLimit, max_bytes=settings.max_upload_bytes + 64 * 1024)  # multipart overhead
     app.add_middleware(LeaderboardFastPath, runtime=rt)
+    app.add_middleware(middleware.ControlCharacters)  # before anything looks a name up
     app.add_middleware(SecurityHeaders)
     return app
 
