@@ -131,7 +131,8 @@ class GtVersion(Base):
 
 class Submission(Base):
     __tablename__ = "submissions"
-    __table_args__ = (Index("ix_submissions_team_split_created", "team_id", "split_id", "created_at"),)
+    __table_args__ = (Index("ix_submissions_team_split_created", "team_id", "split_id", "created_at"),
+                      Index("ix_submissions_team_idempotency_key", "team_id", "idempotency_key", unique=True))
     id: Mapped[int] = mapped_column(primary_key=True)
     split_id: Mapped[int] = mapped_column(ForeignKey("splits.id"), index=True)
     team_id: Mapped[int] = mapped_column(ForeignKey("teams.id"))
@@ -151,6 +152,9 @@ class Submission(Base):
     upload_dir: Mapped[str] = mapped_column(String(500))  # relative to data_dir
     upload_sha256: Mapped[str] = mapped_column(String(64))
     num_sequences: Mapped[int] = mapped_column(Integer)
+    # The upload's Idempotency-Key header: a retry with the same key gets this submission back
+    # (unique per team; NULL for uploads without one).
+    idempotency_key: Mapped[str | None] = mapped_column(String(200))
     # The evaluation shown on leaderboards; no FK constraint, which would make the two tables
     # a cycle that SQLite migrations cannot create.
     current_evaluation_id: Mapped[int | None] = mapped_column(Integer)

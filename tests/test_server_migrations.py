@@ -61,7 +61,7 @@ def test_downgrade_upgrade_round_trip_restores_the_schema(database_url):
     migrate.upgrade(database_url)
     engine = create_engine(database_url)
     try:
-        assert migrate.current_revision(engine) == migrate.head_revision() == "0002"
+        assert migrate.current_revision(engine) == migrate.head_revision() == "0003"
         assert {ix["name"] for ix in inspect(engine).get_indexes("evaluations")} >= {"ix_evaluations_status_lease"}
     finally:
         engine.dispose()

@@ -21,9 +21,8 @@ def json_response(payload, status_code: int = 200, headers: dict | None = None) 
 def install(app: FastAPI) -> None:
     @app.exception_handler(ServiceError)
     async def _service_error(_request: Request, exc: ServiceError):
-        headers = {"WWW-Authenticate": "Bearer"} if exc.status_code == 401 else None
         return json_response({"detail": exc.detail, "errors": exc.error_dicts()}, status_code=exc.status_code,
-                              headers=headers)
+                              headers=exc.headers())
 
     @app.exception_handler(StarletteHTTPException)
     async def _http_error(_request: Request, exc: StarletteHTTPException):

@@ -6,7 +6,7 @@ import asyncio
 
 from typing import Annotated
 
-from fastapi import APIRouter, Depends, File, Form, Query, UploadFile
+from fastapi import APIRouter, Depends, File, Form, Header, Query, UploadFile
 from fastapi.responses import Response
 
 from ..services import catalog, quotas, submissions
@@ -72,14 +72,18 @@ def submit(challenge: str, task: str, split: str, rt: Annotated[Runtime, Depends
            method_name: Annotated[str, Form()],
            description: Annotated[str, Form()] = "", paper_url: Annotated[str, Form()] = "",
            code_url: Annotated[str, Form()] = "", extra_data: Annotated[str, Form()] = "",
-           public: Annotated[bool, Form()] = True, is_baseline: Annotated[bool, Form()] = False):
+           public: Annotated[bool, Form()] = True, is_baseline: Annotated[bool, Form()] = False,
+           idempotency_key: Annotated[str | None, Header(description="Retries with the same key return the "
+                                                          "submission the first upload created")] = None):
     rt.limiter.check(f"user:{caller.user_id}")
     with rt.db.read_session() as session:
         ref = catalog.find_split(session, challenge, task, split)
     card = submissions.MethodCard(method_name, description, paper_url, code_url, extra_data, public)
-    submission_id = submissions.create_submission(rt.db, rt.settings, rt.dispatcher, caller, ref, file.file,
-                                                  file.filename or "upload", card, is_baseline=is_baseline)
-    return json_response({"id": submission_id, "status": "queued"}, 202)
+    accepted = submissions.accept_upload(rt.db, rt.settings, rt.dispatcher, caller, ref, file.file,
+                                         file.filename or "upload", card, is_baseline=is_baseline,
+                                         idempotency_key=idempotency_key)
+    return json_response({"id": accepted.id, "status": accepted.status}, 202,
+                         headers={"Idempotent-Replayed": "true"} if accepted.replayed else None)
 
 
 @api.get("/submissions/{submission_id}", summary="Status and results of a submission")

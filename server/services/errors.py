@@ -8,10 +8,17 @@ from evaluator.errors import Problem
 class ServiceError(Exception):
     status_code = 400
 
-    def __init__(self, detail: str, errors: list[Problem] | None = None):
+    def __init__(self, detail: str, errors: list[Problem] | None = None, *, retry_after: int | None = None):
         super().__init__(detail)
         self.detail = detail
         self.errors = list(errors or [])
+        self.retry_after = retry_after  # seconds, sent as Retry-After
+
+    def headers(self) -> dict | None:
+        headers = {"WWW-Authenticate": "Bearer"} if self.status_code == 401 else {}
+        if self.retry_after is not None:
+            headers["Retry-After"] = str(self.retry_after)
+        return headers or None
 
     def error_dicts(self) -> list[dict]:
         return [
@@ -49,3 +56,7 @@ class QuotaExceeded(ServiceError):
 
 class RateLimited(ServiceError):
     status_code = 429
+
+
+class Unavailable(ServiceError):
+    status_code = 503
