@@ -13,7 +13,7 @@ from pathlib import Path
 
 import click
 
-from .settings import Settings, get_settings
+from .settings import Settings, SettingsError, get_settings
 
 
 def common(command):
@@ -25,7 +25,10 @@ def common(command):
                   help="Overrides POSETRACK_DATA_DIR.")
     @functools.wraps(command)
     def wrapper(*args, embedded, data_dir, **kwargs):
-        settings = get_settings(embedded=embedded, data_dir=data_dir)
+        try:
+            settings = get_settings(embedded=embedded, data_dir=data_dir)
+        except SettingsError as exc:
+            raise click.UsageError(str(exc)) from None
         settings.ensure_dirs()
         return command(*args, settings=settings, **kwargs)
 

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from pydantic import Field
+from pydantic import Field, model_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
 
@@ -31,11 +31,18 @@ class Settings(BaseSettings):
     daily_quota: int = 5
     total_quota: int = 100
 
-    # Worker limits; the broker visibility timeout must exceed the hard limit, or Redis would
-    # redeliver a message that is still being worked on.
+    # Worker limits, checked at start-up: soft < hard < visibility timeout. Celery's hard limit
+    # only fires when it is the later one (with soft >= hard a task that ignores the soft limit
+    # runs on), and the broker visibility timeout must exceed the hard limit, or Redis would
+    # redeliver a message that is still being worked on. A soft limit of 0 means none.
     task_soft_time_limit: float = 1800
     task_hard_time_limit: float = 1900
     broker_visibility_timeout: int = 3600
+    # Bounded waits on Redis (broker and result backend), seconds: connecting, and each socket
+    # read or write. A frozen Redis then costs a publish at most a few of these (with retries),
+    # never a request: uploads publish from the outbox in a background thread.
+    broker_connect_timeout: float = 2.0
+    broker_socket_timeout: float = 5.0
     # How often a worker looks for messages of dead workers whose visibility timeout expired.
     broker_restore_interval_seconds: int = 60
     # Submissions with more sequences than this are evaluated as a chord over chunks. A chord
@@ -64,11 +71,34 @@ class Settings(BaseSettings):
 
     # Simple per-token request rate limit on write routes (requests per minute; 0 = off).
     write_rate_per_minute: int = 60
+    # Failed token checks per client address and minute before 429 with Retry-After (0 = off).
+    failed_logins_per_minute: int = 20
 
     demo_host: str = "127.0.0.1"
     demo_port: int = 8000
 
     token_bytes: int = Field(default=32, ge=16)  # API token entropy
+
+    @model_validator(mode="after")
+    def _time_limits_in_order(self) -> "Settings":
+        soft, hard, visible = self.task_soft_time_limit, self.task_hard_time_limit, self.broker_visibility_timeout
+        problems = []
+        if hard <= 0:
+            problems.append(f"POSETRACK_TASK_HARD_TIME_LIMIT is {hard:g}; expected a positive number of seconds")
+        if soft < 0:
+            problems.append(f"POSETRACK_TASK_SOFT_TIME_LIMIT is {soft:g}; expected 0 (none) or a positive number")
+        elif soft and soft >= hard:
+            problems.append(f"POSETRACK_TASK_SOFT_TIME_LIMIT ({soft:g} s) is not below POSETRACK_TASK_HARD_TIME_LIMIT "
+                            f"({hard:g} s); expected soft < hard (Celery ignores a hard limit that is not the later one)")
+        if hard >= visible:
+            problems.append(f"POSETRACK_TASK_HARD_TIME_LIMIT ({hard:g} s) is not below POSETRACK_BROKER_VISIBILITY_TIMEOUT "
+                            f"({visible} s); expected hard < visibility timeout (Redis would hand a running task "
+                            "to a second worker)")
+        if self.broker_connect_timeout <= 0 or self.broker_socket_timeout <= 0:
+            problems.append("POSETRACK_BROKER_CONNECT_TIMEOUT and POSETRACK_BROKER_SOCKET_TIMEOUT must be positive")
+        if problems:
+            raise ValueError("; ".join(problems))
+        return self
 
     @property
     def resolved_database_url(self) -> str:
@@ -85,6 +115,20 @@ class Settings(BaseSettings):
             (self.data_dir / sub).mkdir(parents=True, exist_ok=True)
 
 
+class SettingsError(ValueError):
+    """Invalid configuration, with every problem in one readable message (no pydantic dump)."""
+
+
 def get_settings(**overrides) -> Settings:
     """Fresh settings from the environment, with command-line overrides applied."""
-    return Settings(**{k: v for k, v in overrides.items() if v is not None})
+    from pydantic import ValidationError
+
+    try:
+        return Settings(**{k: v for k, v in overrides.items() if v is not None})
+    except ValidationError as exc:
+        lines = []
+        for error in exc.errors():
+            where = ".".join(str(part) for part in error.get("loc", ()))
+            message = error.get("msg", "").removeprefix("Value error, ")
+            lines.append(f"POSETRACK_{where.upper()}: {message}" if where else message)
+        raise SettingsError("invalid settings: " + "; ".join(lines)) from None

@@ -165,15 +165,12 @@ def test_hard_time_limit_fails_the_submission_with_a_message_and_refunds_the_quo
     used_before = stack["client"].get(quota_url, headers=auth(stack["token"])).json()["used_total"]
     submission_id = _submit(stack, heavy_predictions(stack["basic"] / "pred", 70))
     assert stack["client"].get(quota_url, headers=auth(stack["token"])).json()["used_total"] == used_before + 1
-    env = {**stack["env"], "POSETRACK_TASK_HARD_TIME_LIMIT": "0.3", "POSETRACK_TASK_SOFT_TIME_LIMIT": "0.3"}  # equal: the hard limit is checked first
+    env = {**stack["env"], "POSETRACK_TASK_HARD_TIME_LIMIT": "0.3", "POSETRACK_TASK_SOFT_TIME_LIMIT": "0"}  # no soft limit: the hard one acts
     with celery_worker(env, stack["dir"] / "hard-limit.log") as worker:
         body = wait_status(stack["client"], "", submission_id, token=stack["token"], timeout=150)
         log = worker.log()
     assert body["status"] == "failed"
-    # Soft and hard limit are equal (celery allows no soft limit above the hard one): whichever
-    # lands first records the failure.
-    assert body["error"] in ("evaluation exceeded the hard time limit of 0.3 s",
-                             "evaluation exceeded the soft time limit")
+    assert body["error"] == "evaluation exceeded the hard time limit of 0.3 s"
     assert "Hard time limit (0.3" in log
     assert stack["client"].get(quota_url, headers=auth(stack["token"])).json()["used_total"] == used_before
     assert [status for status, rows in evaluations_of(stack["db"], submission_id)] == ["failed"]
@@ -188,18 +185,16 @@ def test_hard_time_limit_in_a_chord_chunk_fails_the_evaluation_at_once(redis_sta
     the evaluation ``running`` until its lease expires."""
     stack = redis_stack
     submission_id = _submit(stack, heavy_predictions(stack["basic"] / "pred", 70))
-    env = {**stack["env"], "POSETRACK_TASK_HARD_TIME_LIMIT": "0.5", "POSETRACK_TASK_SOFT_TIME_LIMIT": "0.5",
+    env = {**stack["env"], "POSETRACK_TASK_HARD_TIME_LIMIT": "0.5", "POSETRACK_TASK_SOFT_TIME_LIMIT": "0",
            "POSETRACK_CHORD_MIN_SEQUENCES": "1", "POSETRACK_CHORD_CHUNK_SEQUENCES": "1000"}
     with celery_worker(env, stack["dir"] / "chunk-limit.log") as worker:
         body = wait_status(stack["client"], "", submission_id, token=stack["token"], timeout=150)
         log = worker.log()
     assert "chord of" in log, log[-2000:]
     assert body["status"] == "failed"
-    # Equal soft and hard limits: usually the hard one lands first (then only the chunk's request
-    # hook can record the failure: without it the evaluation stays running); when the soft one
-    # does, the chunk returns its error as a value and merge_chunks records it.
-    assert body["error"] in ("an evaluation chunk exceeded the hard time limit of 0.5 s",
-                             "evaluation exceeded the soft time limit"), body["error"]
+    # No soft limit: only the chunk's request hook can record the failure (without it the
+    # evaluation stays running until its lease expires).
+    assert body["error"] == "an evaluation chunk exceeded the hard time limit of 0.5 s", body["error"]
     assert "Hard time limit (0.5" in log
     assert [status for status, rows in evaluations_of(stack["db"], submission_id)] == ["failed"]
     with stack["db"].read_session() as session:  # failed on the first claim, not after lease expiries

@@ -26,6 +26,7 @@ from sqlalchemy.exc import OperationalError
 from ..db import Database
 from ..services import evaluation, outbox
 from ..settings import Settings, get_settings
+from .broker_probe import BrokerProbe
 
 log = logging.getLogger(__name__)
 
@@ -36,14 +37,21 @@ def make_celery(settings: Settings) -> Celery:
         task_acks_late=True,
         task_reject_on_worker_lost=True,
         worker_prefetch_multiplier=1,
-        task_soft_time_limit=settings.task_soft_time_limit,
+        task_soft_time_limit=settings.task_soft_time_limit or None,  # 0: no soft limit
         task_time_limit=settings.task_hard_time_limit,
         # A killed worker's unacknowledged message becomes visible again after the visibility
         # timeout; workers scan for such messages every restore interval (no throttling).
+        # Bounded socket waits: a frozen Redis accepts connections (the kernel does) but never
+        # answers, and without a timeout a publish waits as long as it stays frozen.
         broker_transport_options={"visibility_timeout": settings.broker_visibility_timeout,
                                   "unacked_restore_interval": settings.broker_restore_interval_seconds,
-                                  "unacked_restore_throttle": 1},
+                                  "unacked_restore_throttle": 1,
+                                  "socket_timeout": settings.broker_socket_timeout,
+                                  "socket_connect_timeout": settings.broker_connect_timeout},
+        broker_connection_timeout=settings.broker_connect_timeout,
         result_backend_transport_options={"visibility_timeout": settings.broker_visibility_timeout},
+        redis_socket_timeout=settings.broker_socket_timeout,
+        redis_socket_connect_timeout=settings.broker_connect_timeout,
         result_expires=24 * 3600,
         task_serializer="json",
         result_serializer="json",
@@ -96,18 +104,26 @@ class CeleryDispatcher:
 
     def __init__(self, celery: Celery | None = None):
         self.celery = celery or app
+        self._probe: BrokerProbe | None = None
 
     def publish(self, evaluation_id: int, delivery: str) -> None:
-        self.celery.send_task("server.evaluate", args=[evaluation_id], task_id=delivery,
+        # ignore_result: the outcome is recorded in the database; without it every publish also
+        # subscribes on the result backend (Celery's ~19 s reconnect when Redis is down).
+        self.celery.send_task("server.evaluate", args=[evaluation_id], task_id=delivery, ignore_result=True,
                               retry=True, retry_policy={"max_retries": 2, "interval_start": 0.2,
                                                         "interval_step": 0.5, "interval_max": 1.0})
 
     def ping(self) -> str:
+        # The last outcome of a background ping: /health never waits on a frozen broker.
+        if self._probe is None:
+            self._probe = BrokerProbe(self._ping_now)
+        return self._probe.status()
+
+    def _ping_now(self) -> None:
         import redis
 
         # This dispatcher's broker, not the module's (an app may be made for other settings).
         redis.Redis.from_url(self.celery.conf.broker_url, socket_timeout=1, socket_connect_timeout=1).ping()
-        return "ok"
 
 
 def _plan_args(plan: evaluation.Plan) -> dict:
