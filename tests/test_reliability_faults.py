@@ -159,7 +159,7 @@ def heavy_predictions(pred_dir, copies: int) -> bytes:
     return buffer.getvalue()
 
 
-def test_hard_time_limit_fails_the_submission_with_a_message_and_refunds_the_quota(redis_stack):
+def test_hard_time_limit_fails_the_submission_with_a_message_and_counts_against_the_quota(redis_stack):
     stack = redis_stack
     quota_url = "/api/v1/challenges/r/tasks/pose-tracking/splits/test/quota"
     used_before = stack["client"].get(quota_url, headers=auth(stack["token"])).json()["used_total"]
@@ -172,7 +172,8 @@ def test_hard_time_limit_fails_the_submission_with_a_message_and_refunds_the_quo
     assert body["status"] == "failed"
     assert body["error"] == "evaluation exceeded the hard time limit of 0.3 s"
     assert "Hard time limit (0.3" in log
-    assert stack["client"].get(quota_url, headers=auth(stack["token"])).json()["used_total"] == used_before
+    # Time-outs are not refunded (docs/reliability.md, round two).
+    assert stack["client"].get(quota_url, headers=auth(stack["token"])).json()["used_total"] == used_before + 1
     assert [status for status, rows in evaluations_of(stack["db"], submission_id)] == ["failed"]
     with stack["db"].read_session() as session:  # failed on the first claim, not after lease expiries
         assert session.scalar(select(Evaluation.attempts).where(Evaluation.submission_id == submission_id)) == 1

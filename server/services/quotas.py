@@ -1,9 +1,13 @@
 """Submission quotas per team and split: at most ``daily`` in any rolling 24 h and ``total`` ever.
 
-used_daily = #{team's submissions on the split with created_at > now - 24 h, status != failed}
-used_total = #{team's submissions on the split, status != failed}
-Failed submissions do not count; invalid uploads never become submissions. A per-team override
-(set by an admin, audited) replaces the split's defaults.
+used_daily = #{team's submissions on the split with created_at > now - 24 h, counted}
+used_total = #{team's submissions on the split, counted}
+counted = status != failed, or failed by a time limit.
+Failures of the server's making (an evaluator error, a worker lost too often) are refunded;
+time-outs are not: a submission slow enough to hit the limit cost the workers the whole limit,
+and refunding it let a team with quota 2/2 push 6 uploads through by timing them out. Invalid
+uploads never become submissions. A per-team override (set by an admin, audited) replaces the
+split's defaults.
 """
 
 from __future__ import annotations
@@ -11,7 +15,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from datetime import timedelta
 
-from sqlalchemy import func, select
+from sqlalchemy import func, or_, select
 from sqlalchemy.orm import Session
 
 from ..models import QuotaOverride, Split, Submission, utcnow
@@ -21,6 +25,14 @@ from .errors import InvalidUpload, QuotaExceeded
 from evaluator.errors import Problem
 
 WINDOW = timedelta(hours=24)
+# The failure messages of the time limits (evaluation.failure_message, the worker's on_timeout
+# hooks): "... exceeded the soft time limit", "... exceeded the hard time limit of 3 s".
+TIMED_OUT = "%exceeded the % time limit%"
+
+
+def counted_statuses():
+    """The condition under which a submission uses quota."""
+    return or_(Submission.status != "failed", Submission.error.like(TIMED_OUT))
 
 
 @dataclass(frozen=True)
@@ -49,7 +61,7 @@ def quota_state(session: Session, team_id: int, split_id: int) -> QuotaState:
         daily, total = override.daily_quota, override.total_quota
     else:
         daily, total = session.execute(select(Split.daily_quota, Split.total_quota).where(Split.id == split_id)).one()
-    counted = (Submission.team_id == team_id, Submission.split_id == split_id, Submission.status != "failed")
+    counted = (Submission.team_id == team_id, Submission.split_id == split_id, counted_statuses())
     used_total = session.scalar(select(func.count()).select_from(Submission).where(*counted))
     used_daily = session.scalar(
         select(func.count()).select_from(Submission).where(*counted, Submission.created_at > utcnow() - WINDOW))
