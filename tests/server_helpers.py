@@ -246,7 +246,7 @@ def make_settings(data_dir: Path, **overrides):
     from server.settings import Settings
 
     values = dict(embedded=True, data_dir=data_dir, daily_quota=50, total_quota=100, write_rate_per_minute=0,
-                  sweep_interval_seconds=3600)
+                  failed_logins_per_minute=0, sweep_interval_seconds=3600)  # limits: off unless a test sets them
     values.update(overrides)
     return Settings(**values)
 

@@ -74,6 +74,12 @@ def _submit(stack, payload=None, **form) -> int:
     payload = payload or zip_folder(stack["basic"] / "pred")
     response = submit(stack["client"], "", stack["token"], "r", "pose-tracking", "test", payload, **form)
     assert response.status_code == 202, response.text
+    # Uploads publish from the outbox in the background: wait until this one was attempted, so
+    # that the broker's queue says what the test expects.
+    from server.services import publisher
+
+    runtime = stack["client"].app.state.runtime
+    assert publisher.publisher_for(runtime.db, runtime.dispatcher).wait_idle(30)
     return response.json()["id"]
 
 

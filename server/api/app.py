@@ -13,6 +13,7 @@ from fastapi import Depends, FastAPI
 
 import evaluator
 
+from .. import auth_limits
 from ..db import Database
 from ..settings import Settings, get_settings
 from . import admin, errors, middleware, routes
@@ -159,6 +160,7 @@ def create_app(settings: Settings | None = None, *, runtime: Runtime | None = No
     app.add_middleware(BodySizeLimit, max_bytes=settings.max_upload_bytes + 64 * 1024)  # multipart overhead
     app.add_middleware(LeaderboardFastPath, runtime=rt)
     app.add_middleware(middleware.ControlCharacters)  # before anything looks a name up
+    app.add_middleware(auth_limits.ClientAddress, limit=settings.failed_logins_per_minute)
     app.add_middleware(SecurityHeaders)
     return app
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from fastapi import Header, Request
 
-from ..services import accounts
+from .. import auth_limits
 from ..services.accounts import Principal
 from ..services.errors import Forbidden
 from .runtime import Runtime
@@ -17,7 +17,7 @@ def runtime(request: Request) -> Runtime:
 def principal(request: Request, authorization: str | None = Header(default=None)) -> Principal:
     rt = runtime(request)
     with rt.db.read_session() as session:
-        return accounts.authenticate(session, authorization)
+        return auth_limits.authenticate(session, authorization)
 
 
 def optional_principal(request: Request, authorization: str | None = Header(default=None)) -> Principal | None:

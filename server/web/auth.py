@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from fastapi import Request
 
-from ..services import accounts
+from .. import auth_limits
 from ..services.accounts import Principal
 from ..services.errors import Unauthorized
 
@@ -23,7 +23,7 @@ def token_of(request: Request) -> str | None:
 def check_token(runtime, token: str) -> Principal:
     """The principal of ``token``; raises Unauthorized with the API's message when it is not valid."""
     with runtime.db.read_session() as session:
-        return accounts.authenticate(session, f"Bearer {token}")
+        return auth_limits.authenticate(session, f"Bearer {token}")
 
 
 def page_principal(runtime, request: Request) -> Principal | None:
