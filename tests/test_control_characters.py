@@ -124,6 +124,7 @@ def test_every_route_rejects_nul_in_each_parameter_without_a_500(app_client):
             wrong.append(f"{label}: {response.status_code} without naming the control character: {response.text[:200]}")
     assert calls > 50
     assert wrong == []
+    print(f"NUL route walk on {_db.engine.dialect.name}: {calls} requests, none 5xx")
 
 
 def test_nul_on_the_anonymous_leaderboard_and_in_the_method_card_names_the_field(app_client):

@@ -269,4 +269,8 @@ def build_corpus(pred_dir: Path) -> list[HostileCase]:
     case("method name of 10k characters", base.zip_with(), 422, "method_name", form={"method_name": "m" * 10_000})
     case("baseline flag from a participant", base.zip_with(), 403, "admin", form={"is_baseline": "true"})
     case("public flag not a boolean", base.zip_with(), 422, "public", form={"public": "maybe"})
+    case("NUL byte in the method name", base.zip_with(), 422, "method_name", "control character",
+         form={"method_name": "m\x00"})
+    case("bell character in the description", base.zip_with(), 422, "description", "\\x07",
+         form={"description": "two\nlines\x07"})
     return cases
