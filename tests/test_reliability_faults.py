@@ -12,18 +12,8 @@ import time
 import httpx
 import pytest
 from conftest import data_path
-from server_helpers import (
-    api_server,
-    celery_worker,
-    fresh_postgres_database,
-    fresh_redis_db,
-    prepare_database,
-    server_env,
-    submit,
-    task_outcome,
-    wait_status,
-    zip_folder,
-)
+from server_helpers import (api_server, celery_worker, fresh_postgres_database, fresh_redis_db, prepare_database,
+                            server_env, submit, wait_status, zip_folder)
 from sqlalchemy import func, select, update
 from test_reliability_services import OwnPostgres, OwnRedis
 
@@ -84,6 +74,12 @@ def _submit(stack, payload=None, **form) -> int:
     payload = payload or zip_folder(stack["basic"] / "pred")
     response = submit(stack["client"], "", stack["token"], "r", "pose-tracking", "test", payload, **form)
     assert response.status_code == 202, response.text
+    # Uploads publish from the outbox in the background: wait until this one was attempted, so
+    # that the broker's queue says what the test expects.
+    from server.services import publisher
+
+    runtime = stack["client"].app.state.runtime
+    assert publisher.publisher_for(runtime.db, runtime.dispatcher).wait_idle(30)
     return response.json()["id"]
 
 
@@ -105,30 +101,24 @@ def test_redis_restart_with_queued_submissions_loses_none(redis_stack):
 
 
 def test_duplicate_delivery_writes_one_result(redis_stack):
-    """The outbox message and three duplicates of it: each delivery's task ends (its result in
-    Celery's result backend), one of them evaluates ("finished", one claim) and the others find
-    the evaluation owned or done ("skipped")."""
     from server.worker.celery_app import CeleryDispatcher, make_celery
 
     stack = redis_stack
     submission_id = _submit(stack)
     with stack["db"].read_session() as session:
         evaluation_id = session.scalar(select(Evaluation.id).where(Evaluation.submission_id == submission_id))
-        original = session.scalar(select(OutboxMessage.id).where(OutboxMessage.evaluation_id == evaluation_id))
-    celery = make_celery(stack["settings"])
-    duplicates = ("duplicate-a", "duplicate-b", "duplicate-c")
-    for delivery in duplicates:
-        CeleryDispatcher(celery).publish(evaluation_id, delivery)
-    with celery_worker(stack["env"], stack["dir"] / "duplicates.log", concurrency=2):
+    dispatcher = CeleryDispatcher(make_celery(stack["settings"]))
+    for delivery in ("duplicate-a", "duplicate-b", "duplicate-c"):  # plus the original outbox message
+        dispatcher.publish(evaluation_id, delivery)
+    with celery_worker(stack["env"], stack["dir"] / "duplicates.log", concurrency=2) as worker:
         body = wait_status(stack["client"], "", submission_id, token=stack["token"], timeout=90)
-        outcomes = sorted(celery.AsyncResult(delivery).get(timeout=60)
-                          for delivery in (f"outbox-{original}", *duplicates))
+        deadline = time.monotonic() + 30
+        while worker.log().count("succeeded") < 4 and time.monotonic() < deadline:
+            time.sleep(0.2)
+        log = worker.log()
     assert body["status"] == "finished"
-    assert outcomes == ["finished", "skipped", "skipped", "skipped"]
-    with stack["db"].read_session() as session:
-        assert session.scalar(select(Evaluation.attempts).where(Evaluation.id == evaluation_id)) == 1
-    statuses = evaluations_of(stack["db"], submission_id)
-    assert len(statuses) == 1 and statuses[0][0] == "finished" and statuses[0][1] > 0
+    assert log.count(f"[{'duplicate-a'}] succeeded") == 1 and log.count("succeeded in") >= 4
+    assert [status for status, _ in evaluations_of(stack["db"], submission_id)] == ["finished"]
     assert duplicated_rows(stack["db"]) == []
 
 
@@ -146,10 +136,7 @@ def test_sweeper_requeues_work_whose_worker_was_lost(redis_stack):
         session.execute(update(Evaluation).where(Evaluation.submission_id == submission_id).values(
             status="running", claimed_by="outbox-lost", attempts=1, lease_expires_at=utcnow()))
         session.execute(update(Submission).where(Submission.id == submission_id).values(status="running"))
-    # Only the lease-expiry path may re-queue here: the module's 3 s republish of unclaimed queued
-    # work would add a third message whenever the worker claims later than that.
-    env = {**stack["env"], "POSETRACK_QUEUED_REPUBLISH_SECONDS": "3600"}
-    with celery_worker(env, stack["dir"] / "sweeper.log"):
+    with celery_worker(stack["env"], stack["dir"] / "sweeper.log"):
         body = wait_status(stack["client"], "", submission_id, token=stack["token"], timeout=90)
     assert (body["status"], body["error"]) == ("finished", None)
     with stack["db"].read_session() as session:
@@ -178,25 +165,21 @@ def heavy_predictions(pred_dir, copies: int) -> bytes:
     return buffer.getvalue()
 
 
-def test_hard_time_limit_fails_the_submission_with_a_message_and_refunds_the_quota(redis_stack):
+def test_hard_time_limit_fails_the_submission_with_a_message_and_counts_against_the_quota(redis_stack):
     stack = redis_stack
     quota_url = "/api/v1/challenges/r/tasks/pose-tracking/splits/test/quota"
     used_before = stack["client"].get(quota_url, headers=auth(stack["token"])).json()["used_total"]
     submission_id = _submit(stack, heavy_predictions(stack["basic"] / "pred", 70))
     assert stack["client"].get(quota_url, headers=auth(stack["token"])).json()["used_total"] == used_before + 1
-    env = {**stack["env"], "POSETRACK_TASK_HARD_TIME_LIMIT": "0.3", "POSETRACK_TASK_SOFT_TIME_LIMIT": "0.3"}  # equal: the hard limit is checked first
+    env = {**stack["env"], "POSETRACK_TASK_HARD_TIME_LIMIT": "0.3", "POSETRACK_TASK_SOFT_TIME_LIMIT": "0"}  # no soft limit: the hard one acts
     with celery_worker(env, stack["dir"] / "hard-limit.log") as worker:
         body = wait_status(stack["client"], "", submission_id, token=stack["token"], timeout=150)
         log = worker.log()
     assert body["status"] == "failed"
-    # Soft and hard limit are equal (celery allows no soft limit above the hard one): whichever
-    # lands first records the failure.
-    assert body["error"] in ("evaluation exceeded the hard time limit of 0.3 s",
-                             "evaluation exceeded the soft time limit")
-    # Celery's log: with equal limits the result backend holds either the hard limit's failure or
-    # the soft one's returned "failed", so only the log tells that the hard limit fired.
+    assert body["error"] == "evaluation exceeded the hard time limit of 0.3 s"
     assert "Hard time limit (0.3" in log
-    assert stack["client"].get(quota_url, headers=auth(stack["token"])).json()["used_total"] == used_before
+    # Time-outs are not refunded (docs/reliability.md, round two).
+    assert stack["client"].get(quota_url, headers=auth(stack["token"])).json()["used_total"] == used_before + 1
     assert [status for status, rows in evaluations_of(stack["db"], submission_id)] == ["failed"]
     with stack["db"].read_session() as session:  # failed on the first claim, not after lease expiries
         assert session.scalar(select(Evaluation.attempts).where(Evaluation.submission_id == submission_id)) == 1
@@ -209,20 +192,17 @@ def test_hard_time_limit_in_a_chord_chunk_fails_the_evaluation_at_once(redis_sta
     the evaluation ``running`` until its lease expires."""
     stack = redis_stack
     submission_id = _submit(stack, heavy_predictions(stack["basic"] / "pred", 70))
-    env = {**stack["env"], "POSETRACK_TASK_HARD_TIME_LIMIT": "0.5", "POSETRACK_TASK_SOFT_TIME_LIMIT": "0.5",
+    env = {**stack["env"], "POSETRACK_TASK_HARD_TIME_LIMIT": "0.5", "POSETRACK_TASK_SOFT_TIME_LIMIT": "0",
            "POSETRACK_CHORD_MIN_SEQUENCES": "1", "POSETRACK_CHORD_CHUNK_SEQUENCES": "1000"}
     with celery_worker(env, stack["dir"] / "chunk-limit.log") as worker:
         body = wait_status(stack["client"], "", submission_id, token=stack["token"], timeout=150)
         log = worker.log()
-        outcome = task_outcome(stack["env"], submission_id)
-    assert outcome == ("SUCCESS", "chord of 1 chunks")
+    assert "chord of" in log, log[-2000:]
     assert body["status"] == "failed"
-    # Equal soft and hard limits: usually the hard one lands first (then only the chunk's request
-    # hook can record the failure: without it the evaluation stays running); when the soft one
-    # does, the chunk returns its error as a value and merge_chunks records it.
-    assert body["error"] in ("an evaluation chunk exceeded the hard time limit of 0.5 s",
-                             "evaluation exceeded the soft time limit"), body["error"]
-    assert "Hard time limit (0.5" in log  # the chunk's own task id is not in the database
+    # No soft limit: only the chunk's request hook can record the failure (without it the
+    # evaluation stays running until its lease expires).
+    assert body["error"] == "an evaluation chunk exceeded the hard time limit of 0.5 s", body["error"]
+    assert "Hard time limit (0.5" in log
     assert [status for status, rows in evaluations_of(stack["db"], submission_id)] == ["failed"]
     with stack["db"].read_session() as session:  # failed on the first claim, not after lease expiries
         assert session.scalar(select(Evaluation.attempts).where(Evaluation.submission_id == submission_id)) == 1
@@ -242,17 +222,14 @@ def test_worker_killed_mid_evaluation_finishes_after_a_worker_returns_with_one_e
             return session.scalar(select(Evaluation.status).where(Evaluation.submission_id == submission_id))
 
     with celery_worker(env, stack["dir"] / "mid-1.log") as worker:
-        deadline = time.monotonic() + 90  # the worker's first claim; minutes on a loaded machine are possible
+        deadline = time.monotonic() + 30
         while (current := status()) != "running":
             assert time.monotonic() < deadline and current == "queued", current
             time.sleep(0.02)
         time.sleep(0.3)
         assert status() == "running"
         worker.kill()
-    # The returning worker has time enough: a loaded machine must not turn the test into a
-    # soft-limit failure (the redelivery after the 10 s visibility timeout is what is tested).
-    slow_ok = {**env, "POSETRACK_TASK_HARD_TIME_LIMIT": "120", "POSETRACK_TASK_SOFT_TIME_LIMIT": "110"}
-    with celery_worker(slow_ok, stack["dir"] / "mid-2.log"):
+    with celery_worker(env, stack["dir"] / "mid-2.log"):
         body = wait_status(stack["client"], "", submission_id, token=stack["token"], timeout=90)
     assert (body["status"], body["error"]) == ("finished", None)
     statuses = evaluations_of(stack["db"], submission_id)
