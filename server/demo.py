@@ -28,11 +28,13 @@ from .services import accounts, catalog, quotas
 from .services.accounts import Principal
 from .services.submissions import MethodCard, create_submission
 from .settings import Settings
+from .tasks import TASKS as TASK_SPECS
 
 CHALLENGE = "posetrack-synth"
 TITLE = "PoseTrack synthetic benchmark (demo)"
-TASKS = ("pose-estimation", "pose-tracking")
-TASKS_3D = ("body-3d", "hand-3d")
+TASKS = tuple(name for name, spec in TASK_SPECS.items() if not spec.is_3d)  # PoseTrack 2D: the synthetic split
+TASKS_3D = tuple(name for name, spec in TASK_SPECS.items() if spec.is_3d)
+BOARD_TASK = "pose-tracking"  # the board the demo's leaderboard link opens
 # Small seeded 3D splits (sequences, frames per sequence, seed per split). The body seeds keep
 # the motions out of the lifting baseline's library (seed 0); val and test differ.
 SPLITS_3D = {
@@ -180,7 +182,7 @@ def run_demo(settings: Settings, *, host: str = "127.0.0.1", port: int = 8000, s
     from .api.app import _web_router
 
     if _web_router() is not None:
-        click.echo(f"leaderboard page: {base}/challenges/{CHALLENGE}")
+        click.echo(f"leaderboard page: {base}/challenges/{CHALLENGE}?task={BOARD_TASK}&split=test")
     click.echo(f"API docs:         {base}/docs")
     click.echo(f"challenges:       {base}/api/v1/challenges")
     for task in TASKS + TASKS_3D:

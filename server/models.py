@@ -22,6 +22,8 @@ from sqlalchemy import (
 )
 from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column, relationship
 
+from .tasks import TASK_NAMES
+
 # Deterministic constraint names, so migrations can drop and batch-alter them on every backend.
 NAMING = {
     "ix": "ix_%(column_0_label)s",
@@ -31,7 +33,7 @@ NAMING = {
     "pk": "pk_%(table_name)s",
 }
 
-TASK_KINDS = ("pose-estimation", "pose-tracking", "body-3d", "hand-3d")
+TASK_KINDS = TASK_NAMES  # server/tasks.py defines what each task is
 SPLIT_NAMES = ("val", "test")
 PROTOCOLS = ("posetrack", "poseval")
 STATUSES = ("queued", "running", "finished", "failed", "cancelled")

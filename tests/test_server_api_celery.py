@@ -6,10 +6,12 @@ from __future__ import annotations
 
 import json
 import shutil
+import time
 
 import httpx
 import pytest
 from conftest import data_path
+from server.tasks import TASKS
 from server_helpers import (
     api_server,
     celery_worker,
@@ -101,7 +103,16 @@ def test_poseval_conformance_numbers_through_celery(stack, basic, task, metric, 
 
 
 def test_leaderboard_lists_finished_submissions_with_team_and_metrics(stack):
-    board = stack["client"].get(f"{stack['base']}/api/v1/challenges/small/leaderboard",
-                                params={"task": "pose-tracking", "split": "test"}).json()
+    # A board changed by another process (the worker) may be served from before the change while
+    # its refresh takes longer than the readers' budget (STALE_AFTER); the refresh then finishes
+    # in the background and a later read has the rows (docs/server.md, POSETRACK_LEADERBOARD_CACHE_SECONDS).
+    deadline = time.monotonic() + 5
+    while True:
+        board = stack["client"].get(f"{stack['base']}/api/v1/challenges/small/leaderboard",
+                                    params={"task": "pose-tracking", "split": "test"}).json()
+        if board["rows"] or time.monotonic() > deadline:
+            break
+        time.sleep(0.1)
     assert board["rows"] and all(row["team"] == "team-c" for row in board["rows"])
-    assert set(board["rows"][0]["metrics"]) == {"mota", "motp", "precision", "recall"}
+    assert list(board["rows"][0]["metrics"]) == [m.key for m in TASKS["pose-tracking"].metrics]
+    assert {"mota", "motp", "precision", "recall", "hota", "idf1", "mota.Head"} <= set(board["rows"][0]["metrics"])

@@ -4,6 +4,12 @@ plus the 3D tasks' ``lift3d`` and ``hand25d``)."""
 
 from __future__ import annotations
 
+import contextlib
+import csv
+import io
+import re
+from urllib.parse import urlsplit
+
 import pytest
 from fastapi.testclient import TestClient
 
@@ -18,11 +24,13 @@ def demo(tmp_path_factory):
     patch = pytest.MonkeyPatch()
     patch.setattr(baselines.runner, "BASELINE_NAMES", ("argmax",))
     settings = Settings(embedded=True, data_dir=tmp_path_factory.mktemp("demo"), sweep_interval_seconds=3600)
+    printed = io.StringIO()
     try:
-        outcome = run_demo(settings, serve=False)
+        with contextlib.redirect_stdout(printed):
+            outcome = run_demo(settings, serve=False)
     finally:
         patch.undo()
-    return settings, outcome
+    return settings, {**outcome, "printed": printed.getvalue()}
 
 
 def test_demo_evaluates_every_baseline_submission(demo):
@@ -88,3 +96,76 @@ def test_demo_rerun_reuses_finished_submissions(demo):
     finally:
         patch.undo()
     assert again["submissions"] == []
+
+
+def test_demo_leaderboard_link_opens_the_pose_tracking_test_board(demo):
+    from server.api.app import create_app
+
+    settings, outcome = demo
+    url = re.search(r"leaderboard page: (\S+)", outcome["printed"]).group(1)
+    parts = urlsplit(url)
+    with TestClient(create_app(settings, start_worker=False)) as client:
+        page = client.get(f"{parts.path}?{parts.query}")
+    assert page.status_code == 200
+    assert "Pose tracking leaderboard, test split" in page.text
+
+
+def _page_columns(html: str) -> list[str]:
+    return re.findall(r'<th scope="col"[^>]* data-key="([^"]+)"', html)
+
+
+@pytest.mark.parametrize("task", ["pose-estimation", "pose-tracking", "body-3d", "hand-3d"])
+def test_exports_carry_every_column_the_page_shows(demo, task):
+    """The board page's columns are the JSON export's row keys and the CSV's columns; every
+    interval the page shows is in both exports; ``sort=`` takes every numeric column."""
+    from server.api.app import create_app
+    from server.tasks import TASKS
+
+    settings, _ = demo
+    api = f"/api/v1/challenges/{CHALLENGE}/leaderboard?task={task}&split=test"
+    with TestClient(create_app(settings, start_worker=False)) as client:
+        html = client.get(f"/challenges/{CHALLENGE}?task={task}&split=test").text
+        body = client.get(api).json()
+        table = list(csv.DictReader(io.StringIO(client.get(api + "&format=csv").text)))
+        numeric = [k for k in _page_columns(html) if k not in ("rank", "method_name", "team", "submitted_at")]
+        sorted_ok = {key: client.get(api + f"&sort={key}").status_code for key in numeric}
+    columns = _page_columns(html)
+    assert columns[:3] == ["rank", "method_name", "team"] and columns[-1] == "submitted_at"
+    row = body["rows"][0]
+    export_keys = [k for k in row if not isinstance(row[k], dict)] + list(row["metrics"])
+    assert set(columns) <= set(export_keys)
+    assert list(row["metrics"]) == numeric == [m.key for m in TASKS[task].metrics]
+    assert set(columns) <= set(table[0])
+    assert all(table[0][key] != "" for key in numeric if row["metrics"][key] is not None)
+    for key in numeric:
+        if row["metrics"][key] is not None:
+            assert float(table[0][key]) == row["metrics"][key]
+    shown = re.findall(r'<td data-value="[^"]*">[^<]*<span class="ci"> \[([^,]+), ([^\]]+)\]', html)
+    intervals = {k: v for k, v in row["ci95"].items() if v is not None}
+    assert len(shown) == len(intervals)
+    for key, (low, high) in intervals.items():
+        assert (float(table[0][f"{key}.ci95_low"]), float(table[0][f"{key}.ci95_high"])) == (low, high)
+    if task == "pose-tracking":  # the demo evaluates with the bootstrap: the tracking board shows intervals
+        assert {"mota", "hota", "idf1"} <= set(intervals) and row["metrics"]["hota"] is not None
+    joint_columns = [k for k in table[0] if k.startswith(TASKS[task].per_joint + ".") and k not in numeric
+                     and not k.endswith(("ci95_low", "ci95_high"))]
+    assert joint_columns == [f"{TASKS[task].per_joint}.{j}" for j in row["per_joint"][TASKS[task].per_joint]]
+    assert set(sorted_ok.values()) == {200}
+
+
+@pytest.mark.parametrize("task,present,absent", [
+    ("pose-tracking", ["PCKh@0.5", "15 PoseTrack joints"], ["MPJPE", "EPE3D"]),
+    ("body-3d", ["MPJPE", "skeleton"], ["PCKh", "15 "]),
+    ("hand-3d", ["EPE3D", "21 hand keypoints"], ["PCKh", "15 "]),
+])
+def test_footer_describes_the_board_it_is_on(demo, task, present, absent):
+    from server.api.app import create_app
+
+    settings, _ = demo
+    with TestClient(create_app(settings, start_worker=False)) as client:
+        page = client.get(f"/challenges/{CHALLENGE}?task={task}&split=test").text
+        index = client.get("/").text
+    footer = re.search(r"<footer>(.*?)</footer>", page, re.S).group(1)
+    assert all(p in footer for p in present) and not any(a in footer for a in absent)
+    index_footer = re.search(r"<footer>(.*?)</footer>", index, re.S).group(1)
+    assert not any(word in index_footer for word in ("PCKh", "MPJPE", "EPE", "joints"))

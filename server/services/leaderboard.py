@@ -1,7 +1,9 @@
 """Leaderboards: public, visible, evaluated submissions of one split, ranked by a headline metric.
 
-Rows carry the method card, team, baseline flag, headline metrics (joint "total") and per-joint
-metrics. Rendered responses are cached per process and keyed by the split's
+What a task's rows hold is its :class:`server.tasks.TaskSpec`: the method card, team, baseline flag,
+every metric column (joint "total", joint-group means), the bootstrap interval of each column that
+has one and the per-joint values; JSON and CSV exports carry all of it, and ``sort=`` takes any
+metric column. Rendered responses are cached per process and keyed by the split's
 ``leaderboard_version``, which every change that can alter a row bumps. The version is re-read
 at most every ``ttl`` seconds, in the background while the previous body is still served (changes
 made by other processes, e.g. a Celery worker finishing, show up within that time plus one
@@ -20,56 +22,50 @@ import time
 from dataclasses import dataclass
 
 import orjson
-from sqlalchemy import and_, or_, select
+from sqlalchemy import JSON, and_, cast, func, null, or_, select
 from sqlalchemy.orm import Session
 
 from evaluator.errors import Problem
-from evaluator.joints import JOINT_NAMES
+from evaluator.report import COLUMNS, column_values
 
 from ..db import Database
-from ..models import Challenge, ResultRow, Split, Submission, Task, Team, as_utc
+from ..tasks import MetricColumn, TaskSpec, spec
+from ..models import Challenge, Evaluation, ResultRow, Split, Submission, Task, Team, as_utc
 from . import tasks3d
 from .catalog import find_split
 from .errors import InvalidUpload
+from .summaries import intervals_of
 
 log = logging.getLogger(__name__)
 
-# Headline metric -> stored metric name, per task. The 3D names are the evaluator's keys
-# (evaluator/pose3d/evaluate.py); hand-3d headlines are root-relative unless named otherwise.
-HEADLINES: dict[str, dict[str, str]] = {
-    "pose-estimation": {"ap": "pose_estimation.ap", "precision": "pose_estimation.precision",
-                        "recall": "pose_estimation.recall"},
-    "pose-tracking": {"mota": "pose_tracking.mota", "motp": "pose_tracking.motp",
-                      "precision": "pose_tracking.precision", "recall": "pose_tracking.recall"},
-    "body-3d": {"mpjpe": "mpjpe", "mpjpe_root_aligned": "mpjpe_root_aligned", "pa_mpjpe": "pa_mpjpe",
-                "pck3d_150": "pck3d_150", "auc3d_0_150": "auc3d_0_150"},
-    "hand-3d": {"epe3d_mean": "epe3d_mean.root_relative", "epe3d_median": "epe3d_median.root_relative",
-                "auc3d_20_50": "auc3d_20_50.root_relative", "epe3d_mean_absolute": "epe3d_mean.absolute",
-                "epe2d_mean": "epe2d_mean.absolute"},
-}
-# Errors in mm / px: smaller is better, so these sort ascending unless ``:desc`` is asked for.
-LOWER_IS_BETTER: dict[str, frozenset[str]] = {
-    "body-3d": frozenset({"mpjpe", "mpjpe_root_aligned", "pa_mpjpe"}),
-    "hand-3d": frozenset({"epe3d_mean", "epe3d_median", "epe3d_mean_absolute", "epe2d_mean"}),
-}
-DEFAULT_SORT = {"pose-estimation": "ap", "pose-tracking": "mota", "body-3d": "mpjpe", "hand-3d": "epe3d_mean"}
-PER_JOINT = {"pose-estimation": ("ap",), "pose-tracking": ("mota",), "body-3d": ("mpjpe",), "hand-3d": ("epe3d_mean",)}
 CARD_FIELDS = ("submission_id", "method_name", "team", "is_baseline", "description", "paper_url",
                "code_url", "extra_data", "submitted_at")
+TEXT_SORTS = ("method_name", "team", "submitted_at")
+# Row keys the CSV writes in their own way; any other top-level scalar of a row (fields added to
+# rows later) becomes a CSV column after the card.
+_STRUCTURED = {"rank", *CARD_FIELDS, "metrics", "ci95", "per_joint"}
+
+
+def _metrics(task: str) -> tuple[MetricColumn, ...]:
+    found = spec(task)
+    return found.metrics if found else ()
 
 
 def lower_is_better(task: str, metric: str) -> bool:
-    return metric in LOWER_IS_BETTER.get(task, ())
+    found = spec(task)
+    return found is not None and metric in found.lower_is_better
+
+
+def sortable(task: str) -> list[str]:
+    """Every key ``sort=`` accepts: each metric column of the task, then the text columns."""
+    return [m.key for m in _metrics(task)] + list(TEXT_SORTS)
 
 
 def fixed_joint_names(task: str) -> tuple[str, ...] | None:
-    """The per-joint columns of a task, or ``None`` for body-3d (they depend on the GT's
-    skeleton, so they are the joints found in the stored results)."""
-    if task == "body-3d":
-        return None
-    if task == "hand-3d":
-        return tasks3d.joint_names(task)
-    return JOINT_NAMES
+    """The per-joint columns of a task, or ``None`` when they depend on the GT's skeleton
+    (body-3d: then they are the joints found in the stored results)."""
+    found = spec(task)
+    return tuple(found.entry("joints")) if found and found.joints else None
 
 
 def _seen_joint_names(task: str, seen: set[str]) -> tuple[str, ...]:
@@ -87,9 +83,9 @@ class SortKey:
     @staticmethod
     def parse(task: str, sort: str | None) -> "SortKey":
         """``sort=mota`` (descending, the default direction), ``sort=mota:asc``, ``sort=submitted_at``."""
-        allowed = set(HEADLINES.get(task, {})) | {"submitted_at", "method_name"}
-        name, direction = split_sort(sort, DEFAULT_SORT.get(task, "submitted_at"), sorted(allowed))
-        default_desc = name in HEADLINES.get(task, {}) and not lower_is_better(task, name)
+        found = spec(task)
+        name, direction = split_sort(sort, found.headline if found else "submitted_at", sortable(task))
+        default_desc = name not in TEXT_SORTS and not lower_is_better(task, name)
         return SortKey(name, default_desc if not direction else direction == "desc")
 
 
@@ -107,43 +103,71 @@ def split_sort(sort: str | None, default: str, allowed: list[str]) -> tuple[str,
     return name, direction
 
 
+def _group_values(task_spec: TaskSpec, metrics: dict, per_joint: dict) -> None:
+    """Fill the joint-group columns (Head ... Ankl: mean over the column's joints, by the
+    evaluator's own grouping) from a row's per-joint values."""
+    groups = [m for m in task_spec.metrics if m.group_of]
+    by_metric: dict[str, dict] = {}
+    for m in groups:
+        if m.group_of not in by_metric:
+            joints = per_joint.get(m.group_of) or {}
+            values = column_values({**joints, "total": metrics.get(m.group_of)}) if any(
+                v is not None for v in joints.values()) else [None] * (len(COLUMNS) + 1)
+            by_metric[m.group_of] = {c: (None if v is None or v != v else v) for c, v in zip(COLUMNS, values)}
+        metrics[m.key] = by_metric[m.group_of].get(m.group)
+
+
 def build_rows(session: Session, split_id: int, task: str) -> list[dict]:
+    """The rows of a board: method card, every metric column of the task's spec, the bootstrap
+    interval of each column that has one and the per-joint values of the per-joint metric."""
+    task_spec = spec(task)
+    with_ci = [m for m in (task_spec.metrics if task_spec else ()) if m.ci]
     submissions = session.execute(
-        select(Submission, Team.name)
+        select(Submission, Team.name, _ci_block(session, bool(with_ci)))
         .join(Team, Team.id == Submission.team_id)
+        .join(Evaluation, Evaluation.id == Submission.current_evaluation_id)
         .where(Submission.split_id == split_id, Submission.is_public.is_(True), Submission.hidden.is_(False),
                Submission.status != "cancelled", Submission.current_evaluation_id.is_not(None))
     ).all()
-    by_evaluation = {s.current_evaluation_id: (s, team) for s, team in submissions}
-    headlines = HEADLINES.get(task, {})
-    stored_to_short = {v: k for k, v in headlines.items()}
+    by_evaluation = {s.current_evaluation_id: (s, team) for s, team, _ in submissions}
+    intervals = {s.current_evaluation_id: _intervals_of(ci) for s, _, ci in submissions if ci is not None}
+    stored = task_spec.stored_metrics if task_spec else {}
+    stored_to_short = {v: k for k, v in stored.items()}
+    per_joint_key = task_spec.per_joint if task_spec else ""
     metrics: dict[int, dict] = {e: {} for e in by_evaluation}
     per_joint: dict[int, dict] = {e: {} for e in by_evaluation}
-    wanted = {headlines[m] for m in PER_JOINT.get(task, ()) if m in headlines}
-    if by_evaluation:
-        # Only what a row shows: every headline's total, and per joint only the per-joint metrics.
+    wanted = stored.get(per_joint_key)
+    if by_evaluation and stored:
+        # Only what a row shows: every column's total, and per joint only the per-joint metric.
         results = session.execute(
             select(ResultRow.evaluation_id, ResultRow.metric, ResultRow.joint, ResultRow.value)
             .where(ResultRow.evaluation_id.in_(list(by_evaluation)),
-                   or_(and_(ResultRow.metric.in_(list(headlines.values())), ResultRow.joint == "total"),
-                       ResultRow.metric.in_(list(wanted))))
+                   or_(and_(ResultRow.metric.in_(list(stored.values())), ResultRow.joint == "total"),
+                       ResultRow.metric == wanted))
         ).all()
         for evaluation_id, metric, joint, value in results:
             short = stored_to_short[metric]
             if joint == "total":
                 metrics[evaluation_id][short] = value
-            if metric in wanted and joint != "total":
+            elif metric == wanted:
                 per_joint[evaluation_id].setdefault(short, {})[joint] = value
     joints = _seen_joint_names(task, {j for by_metric in per_joint.values() for js in by_metric.values() for j in js})
     rows = []
     for evaluation_id, (s, team) in by_evaluation.items():
+        row_joints = {per_joint_key: {j: per_joint[evaluation_id].get(per_joint_key, {}).get(j) for j in joints}} \
+            if per_joint_key else {}
+        row_metrics = {key: metrics[evaluation_id].get(key) for key in stored}
+        if task_spec is not None:
+            _group_values(task_spec, row_metrics, row_joints)
+            row_metrics = {m.key: row_metrics.get(m.key) for m in task_spec.metrics}  # the spec's order
+        ci = intervals.get(evaluation_id, {})
         rows.append({
             "submission_id": s.id, "method_name": s.method_name, "team": team, "is_baseline": s.is_baseline,
             "description": s.description, "paper_url": s.paper_url, "code_url": s.code_url,
             "extra_data": s.extra_data, "submitted_at": as_utc(s.created_at).isoformat(),
-            "metrics": {name: metrics[evaluation_id].get(name) for name in headlines},
-            "per_joint": {name: {j: per_joint[evaluation_id].get(name, {}).get(j) for j in joints}
-                          for name in PER_JOINT.get(task, ())},
+            "metrics": row_metrics,
+            "ci95": {m.key: (list(ci[m.ci]) if m.ci in ci else None) for m in with_ci},
+            "per_joint": row_joints,
         })
     return rows
 
@@ -151,7 +175,7 @@ def build_rows(session: Session, split_id: int, task: str) -> list[dict]:
 def sort_rows(rows: list[dict], key: SortKey) -> list[dict]:
     """Stable sort; missing (NaN) metrics go last whatever the direction; ties share a rank."""
     def value(row):
-        if key.metric in ("submitted_at", "method_name"):
+        if key.metric in TEXT_SORTS:
             return row[key.metric]
         return row["metrics"].get(key.metric)
 
@@ -169,22 +193,46 @@ def sort_rows(rows: list[dict], key: SortKey) -> list[dict]:
     return ordered
 
 
-def to_csv(rows: list[dict], task: str) -> str:
-    headline = list(HEADLINES.get(task, {}))
+def csv_header(rows: list[dict], task: str) -> tuple[list[str], list[str], list[str], list[tuple[str, str]]]:
+    """(extra row fields, metric keys, interval keys, (metric, joint) columns) of a board's CSV."""
+    extra = list(dict.fromkeys(k for row in rows for k, v in row.items()
+                               if k not in _STRUCTURED and not isinstance(v, (dict, list))))
+    metric_keys = [m.key for m in _metrics(task)]
+    ci_keys = [m.key for m in _metrics(task) if m.ci]
     joints = fixed_joint_names(task)
     if joints is None:  # body-3d: the skeleton's joints, as build_rows found them
         joints = tuple(dict.fromkeys(j for row in rows for by_joint in row["per_joint"].values() for j in by_joint))
-    joint_columns = [(m, j) for m in PER_JOINT.get(task, ()) for j in joints]
+    found = spec(task)
+    joint_columns = [(found.per_joint, j) for j in joints] if found else []
+    return extra, metric_keys, ci_keys, joint_columns
+
+
+def to_csv(rows: list[dict], task: str) -> str:
+    """Every column of the JSON rows: card, any further row field, each metric, each interval as
+    ``KEY.ci95_low`` / ``KEY.ci95_high``, each per-joint value as ``METRIC.JOINT``."""
+    extra, metric_keys, ci_keys, joint_columns = csv_header(rows, task)
     buffer = io.StringIO()
     writer = csv.writer(buffer, lineterminator="\n")
-    writer.writerow(["rank", *CARD_FIELDS, *headline, *(f"{m}.{j}" for m, j in joint_columns)])
+    writer.writerow(["rank", *CARD_FIELDS, *extra, *metric_keys,
+                     *(f"{k}.ci95_{end}" for k in ci_keys for end in ("low", "high")),
+                     *(f"{m}.{j}" for m, j in joint_columns)])
+
+    def fmt(v):
+        return "" if v is None else repr(v) if isinstance(v, float) else v
+
     for row in rows:
-        def fmt(v):
-            return "" if v is None else repr(v) if isinstance(v, float) else v
-        writer.writerow([row["rank"], *(fmt(row[f]) for f in CARD_FIELDS),
-                         *(fmt(row["metrics"].get(m)) for m in headline),
+        intervals = [(row["ci95"].get(k) or (None, None)) for k in ci_keys]
+        writer.writerow([row["rank"], *(fmt(row[f]) for f in CARD_FIELDS), *(fmt(row.get(f)) for f in extra),
+                         *(fmt(row["metrics"].get(m)) for m in metric_keys),
+                         *(fmt(v) for pair in intervals for v in pair),
                          *(fmt(row["per_joint"][m].get(j)) for m, j in joint_columns)])
     return buffer.getvalue()
+
+
+def column_descriptions(task: str) -> list[dict]:
+    """The metric columns of a task as the JSON export describes them."""
+    return [{"key": m.key, "label": m.label, "title": m.title, "lower_is_better": m.lower_is_better,
+             "digits": m.digits, "ci": bool(m.ci)} for m in _metrics(task)]
 
 
 # Bumped after every commit in this process that changed a leaderboard (see bump_leaderboard).
@@ -270,8 +318,9 @@ class LeaderboardCache:
         else:
             body = orjson.dumps({"challenge": challenge, "task": task, "split": split,
                                  "sort": f"{key_sort.metric}:{'desc' if key_sort.descending else 'asc'}",
-                                 "headline": list(HEADLINES.get(task, {})),
-                                 "lower_is_better": sorted(LOWER_IS_BETTER.get(task, ())), "rows": rows})
+                                 "headline": [m.key for m in _metrics(task) if m.stored],
+                                 "lower_is_better": sorted(m.key for m in _metrics(task) if m.lower_is_better),
+                                 "columns": column_descriptions(task), "rows": rows})
         with self._lock:
             self._bodies[key] = (version, body, time.monotonic(), generation)
         return body
@@ -282,6 +331,23 @@ def leaderboard_rows(db: Database, challenge: str, task: str, split: str, sort: 
     with db.read_session() as session:
         ref = find_split(session, challenge, task, split)
         return sort_rows(build_rows(session, ref.split_id, task), SortKey.parse(task, sort))
+
+
+def _ci_block(session: Session, wanted: bool):
+    """The ``ci95`` block of the current result, extracted by the database (parsing each whole
+    result document here would make the refresh after a finished evaluation slower than the
+    readers' stale-body budget); ``NULL`` when the task reports no intervals."""
+    if not wanted:
+        return null()
+    if session.get_bind().dialect.name == "postgresql":
+        return cast(Evaluation.results_json, JSON)["ci95"]
+    return func.json_extract(Evaluation.results_json, "$.ci95")  # SQLite's JSON1
+
+
+def _intervals_of(ci) -> dict[str, tuple]:
+    if isinstance(ci, (str, bytes)):
+        ci = orjson.loads(ci)
+    return intervals_of(ci) if isinstance(ci, dict) else {}
 
 
 def available_tasks(session: Session, challenge: str) -> list[tuple[str, str]]:

@@ -18,9 +18,7 @@ from sqlalchemy import select
 
 from ..db import Database
 from ..models import Evaluation, Submission
-
-# Sequence-level headline per task in the evaluator's ``analysis.difficulty_ranking``.
-SEQUENCE_METRIC = {"pose-estimation": "map", "pose-tracking": "mota"}
+from ..tasks import TASKS, is_3d
 
 
 @dataclass(frozen=True)
@@ -52,11 +50,9 @@ def _number(value) -> float | None:
 def _per_sequence_3d(results: dict) -> tuple[str, dict[str, float | None]]:
     """A 3D result's per-sequence value of the task's per-joint headline (``mpjpe`` for body-3d,
     root-relative ``epe3d_mean`` for hand-3d), read from the evaluator's ``per_sequence``."""
-    from ..services.leaderboard import HEADLINES, PER_JOINT
-
-    task = results["task"]
-    metric = PER_JOINT[task][0]
-    path = HEADLINES[task][metric].split(".")
+    task_spec = TASKS[results["task"]]
+    metric = task_spec.per_joint
+    path = task_spec.metric(metric).stored.split(".")
     out = {}
     for name, seq in (results.get("per_sequence") or {}).items():
         node = seq
@@ -66,17 +62,22 @@ def _per_sequence_3d(results: dict) -> tuple[str, dict[str, float | None]]:
     return metric, out
 
 
+def intervals_of(ci: dict) -> dict[str, tuple[float | None, float | None]]:
+    """The [low, high] pairs of an evaluator ``ci95`` block (its ``level`` left out)."""
+    return {key: (_number(pair[0]), _number(pair[1])) for key, pair in ci.items()
+            if isinstance(pair, list) and len(pair) == 2}
+
+
 def summarize(results: dict) -> ResultSummary:
     """Pick the displayed extras out of one evaluator result document (missing parts stay empty)."""
-    if results.get("task") in ("body-3d", "hand-3d"):
+    if is_3d(results.get("task", "")):
         metric, per_sequence = _per_sequence_3d(results)
         return ResultSummary(sequence_metric=metric, per_sequence=per_sequence)
     tracking = results.get("pose_tracking") or {}
     hota = ((tracking.get("hota") or {}).get("hota") or {}).get("total")
     idf1 = ((tracking.get("idf1") or {}).get("idf1") or {}).get("total")
     ci = results.get("ci95") or {}
-    intervals = {key: (_number(pair[0]), _number(pair[1])) for key, pair in ci.items()
-                 if isinstance(pair, list) and len(pair) == 2}
+    intervals = intervals_of(ci)
     curve = None
     sweep = tracking.get("mota_vs_threshold")
     if isinstance(sweep, dict) and sweep.get("thresholds"):

@@ -16,28 +16,21 @@ from pathlib import Path
 
 from evaluator.errors import InvalidInput, Problem
 
+from ..tasks import TASKS, is_3d  # noqa: F401 - is_3d is this module's public test of a task
 from .errors import InvalidUpload
 
 log = logging.getLogger(__name__)
 
-TASKS_3D = ("body-3d", "hand-3d")
-
-
-def is_3d(task: str) -> bool:
-    return task in TASKS_3D
+TASKS_3D = tuple(name for name, spec in TASKS.items() if spec.is_3d)
 
 
 def _evaluate(task: str):
-    from evaluator.pose3d.evaluate import evaluate_body3d, evaluate_hand3d
-
-    return evaluate_body3d if task == "body-3d" else evaluate_hand3d
+    return TASKS[task].entry("evaluator")
 
 
 def _reader(task: str):
-    from evaluator.pose3d.formats import read_body3d, read_hand3d
-
     # The readers' default ``require`` is exactly what the evaluator requires of GT.
-    return read_body3d if task == "body-3d" else read_hand3d
+    return TASKS[task].entry("reader")
 
 
 def check_gt(task: str, gt_dir: Path) -> int:
@@ -68,9 +61,7 @@ def relative_problem(problem: Problem, folder: Path) -> Problem:
 
 
 def _validate(task: str):
-    from evaluator.pose3d.evaluate import validate_body3d, validate_hand3d
-
-    return validate_body3d if task == "body-3d" else validate_hand3d
+    return TASKS[task].entry("validator")
 
 
 def validate_upload(task: str, gt_dir: Path, files_dir: Path) -> int:
@@ -83,7 +74,7 @@ def validate_upload(task: str, gt_dir: Path, files_dir: Path) -> int:
         log.exception("reading 3D upload %s failed", files_dir)
         raise InvalidUpload("the submission could not be read", [Problem(
             "upload", "", f"content the reader cannot handle ({type(exc).__name__}: {exc})",
-            f"a {task} JSON file per sequence with the documented field types (docs/formats_3d.md)")]) from exc
+            TASKS[task].file_format)]) from exc
     if report.errors:
         problems = [relative_problem(p, files_dir) for p in report.errors]
         raise InvalidUpload(f"{len(problems)} validation error(s) in the submission", problems)
@@ -101,10 +92,10 @@ def evaluate(task: str, gt_dir: Path, pred_dir: Path) -> dict:
 def joint_names(task: str, results: dict | None = None) -> tuple[str, ...]:
     """The joints of a 3D result: the skeleton's (body-3d; all skeletons' when ``results`` is not
     given) or the 21 hand keypoints."""
-    from evaluator.pose3d.skeletons import HAND_KEYPOINT_NAMES, SKELETONS
+    from evaluator.pose3d.skeletons import SKELETONS
 
-    if task == "hand-3d":
-        return HAND_KEYPOINT_NAMES
+    if TASKS[task].joints:  # a fixed set (the 21 hand keypoints)
+        return tuple(TASKS[task].entry("joints"))
     if results is not None and results.get("skeleton") in SKELETONS:
         return SKELETONS[results["skeleton"]].joint_names
     names: list[str] = []

@@ -18,18 +18,15 @@ import orjson
 
 from evaluator.errors import Problem
 from evaluator.joints import JOINT_NAMES
-from evaluator.report import COLUMNS, column_values
 
 from ..services.errors import InvalidUpload, NotFound
-from ..services.leaderboard import DEFAULT_SORT, HEADLINES, PER_JOINT, lower_is_better, split_sort
+from ..services.leaderboard import split_sort
+from ..tasks import TASKS, TaskSpec
 from . import plots
 from ..services.readmodel import split_versions
 from ..services.summaries import SUMMARIES, ResultSummary
 
 DEFAULT_ROWS = 100
-PARTNER = {"pose-estimation": "pose-tracking", "pose-tracking": "pose-estimation"}
-TASK_TITLES = {"pose-estimation": "Pose estimation", "pose-tracking": "Pose tracking",
-               "body-3d": "3D body pose", "hand-3d": "3D hand pose"}
 
 
 @dataclass(frozen=True)
@@ -47,62 +44,25 @@ class Column:
         return self.numeric and self.key != "rank" and not self.lower_is_better
 
 
+CARD_COLUMNS = [Column("rank", "#", "Rank by the task's headline metric; ties share a rank"),
+                Column("method_name", "Method", "Method name; open the card for details", numeric=False),
+                Column("team", "Team", "Submitting team", numeric=False)]
+TAIL_COLUMNS = [Column("submitted_at", "Submitted", "Upload time (UTC)", numeric=False)]
+
+
 def columns_for(task: str) -> list[Column]:
-    card = [Column("rank", "#", "Rank by the task's headline metric; ties share a rank"),
-            Column("method_name", "Method", "Method name; open the card for details", numeric=False),
-            Column("team", "Team", "Submitting team", numeric=False)]
-    tail = [Column("submitted_at", "Submitted", "Upload time (UTC)", numeric=False)]
-    if task == "pose-estimation":
-        metrics = [Column("ap", "Total mAP", "Mean over the 15 joints of the per-joint average precision (%) at PCKh@0.5",
-                          ci="total_map")]
-        metrics += [Column(f"ap.{c}", c, f"AP (%) of the {c} joints (mean over the joints of the column)") for c in COLUMNS]
-        metrics += [Column("precision", "Prec", "Precision (%) of the predicted joints at PCKh@0.5"),
-                    Column("recall", "Rec", "Recall (%) of the annotated joints at PCKh@0.5")]
-    elif task == "pose-tracking":
-        metrics = [Column("mota", "MOTA", "Multi-object tracking accuracy (%), 1 - (FN + FP + IDSW) / GT joints, "
-                                          "mean over the 15 joints", ci="mota"),
-                   Column("motp", "MOTP", "Multi-object tracking precision (%), 1 - mean normalised distance of matches"),
-                   Column("precision", "Prec", "Matches / (matches + false positives), %"),
-                   Column("recall", "Rec", "Matches / GT joints, %"),
-                   Column("hota", "HOTA", "Keypoint HOTA (%), geometric mean of detection and association accuracy",
-                          ci="hota"),
-                   Column("idf1", "IDF1", "Keypoint identity F1 (%)", ci="idf1")]
-        metrics += [Column(f"mota.{c}", c, f"MOTA (%) of the {c} joints (mean over the joints of the column)")
-                    for c in COLUMNS]
-    elif task == "body-3d":
-        metrics = [Column("mpjpe", "MPJPE", "Mean per-joint position error (mm) in camera coordinates, over all "
-                                            "joints of all matched poses (evaluator key mpjpe)"),
-                   Column("mpjpe_root_aligned", "MPJPE root-al.", "MPJPE (mm) after subtracting each pose's root "
-                          "(pelvis or hip midpoint) from GT and prediction (mpjpe_root_aligned)"),
-                   Column("pa_mpjpe", "PA-MPJPE", "MPJPE (mm) after aligning each predicted pose to its GT by the best "
-                                                  "similarity transform, Procrustes (pa_mpjpe)"),
-                   Column("pck3d_150", "PCK@150", "Root-aligned joint errors <= 150 mm, % (pck3d_150)"),
-                   Column("auc3d_0_150", "AUC 0-150", "Normalised area under the root-aligned PCK curve on "
-                                                      "[0, 150] mm, a fraction in [0, 1] (auc3d_0_150)", digits=3)]
-    elif task == "hand-3d":
-        metrics = [Column("epe3d_mean", "EPE3D mean", "Mean 3D keypoint error (mm), root-relative: keypoint 0 "
-                          "subtracted from GT and prediction (epe3d_mean.root_relative)"),
-                   Column("epe3d_median", "EPE3D median", "Median 3D keypoint error (mm), root-relative "
-                          "(epe3d_median.root_relative)"),
-                   Column("auc3d_20_50", "AUC 20-50", "Normalised area under the root-relative 3D PCK curve on "
-                          "[20, 50] mm, a fraction in [0, 1] (auc3d_20_50.root_relative)", digits=3),
-                   Column("epe3d_mean_absolute", "EPE3D abs.", "Mean 3D keypoint error (mm) in camera coordinates "
-                          "(epe3d_mean.absolute)"),
-                   Column("epe2d_mean", "EPE2D", "Mean 2D keypoint error (px) (epe2d_mean.absolute)")]
-    else:
-        metrics = []
-    # The direction is the leaderboard service's (errors ascend), so API and page agree.
-    metrics = [replace(c, lower_is_better=lower_is_better(task, c.key)) for c in metrics]
-    return card + metrics + tail
+    """The card, every metric column of the task's spec (the leaderboard service's row keys, so
+    page and exports agree), the upload time."""
+    found = TASKS.get(task)
+    metrics = [Column(m.key, m.label, m.title, ci=m.ci, lower_is_better=m.lower_is_better, digits=m.digits)
+               for m in (found.metrics if found else ())]
+    return CARD_COLUMNS + metrics + TAIL_COLUMNS
 
 
 def caption_note(task: str) -> str:
     """What the numbers of a board are, for its caption."""
-    if task == "body-3d":
-        return "Errors in mm (lower is better), PCK in %, AUC as a fraction."
-    if task == "hand-3d":
-        return "Errors in mm or px (lower is better), AUC as a fraction."
-    return "Values in %; Head…Ankl are per-joint columns; bracketed ranges are 95% bootstrap intervals over sequences."
+    found = TASKS.get(task)
+    return found.caption if found else ""
 
 
 @dataclass(frozen=True)
@@ -137,31 +97,16 @@ def parse_sort(task: str, sort: str | None, columns: list[Column]) -> tuple[str,
     """``sort=KEY`` or ``KEY:asc`` / ``KEY:desc`` over any column; scores default to descending,
     errors (lower is better) and text to ascending."""
     keys = {c.key: c for c in columns}
-    name, direction = split_sort(sort, DEFAULT_SORT.get(task, "submitted_at"), list(keys))
+    found = TASKS.get(task)
+    name, direction = split_sort(sort, found.headline if found else "submitted_at", list(keys))
     descending = keys[name].default_descending if not direction else direction == "desc"
     return name, descending
 
 
-def _row_values(row: dict, task: str, summary: ResultSummary | None) -> dict:
+def _row_values(row: dict) -> dict:
     values = {"rank": row["rank"], "method_name": row["method_name"], "team": row["team"],
               "submitted_at": row["submitted_at"][:16].replace("T", " ")}
     values.update(row["metrics"])
-    if task == "pose-tracking":
-        values["hota"] = summary.hota if summary else None
-        values["idf1"] = summary.idf1 if summary else None
-    return values
-
-
-def _group_values(row: dict, task: str) -> dict:
-    """The official table columns (Head ... Ankl) of each per-joint metric, by the evaluator's
-    own grouping (mean over the column's joints); the 3D tasks have no such columns."""
-    values = {}
-    if task not in PARTNER:
-        return values
-    for metric, per_joint in row["per_joint"].items():
-        if any(v is not None for v in per_joint.values()):
-            groups = column_values({**per_joint, "total": row["metrics"].get(metric)})
-            values.update({f"{metric}.{c}": (None if v != v else v) for c, v in zip(COLUMNS, groups)})
     return values
 
 
@@ -174,10 +119,11 @@ def _ordered(rows: list[BoardRow], key: str, descending: bool) -> list[BoardRow]
     return present + missing
 
 
-def _plots(challenge: str, task: str, split: str, ordered: list[BoardRow], partner_rows: list[dict],
+def _plots(task_spec: TaskSpec, split: str, ordered: list[BoardRow], partner_rows: list[dict],
            summaries: dict[int, ResultSummary]) -> dict[str, str]:
-    if task not in PARTNER:
-        return _plots_3d(task, ordered, summaries)
+    if task_spec.partner is None:
+        return _plots_3d(task_spec, ordered, summaries)
+    partner = TASKS[task_spec.partner]
     out = {}
     # mAP vs MOTA: a method is the same (team, method name) on both tasks of this split; its
     # best-ranked submission of each task stands for it.
@@ -191,13 +137,16 @@ def _plots(challenge: str, task: str, split: str, ordered: list[BoardRow], partn
     for ident, r in own.items():
         if ident not in other:
             continue
-        mine, theirs = r.values.get(task_headline(task)), other[ident]["metrics"].get(task_headline(PARTNER.get(task, "")))
-        ap, mota = (mine, theirs) if task == "pose-estimation" else (theirs, mine)
-        points.append(plots.Point(f"{ident[1]} ({ident[0]})", ap, mota, r.is_baseline, f"/submissions/{r.submission_id}"))
-    out["scatter"] = plots.scatter(points, title=f"mAP vs MOTA on {split}", x_label="mAP (%)", y_label="MOTA (%)")
+        mine, theirs = r.values.get(task_spec.headline), other[ident]["metrics"].get(partner.headline)
+        x, y = (mine, theirs) if task_spec.scatter_axis == "x" else (theirs, mine)
+        points.append(plots.Point(f"{ident[1]} ({ident[0]})", x, y, r.is_baseline, f"/submissions/{r.submission_id}"))
+    x_spec, y_spec = (task_spec, partner) if task_spec.scatter_axis == "x" else (partner, task_spec)
+    x_name, y_name = x_spec.headline_label, y_spec.headline_label
+    out["scatter"] = plots.scatter(points, title=f"{x_name} vs {y_name} on {split}", x_label=f"{x_name} ({x_spec.unit})",
+                                   y_label=f"{y_name} ({y_spec.unit})")
 
     # Difficulty: sequences by the mean of the evaluator's per-sequence headline over all submissions.
-    metric = "mota" if task == "pose-tracking" else "mAP"
+    metric = task_spec.headline_label
     by_sequence: dict[str, list[float]] = {}
     for r in ordered:
         summary = summaries.get(r.submission_id)
@@ -208,9 +157,9 @@ def _plots(challenge: str, task: str, split: str, ordered: list[BoardRow], partn
     shown = means[:20]
     out["difficulty"] = plots.bars([plots.Bar(name, mean) for mean, name in shown],
                                    title=f"Sequence difficulty ({len(shown)} hardest of {len(means)})",
-                                   value_label=f"mean {metric.upper() if metric == 'mota' else metric} over "
-                                               f"{len(ordered)} submissions (%)", kind="difficulty")
-    if task == "pose-tracking":
+                                   value_label=f"mean {metric} over {len(ordered)} submissions ({task_spec.unit})",
+                                   kind="difficulty")
+    if any(summary.curve for summary in summaries.values()):  # the tracking results' score sweep
         series = []
         for r in ordered:
             curve = summaries.get(r.submission_id).curve if summaries.get(r.submission_id) else None
@@ -226,20 +175,19 @@ def _plots(challenge: str, task: str, split: str, ordered: list[BoardRow], partn
                                         x_label="score threshold", y_label="MOTA (%)")
     if ordered:
         leader = ordered[0]
-        per_joint_metric = "ap" if task == "pose-estimation" else "mota"
+        per_joint_metric = task_spec.per_joint.upper()
         joints = leader.values.get("_per_joint", {})
         out["joints"] = plots.bars([plots.Bar(j, joints.get(j)) for j in JOINT_NAMES],
-                                   title=f"Per-joint {per_joint_metric.upper()} of {leader.values['method_name']}",
-                                   value_label=f"{per_joint_metric.upper()} (%)", kind="joints")
+                                   title=f"Per-joint {per_joint_metric} of {leader.values['method_name']}",
+                                   value_label=f"{per_joint_metric} ({task_spec.unit})", kind="joints")
     return out
 
 
-def _plots_3d(task: str, ordered: list[BoardRow], summaries: dict[int, ResultSummary]) -> dict[str, str]:
+def _plots_3d(task_spec: TaskSpec, ordered: list[BoardRow], summaries: dict[int, ResultSummary]) -> dict[str, str]:
     """3D boards: sequence difficulty (mean per-sequence headline error, largest first) and the
     first row's per-joint error; no mAP/MOTA scatter (no partner task)."""
-    metric = PER_JOINT[task][0]
-    label = next(c.label for c in columns_for(task) if c.key == metric)
-    unit = "mm"  # both tasks' per-joint metric (mpjpe, epe3d_mean) is a 3D error
+    label = task_spec.metric(task_spec.per_joint).label
+    unit = task_spec.unit
     by_sequence: dict[str, list[float]] = {}
     for r in ordered:
         summary = summaries.get(r.submission_id)
@@ -259,10 +207,6 @@ def _plots_3d(task: str, ordered: list[BoardRow], summaries: dict[int, ResultSum
                                    title=f"Per-joint {label} of {leader.values['method_name']}",
                                    value_label=f"{label} ({unit})", kind="joints")
     return out
-
-
-def task_headline(task: str) -> str:
-    return {"pose-estimation": "ap", "pose-tracking": "mota"}.get(task, "")
 
 
 def board_query(task: str, split: str, **extra) -> str:
@@ -331,7 +275,7 @@ class BoardCache:
 
     def prefetch(self, runtime, challenge: str, task: str, split: str, render) -> None:
         """Start building the default board when it is missing or outdated; never waits."""
-        if task not in HEADLINES:
+        if task not in TASKS:
             return
         columns = columns_for(task)
         sort_key, descending = parse_sort(task, None, columns)
@@ -358,39 +302,30 @@ class BoardCache:
                 self._building.pop(key, None)
 
     def _build(self, runtime, challenge, task, split, columns, sort_key, descending, limit, versions) -> Board:
+        task_spec = TASKS[task]
         body = runtime.leaderboards.render(runtime.db, challenge, task, split, None, "json")
         service_rows = orjson.loads(body)["rows"]
-        partner = PARTNER.get(task)
         partner_rows = []
-        if partner in versions:
-            partner_rows = orjson.loads(runtime.leaderboards.render(runtime.db, challenge, partner, split, None,
-                                                                    "json"))["rows"]
+        if task_spec.partner in versions:
+            partner_rows = orjson.loads(runtime.leaderboards.render(runtime.db, challenge, task_spec.partner, split,
+                                                                    None, "json"))["rows"]
         summaries = SUMMARIES.for_split(runtime.db, versions[task][0])
-        per_joint_metric = PER_JOINT.get(task, ("",))[0]
-        by_id = {r["submission_id"]: r for r in service_rows}
         built = []
-        for r in service_rows:
-            summary = summaries.get(r["submission_id"])
-            values = _row_values(r, task, summary)
-            values["_per_joint"] = r["per_joint"].get(per_joint_metric, {})
-            intervals = {c.key: summary.ci95[c.ci] for c in columns if c.ci and summary and c.ci in summary.ci95}
+        for r in service_rows:  # every number is the service row's, so the page shows what exports hold
+            values = _row_values(r)
+            values["_per_joint"] = r["per_joint"].get(task_spec.per_joint, {})
+            intervals = {key: tuple(pair) for key, pair in r["ci95"].items() if pair is not None}
             built.append(BoardRow(r["submission_id"], values, intervals, r["is_baseline"], r["description"] or "",
                                   r["paper_url"] or "", r["code_url"] or "", r["extra_data"] or ""))
-        grouped = "." in sort_key
-        if grouped:  # ordering by a column group needs it on every row
-            for row in built:
-                row.values.update(_group_values(by_id[row.submission_id], task))
         ordered = _ordered(built, sort_key, descending)
         shown = ordered if limit is None else ordered[:limit]
-        if not grouped:  # otherwise only the shown rows need their column groups
-            for row in shown:
-                row.values.update(_group_values(by_id[row.submission_id], task))
         api = f"/api/v1/challenges/{challenge}/leaderboard?"
         order = f"{sort_key}:{'desc' if descending else 'asc'}"
         links = {"csv": api + board_query(task, split, format="csv"), "json": api + board_query(task, split, format="json"),
                  "all_rows": f"/challenges/{challenge}?" + board_query(task, split, sort=order, rows="all")}
         return Board(challenge, task, split, columns, shown, len(ordered), sort_key, descending,
-                     len(shown) == len(ordered), caption_note(task), _plots(challenge, task, split, ordered, partner_rows, summaries), links)
+                     len(shown) == len(ordered), caption_note(task),
+                     _plots(task_spec, split, ordered, partner_rows, summaries), links)
 
 
 BOARDS = BoardCache()

@@ -22,11 +22,12 @@ from evaluator.joints import JOINT_NAMES
 from evaluator.report import COLUMNS, column_values
 
 from ..services import catalog, submissions, tasks3d
+from ..tasks import TASKS
 from ..services.errors import InvalidUpload, NotFound, ServiceError, Unauthorized
-from ..services.leaderboard import HEADLINES, PER_JOINT, available_tasks
-from . import plots
+from ..services.leaderboard import available_tasks
+from . import favicon, plots
 from .auth import COOKIE, check_token, page_principal
-from .board import BOARDS, TASK_TITLES, board_query
+from .board import BOARDS, board_query
 from ..services.readmodel import team_submissions
 from ..services.summaries import summarize
 
@@ -42,7 +43,9 @@ SECURITY_HEADERS = {
 TERMINAL = ("finished", "failed", "cancelled")
 
 templates = Jinja2Templates(directory=str(HERE / "templates"))
-templates.env.globals.update(task_title=lambda t: TASK_TITLES.get(t, t), board_query=board_query)
+templates.env.globals.update(task_title=lambda t: TASKS[t].title if t in TASKS else t, board_query=board_query)
+# The footer of pages that show no task's numbers (the challenge list, forms, errors).
+GENERAL_FOOTER = "posetrack-bench evaluation server; leaderboards and plots are rendered from the evaluator's stored results."
 templates.env.filters["num"] = lambda v, digits=1: "–" if v is None or v != v else f"{v:.{digits}f}"
 router = APIRouter(include_in_schema=False)
 
@@ -54,6 +57,7 @@ def _runtime(request: Request):
 def _page(request: Request, name: str, context: dict, status: int = 200, started: float | None = None) -> HTMLResponse:
     rt = _runtime(request)
     context.setdefault("principal", page_principal(rt, request))
+    context.setdefault("footer", GENERAL_FOOTER)
     response = templates.TemplateResponse(request, name, context, status_code=status)
     response.headers.update(SECURITY_HEADERS)
     response.headers["Cache-Control"] = "no-store"
@@ -73,6 +77,18 @@ def static(name: str):
         return Response("not found", status_code=404, headers=SECURITY_HEADERS)
     headers = {**SECURITY_HEADERS, "Cache-Control": "public, max-age=3600"}
     return Response((HERE / "static" / name).read_bytes(), media_type=STATIC[name], headers=headers)
+
+
+@router.get("/favicon.ico")
+def favicon_ico():
+    headers = {**SECURITY_HEADERS, "Cache-Control": "public, max-age=86400"}
+    return Response(favicon.ico(), media_type="image/vnd.microsoft.icon", headers=headers)
+
+
+@router.get("/favicon.svg")
+def favicon_svg():
+    headers = {**SECURITY_HEADERS, "Cache-Control": "public, max-age=86400"}
+    return Response(favicon.svg(), media_type="image/svg+xml", headers=headers)
 
 
 @router.get("/", response_class=HTMLResponse)
@@ -116,7 +132,8 @@ def challenge_page(request: Request, challenge: str, task: str | None = None, sp
     except ServiceError as exc:
         return _error_page(request, exc)
     return _page(request, "challenge.html", {"challenge": challenge, "boards": boards, "board": section.board,
-                                             "section_html": Markup(section.html), "fresh": fresh},
+                                             "section_html": Markup(section.html), "fresh": fresh,
+                                             "footer": TASKS[task].footer},
                  started=started)
 
 
@@ -154,13 +171,13 @@ def submission_page(request: Request, submission_id: int):
     except ServiceError as exc:
         return _error_page(request, exc)
     results = view["results"] or {}
-    task = view["task"]
-    if tasks3d.is_3d(task):
+    task_spec = TASKS[view["task"]]
+    if task_spec.is_3d:
         return _submission_page_3d(request, view, results)
-    block_name = "pose_estimation" if task == "pose-estimation" else "pose_tracking"
+    block_name = task_spec.result_block
     block = results.get(block_name) or {}
     metric_tables = _metric_tables(block)
-    headline = "ap" if task == "pose-estimation" else "mota"
+    headline = task_spec.per_joint
     summary = summarize(results) if results else None
     figures = {}
     if headline in block:
@@ -185,7 +202,8 @@ def submission_page(request: Request, submission_id: int):
     return _page(request, "submission.html", {
         "view": view, "block": block, "metric_tables": metric_tables, "summary": summary,
         "per_sequence": per_sequence, "joint_names": JOINT_NAMES, "columns": COLUMNS,
-        "figures": {k: Markup(v) for k, v in figures.items()}, "terminal": view["status"] in TERMINAL})
+        "figures": {k: Markup(v) for k, v in figures.items()}, "terminal": view["status"] in TERMINAL,
+        "footer": task_spec.footer})
 
 
 def _tables_3d(node: dict, joints: tuple[str, ...], prefix: str = "") -> list[tuple[str, dict]]:
@@ -207,11 +225,11 @@ def _submission_page_3d(request: Request, view: dict, results: dict) -> HTMLResp
     """A body-3d / hand-3d submission: every per-joint metric of the evaluator's result, per
     sequence totals, the per-joint and sequence-difficulty bars; nothing recomputed."""
     task = view["task"]
+    task_spec = TASKS[task]
     joints = tasks3d.joint_names(task, results) if results else ()
     metric_tables = _tables_3d(results, joints) if results else []
     figures = {}
-    headline = PER_JOINT[task][0]
-    stored = HEADLINES[task][headline]
+    stored = task_spec.metric(task_spec.per_joint).stored
     table = dict(metric_tables).get(stored)
     if table:
         figures["joints"] = plots.bars([plots.Bar(j, table.get(j)) for j in joints], title=f"Per-joint {stored}",
@@ -232,7 +250,8 @@ def _submission_page_3d(request: Request, view: dict, results: dict) -> HTMLResp
         "joint_caption": f"Per-joint values ({unit}); Total is over all joints of all matched "
                          f"{'hands' if task == 'hand-3d' else 'poses'}.",
         "sequence_caption": f"Each sequence evaluated on its own (Total over joints; {unit}).",
-        "figures": {k: Markup(v) for k, v in figures.items()}, "terminal": view["status"] in TERMINAL})
+        "figures": {k: Markup(v) for k, v in figures.items()}, "terminal": view["status"] in TERMINAL,
+        "footer": task_spec.footer})
 
 
 def _metric_tables(block: dict) -> list[tuple[str, dict]]:
