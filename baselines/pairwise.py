@@ -43,11 +43,23 @@ from evaluator.joints import NUM_JOINTS
 
 from .logistic import fit_logistic_l2, linear_predictor
 from .pairwise_features import (  # noqa: F401  (re-exported: the models' feature set)
-    _logit, SPATIAL_DIM, TEMPORAL_DIM, UNARY_DIM, candidate_scales, quadratic_features, spatial_offsets, temporal_features,
-    tree_features, unary_features,
+    SPATIAL_DIM,
+    TEMPORAL_DIM,
+    UNARY_DIM,
+    _logit,
+    candidate_scales,
+    quadratic_features,
+    spatial_offsets,
+    temporal_features,
+    tree_features,
+    unary_features,
 )
 from .pairwise_labels import (  # noqa: F401  (re-exported: the training labels)
-    PCKH_THRESHOLD, _box_pair_labels, _frame_pairs, _in_box_candidates, match_candidates,
+    PCKH_THRESHOLD,
+    _box_pair_labels,
+    _frame_pairs,
+    _in_box_candidates,
+    match_candidates,
 )
 
 TRAIN_TAU = 0.2  # train on the candidates the baselines keep

@@ -5,8 +5,6 @@ from __future__ import annotations
 
 import numpy as np
 
-from evaluator.joints import NUM_JOINTS
-
 SPATIAL_DIM = 9
 TEMPORAL_DIM = 10
 UNARY_DIM = 2

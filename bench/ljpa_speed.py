@@ -29,19 +29,26 @@ from pathlib import Path
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")  # one core, as the target says
 
-import numpy as np  # noqa: E402
+import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from baselines.ljpa import flow as ljpa_flow, search as ljpa_search  # noqa: E402
-from baselines.bbox_tracking import frame_boxes  # noqa: E402
-from baselines.evidence import evidence_path, read_evidence  # noqa: E402
-from baselines.ljpa import (  # noqa: E402
-    argmax_pose, associate_box, box_problem, objective, select_in_box, solve_full, solve_reduced,
+from baselines.bbox_tracking import frame_boxes
+from baselines.evidence import evidence_path, read_evidence
+from baselines.ljpa import (
+    argmax_pose,
+    associate_box,
+    box_problem,
+    objective,
+    select_in_box,
+    solve_full,
+    solve_reduced,
 )
-from baselines.ljpa import cost_matrix as _cost_matrix  # noqa: E402
-from baselines.pairwise import train_from_benchmark  # noqa: E402
-from baselines.runner import split_sequences  # noqa: E402
+from baselines.ljpa import cost_matrix as _cost_matrix
+from baselines.ljpa import flow as ljpa_flow
+from baselines.ljpa import search as ljpa_search
+from baselines.pairwise import train_from_benchmark
+from baselines.runner import split_sequences
 
 TARGET = 0.020  # seconds per box
 

@@ -40,19 +40,26 @@ if "--warm-cache" not in sys.argv and "NUMBA_CACHE_DIR" not in os.environ:
     os.environ["NUMBA_CACHE_DIR"] = tempfile.mkdtemp(prefix="solver_speed_numba_")
     atexit.register(shutil.rmtree, os.environ["NUMBA_CACHE_DIR"], True)
 
-import numpy as np  # noqa: E402
+import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from baselines.evidence import evidence_path, read_evidence  # noqa: E402
-from baselines.multicut import (  # noqa: E402
-    MulticutProblem, bioimage_available, compiled, first_occurrence_ids, gaec, join_cost, kernighan_lin, solve,
+from baselines.evidence import evidence_path, read_evidence
+from baselines.multicut import (
+    MulticutProblem,
+    bioimage_available,
+    compiled,
+    first_occurrence_ids,
+    gaec,
+    join_cost,
+    kernighan_lin,
+    solve,
 )
-from baselines.multicut.gaec_numpy import _gaec_dict  # noqa: E402
-from baselines.multicut.ilp import solve_ilp  # noqa: E402
-from baselines.pairwise import train_from_benchmark  # noqa: E402
-from baselines.runner import split_sequences  # noqa: E402
-from baselines.stgraph import build_graph, build_window  # noqa: E402
+from baselines.multicut.gaec_numpy import _gaec_dict
+from baselines.multicut.ilp import solve_ilp
+from baselines.pairwise import train_from_benchmark
+from baselines.runner import split_sequences
+from baselines.stgraph import build_graph, build_window
 
 THESIS_NODES = 2090
 SUB_WINDOW_NODES = 220

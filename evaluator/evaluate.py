@@ -10,13 +10,19 @@ merged statistics; the reduction gives the same numbers as one process.
 
 from __future__ import annotations
 
-from typing import Callable, Iterable, Iterator, Sequence as Seq
+from collections.abc import Callable, Iterable, Iterator
+from collections.abc import Sequence as Seq
 
 import numpy as np
 
 from .joints import NUM_JOINTS
 from .matching import (
-    THRESHOLD, assign_persons, detection_input, frame_pairs, restrict, tracking_input,
+    THRESHOLD,
+    assign_persons,
+    detection_input,
+    frame_pairs,
+    restrict,
+    tracking_input,
 )
 from .metrics.clear_mot import MotCounts, clear_mot
 from .metrics.clear_mot_sweep import clear_mot_sweep
@@ -30,7 +36,12 @@ from .prepare import prepare
 from .protocols import Protocol, get_protocol
 from .results import finalize
 from .stats import (  # noqa: F401  (re-exported: the pipeline's public names)
-    DEFAULT_BOOTSTRAP, STANDARD_GATE, THRESHOLDS, SequenceRecord, SequenceStats, merge_stats,
+    DEFAULT_BOOTSTRAP,
+    STANDARD_GATE,
+    THRESHOLDS,
+    SequenceRecord,
+    SequenceStats,
+    merge_stats,
 )
 
 TASKS = ("pose-estimation", "pose-tracking")

@@ -12,8 +12,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from .geometry import head_sizes, strictly_inside
-from .metrics.exact_mean import nan_row_mean
 from .joints import NUM_JOINTS
+from .metrics.exact_mean import nan_row_mean
 from .model import OCCLUDED, Sequence
 from .protocols import Protocol
 

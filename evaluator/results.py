@@ -8,9 +8,9 @@ the single-process document.
 
 from __future__ import annotations
 
-import numpy as np
+from collections.abc import Sequence as Seq
 
-from typing import Sequence as Seq
+import numpy as np
 
 from . import __version__
 from .joints import JOINT_NAMES
@@ -21,7 +21,8 @@ from .metrics.idf1 import idf1_result
 from .metrics.inputs import DetectionInput
 from .metrics.oks_stats import oks_summary
 from .metrics.pckh import PckhCounts, pckh_total, pckh_values
-from .metrics.trajectories import FIELDS as TRAJECTORY_FIELDS, TrajectoryCounts
+from .metrics.trajectories import FIELDS as TRAJECTORY_FIELDS
+from .metrics.trajectories import TrajectoryCounts
 from .protocols import get_protocol
 from .stats import DEFAULT_BOOTSTRAP, THRESHOLDS, SequenceRecord, SequenceStats, merge_records, sequence_rows
 

@@ -15,8 +15,9 @@ import dataclasses
 import io
 import json
 import typing
+from collections.abc import Iterable
+from collections.abc import Sequence as Seq
 from dataclasses import dataclass
-from typing import Iterable, Sequence as Seq
 
 import numpy as np
 
@@ -135,7 +136,7 @@ class SequenceStats:
         return buffer.getvalue()
 
     @classmethod
-    def from_bytes(cls, data: bytes) -> "SequenceStats":
+    def from_bytes(cls, data: bytes) -> SequenceStats:
         with np.load(io.BytesIO(data), allow_pickle=False) as npz:
             meta = json.loads(npz["__meta__"].tobytes().decode())
             per_record: list[dict[str, np.ndarray]] = [{} for _ in meta["names"]]

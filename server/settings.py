@@ -80,7 +80,7 @@ class Settings(BaseSettings):
     token_bytes: int = Field(default=32, ge=16)  # API token entropy
 
     @model_validator(mode="after")
-    def _time_limits_in_order(self) -> "Settings":
+    def _time_limits_in_order(self) -> Settings:
         soft, hard, visible = self.task_soft_time_limit, self.task_hard_time_limit, self.broker_visibility_timeout
         problems = []
         if hard <= 0:

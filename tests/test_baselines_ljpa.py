@@ -6,20 +6,24 @@ import numpy as np
 import pytest
 
 import baselines.ljpa as ljpa_module
-from baselines.ljpa import flow as ljpa_flow, flow_network, oracle, search as ljpa_search, solve as ljpa_solve
-from baselines.ljpa import sums as ljpa_sums
 from baselines.ljpa import (
     LjpaProblem,
     argmax_pose,
     associate_box,
     branch_and_bound,
     cost_from_probability,
+    flow_network,
     merge_by_joint,
     objective,
+    oracle,
     select_in_box,
     solve_full,
     solve_reduced,
 )
+from baselines.ljpa import flow as ljpa_flow
+from baselines.ljpa import search as ljpa_search
+from baselines.ljpa import solve as ljpa_solve
+from baselines.ljpa import sums as ljpa_sums
 from baselines.pairwise import SPATIAL_DIM, TEMPORAL_DIM, PairwiseModels, SpatialLogistic
 from evaluator.joints import JOINT_INDEX, NUM_JOINTS
 

@@ -4,18 +4,17 @@ validating and when evaluating."""
 
 from __future__ import annotations
 
-import copy
 import json
 from pathlib import Path
 
 import pytest
 from click.testing import CliRunner
+from posetrack_builders import person, sequence, write
 
 from evaluator.cli import cli
+from evaluator.errors import Report
 from evaluator.formats import load_collection
 from evaluator.formats.coco import read_coco_ground_truth, read_coco_results
-from evaluator.errors import Report
-from posetrack_builders import person, sequence, write
 
 SEQ = "000001_mpii_test"
 COCO = Path(__file__).parent / "data" / "coco"

@@ -11,6 +11,8 @@ import os
 
 import numpy as np
 import pytest
+from conftest import DATA_ROOT, data_path
+from metric_builders import detection_input
 
 from evaluator.evaluate import evaluate, merge_stats, sequence_stats
 from evaluator.formats import load_collection
@@ -18,8 +20,6 @@ from evaluator.joints import NUM_JOINTS
 from evaluator.metrics.average_precision import average_precision, merge_detections, nanmean_total
 from evaluator.metrics.bootstrap import headline_values, resample_weights, weighted_total_map
 from evaluator.results import bootstrap_inputs, finalize
-from conftest import DATA_ROOT, data_path
-from metric_builders import detection_input
 
 CASES = sorted(d for d in os.listdir(DATA_ROOT / "poseval") if (DATA_ROOT / "poseval" / d / "gt").is_dir())
 REPORTED = {

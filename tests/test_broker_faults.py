@@ -15,8 +15,15 @@ import time
 import httpx
 import pytest
 from conftest import data_path
-from server_helpers import (api_server, celery_worker, fresh_postgres_database, prepare_database, server_env,
-                            wait_status, zip_folder)
+from server_helpers import (
+    api_server,
+    celery_worker,
+    fresh_postgres_database,
+    prepare_database,
+    server_env,
+    wait_status,
+    zip_folder,
+)
 from test_reliability_services import OwnRedis
 
 pytestmark = pytest.mark.services

@@ -6,11 +6,11 @@ import json
 from pathlib import Path
 
 from click.testing import CliRunner
+from posetrack_builders import person, sequence, write
 
 from evaluator.cli import cli
 from evaluator.formats import load_collection
 from evaluator.report import format_tables
-from posetrack_builders import person, sequence, write
 
 CASES = Path(__file__).parent / "data" / "poseval"
 SEQ = "000001_mpii_test"

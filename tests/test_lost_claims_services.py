@@ -13,7 +13,6 @@ Each ends with exactly one finished evaluation, equal to the offline evaluator's
 from __future__ import annotations
 
 import shutil
-import subprocess
 import time
 
 import httpx

@@ -7,10 +7,10 @@ import math
 
 import numpy as np
 from click.testing import CliRunner
+from posetrack_builders import person, sequence, write
 
 from evaluator.cli import cli
 from evaluator.metrics.exact_mean import nan_row_mean
-from posetrack_builders import person, sequence, write
 
 
 def test_equal_scores_give_exactly_that_score():

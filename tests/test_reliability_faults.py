@@ -12,8 +12,17 @@ import time
 import httpx
 import pytest
 from conftest import data_path
-from server_helpers import (api_server, celery_worker, fresh_postgres_database, fresh_redis_db, prepare_database,
-                            server_env, submit, wait_status, zip_folder)
+from server_helpers import (
+    api_server,
+    celery_worker,
+    fresh_postgres_database,
+    fresh_redis_db,
+    prepare_database,
+    server_env,
+    submit,
+    wait_status,
+    zip_folder,
+)
 from sqlalchemy import func, select, update
 from test_reliability_services import OwnPostgres, OwnRedis
 

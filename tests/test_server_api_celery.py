@@ -11,7 +11,6 @@ import time
 import httpx
 import pytest
 from conftest import data_path
-from server.tasks import TASKS
 from server_helpers import (
     api_server,
     celery_worker,
@@ -25,6 +24,8 @@ from server_helpers import (
     wait_status,
     zip_folder,
 )
+
+from server.tasks import TASKS
 
 pytestmark = pytest.mark.services
 

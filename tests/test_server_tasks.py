@@ -51,7 +51,7 @@ def test_each_spec_is_consistent(spec):
 def test_models_and_demo_read_the_specs():
     from server import demo, models
 
-    assert models.TASK_KINDS == tuple(TASKS)
+    assert tuple(TASKS) == models.TASK_KINDS
     assert set(demo.TASKS + demo.TASKS_3D) == set(TASKS)
 
 

@@ -7,11 +7,11 @@ import dataclasses
 
 import numpy as np
 import pytest
+from conftest import data_path
 
 from evaluator.evaluate import batch_stats
 from evaluator.formats import load_collection
 from evaluator.stats import STATISTICS, SequenceRecord, SequenceStats, merge_records
-from conftest import data_path
 
 
 @pytest.fixture(scope="module")

@@ -10,8 +10,16 @@ import time
 
 import pytest
 from conftest import data_path
-from server_helpers import (REPO_ROOT, Process, fresh_postgres_database, fresh_redis_db, prepare_database, run_cli,
-                            server_env, zip_folder)
+from server_helpers import (
+    REPO_ROOT,
+    Process,
+    fresh_postgres_database,
+    fresh_redis_db,
+    prepare_database,
+    run_cli,
+    server_env,
+    zip_folder,
+)
 from sqlalchemy import select
 
 from server.models import Evaluation, OutboxMessage, Submission

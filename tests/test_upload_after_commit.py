@@ -15,8 +15,15 @@ import time
 import pytest
 from conftest import data_path
 from pg_proxy import PgProxy
-from server_helpers import (celery_worker, fresh_postgres_database, fresh_redis_db, prepare_database, server_env,
-                            wait_status, zip_folder)
+from server_helpers import (
+    celery_worker,
+    fresh_postgres_database,
+    fresh_redis_db,
+    prepare_database,
+    server_env,
+    wait_status,
+    zip_folder,
+)
 from sqlalchemy import func, select
 
 from server.models import Evaluation, OutboxMessage, Submission

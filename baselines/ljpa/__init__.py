@@ -22,8 +22,16 @@ small instances (its transitivity rows grow as n^3) to check that the optima agr
 """
 
 from .boxes import (
-    MAX_PER_JOINT, TAU, BoxAssociation, PersonPose, argmax_pose, associate_box, best_by_joint, box_problem,
-    merge_by_joint, select_in_box,
+    MAX_PER_JOINT,
+    TAU,
+    BoxAssociation,
+    PersonPose,
+    argmax_pose,
+    associate_box,
+    best_by_joint,
+    box_problem,
+    merge_by_joint,
+    select_in_box,
 )
 from .milp import reduced_linearisation, solve_full, solve_milp
 from .oracle import BNB_MAX_NODES, branch_and_bound

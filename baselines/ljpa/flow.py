@@ -46,6 +46,7 @@ import numpy as np
 from ..jit import jit
 from .flow_network import EPS, _max_flow, _merge, _network, _set_bits, _undo
 from .sums import fix_sums, init_sums
+
 REL_TOL = 1e-9
 TRAIL_SIZE = 1 << 22  # undo-trail entries (allocated lazily); a search that needs more gives up
 

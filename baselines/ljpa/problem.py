@@ -34,7 +34,7 @@ class LjpaProblem:
         return int(self.unary.shape[0])
 
     @staticmethod
-    def complete(unary: np.ndarray, pair_costs: np.ndarray, group: np.ndarray | None = None) -> "LjpaProblem":
+    def complete(unary: np.ndarray, pair_costs: np.ndarray, group: np.ndarray | None = None) -> LjpaProblem:
         """From a symmetric (n, n) matrix of pair costs (diagonal ignored)."""
         n = unary.shape[0]
         i, j = np.triu_indices(n, k=1)

@@ -33,8 +33,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import flow
 from ..jit import jit
+from . import flow
 from .sums import fix_sums, init_sums
 
 # Nodes of the tree-bound search before the roof-dual search takes over (see ``search``).

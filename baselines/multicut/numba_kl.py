@@ -8,7 +8,6 @@ import numpy as np
 from ..jit import jit
 from .numba_gaec import _gaec_labels
 
-
 # --------------------------------------------------------------------------- Kernighan-Lin
 
 
@@ -98,7 +97,7 @@ def _row_best(gains, penalty, labels, labels0, sizes, indptr, indices, seen, r):
         if c == top_c and top == 0.0:
             break  # a later column of value 0.0 loses the tie
         if c != own and seen[c] != tag and penalty[c] == 0.0:
-            if 0.0 > top or (0.0 == top and c < top_c):
+            if top < 0.0 or (top == 0.0 and c < top_c):
                 top, top_c = 0.0, c
             break
     if top == -np.inf:

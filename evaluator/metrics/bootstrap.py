@@ -22,7 +22,7 @@ Total mAP, which needs the ranked detections of a resample and not only sums, is
 
 from __future__ import annotations
 
-from typing import Sequence as Seq
+from collections.abc import Sequence as Seq
 
 import numpy as np
 
@@ -33,7 +33,11 @@ from .hota import HotaStats, hota_values
 from .idf1 import IdStats, idf1_values
 from .inputs import DetectionInput
 from .resampling import (  # noqa: F401  (re-exported: the resampling primitives)
-    DEFAULT_LEVEL, DEFAULT_RESAMPLES, bootstrap_ci, percentile_interval, resample_weights,
+    DEFAULT_LEVEL,
+    DEFAULT_RESAMPLES,
+    bootstrap_ci,
+    percentile_interval,
+    resample_weights,
 )
 
 

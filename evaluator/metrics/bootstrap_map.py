@@ -22,7 +22,7 @@ of the ranked list, p_k = cumTP_k / cumAll_k, with TP_k, FP_k = W @ (per-sequenc
 
 from __future__ import annotations
 
-from typing import Sequence as Seq
+from collections.abc import Sequence as Seq
 
 import numpy as np
 
@@ -168,7 +168,7 @@ class _RankedDetections:
         return self._bins[resolution]
 
 
-def _total_from_joint_sums(sums: np.ndarray, weights: np.ndarray, ranked: "_RankedDetections") -> np.ndarray:
+def _total_from_joint_sums(sums: np.ndarray, weights: np.ndarray, ranked: _RankedDetections) -> np.ndarray:
     """Total mAP (percent): per joint sums / weighted GT count, nan-mean over the defined joints.
 
     Defined as ``average_precision`` defines it under the ranking's protocol: "grouped" (posetrack)
@@ -184,7 +184,7 @@ def _total_from_joint_sums(sums: np.ndarray, weights: np.ndarray, ranked: "_Rank
         return joint_totals(ap)
 
 
-def _exact_map(weights: np.ndarray, tp_counts, fp_counts, width: int, ranked: "_RankedDetections") -> np.ndarray:
+def _exact_map(weights: np.ndarray, tp_counts, fp_counts, width: int, ranked: _RankedDetections) -> np.ndarray:
     """Total mAP of each row of weights over exact units (float64).
 
     With per-unit weighted TP_k, FP_k of a joint: p_k = cumTP_k / cumAll_k (0 while nothing is
@@ -203,7 +203,7 @@ def _exact_map(weights: np.ndarray, tp_counts, fp_counts, width: int, ranked: "_
 
 
 def _binned_map(weights: np.ndarray, cum_tp_counts: np.ndarray, cum_all_counts: np.ndarray, width: int,
-                ranked: "_RankedDetections") -> np.ndarray:
+                ranked: _RankedDetections) -> np.ndarray:
     """Total mAP of each row of weights over rank bins (float32: counts stay exact integers).
 
     The same sum as ``_exact_map`` with the envelope inside bin k taken as the mean of the

@@ -7,8 +7,8 @@ All 15 joints live in one structure (a ``joint`` column), so metrics vectorise o
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Sequence
 
 import numpy as np
 
@@ -30,7 +30,7 @@ class DetectionInput:
     num_gt: np.ndarray  # (15,) int64, annotated GT joints per joint type
 
     @classmethod
-    def merge(cls, items: Sequence["DetectionInput"]) -> "DetectionInput":
+    def merge(cls, items: Sequence[DetectionInput]) -> DetectionInput:
         """Concatenate in the given (sequence) order; GT counts add up."""
         if not items:
             return cls(np.zeros(0, np.intp), np.zeros(0), np.zeros(0, bool), np.zeros(NUM_JOINTS, np.int64))
@@ -45,7 +45,7 @@ class DetectionInput:
         return {"joint": self.joint.astype(np.int8), "score": self.score, "is_tp": self.is_tp, "num_gt": self.num_gt}
 
     @classmethod
-    def from_arrays(cls, arrays: dict[str, np.ndarray]) -> "DetectionInput":
+    def from_arrays(cls, arrays: dict[str, np.ndarray]) -> DetectionInput:
         return cls(arrays["joint"].astype(np.intp), arrays["score"], arrays["is_tp"], arrays["num_gt"])
 
 

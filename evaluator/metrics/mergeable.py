@@ -10,8 +10,8 @@ serialise any of them without knowing it: one new metric is one module plus one 
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import fields
-from typing import Sequence
 
 import numpy as np
 

@@ -9,8 +9,8 @@ pooled order of one COCO evaluation over all sequences, so the merged summary eq
 
 from __future__ import annotations
 
+from collections.abc import Sequence as Seq
 from dataclasses import dataclass
-from typing import Sequence as Seq
 
 import numpy as np
 
@@ -37,7 +37,7 @@ class OksStats:
     num_gt: np.ndarray  # (areas,) relevant GT persons
 
     @classmethod
-    def merge(cls, items: Seq["OksStats"]) -> "OksStats":
+    def merge(cls, items: Seq[OksStats]) -> OksStats:
         return cls(
             matched=np.concatenate([s.matched for s in items], axis=2),
             ignored=np.concatenate([s.ignored for s in items], axis=2),
@@ -49,7 +49,7 @@ class OksStats:
         return {"matched": self.matched, "ignored": self.ignored, "score": self.score, "num_gt": self.num_gt}
 
     @classmethod
-    def from_arrays(cls, arrays: dict[str, np.ndarray]) -> "OksStats":
+    def from_arrays(cls, arrays: dict[str, np.ndarray]) -> OksStats:
         return cls(arrays["matched"], arrays["ignored"], arrays["score"], arrays["num_gt"])
 
 

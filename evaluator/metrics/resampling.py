@@ -3,7 +3,7 @@ interval of any statistic of additive per-sequence statistics (see :mod:`.bootst
 
 from __future__ import annotations
 
-from typing import Callable
+from collections.abc import Callable
 
 import numpy as np
 

@@ -8,8 +8,9 @@ Exit codes: 0 ok; 2 invalid submission (422, 413: every problem as the server se
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import BinaryIO, Callable
+from typing import BinaryIO
 from urllib.parse import quote
 
 import httpx

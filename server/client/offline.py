@@ -18,9 +18,9 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from .. import storage
-from ..settings import Settings
-from ..services.errors import InvalidUpload, ServiceError
 from ..services import validation_pool
+from ..services.errors import InvalidUpload, ServiceError
+from ..settings import Settings
 
 
 @dataclass
@@ -128,4 +128,4 @@ def _ensure(folder: Path) -> Path:
     return folder
 
 
-__all__ = ["Packed", "pack", "check", "cached_gt", "default_limits", "limits_from", "InvalidUpload", "ServiceError"]
+__all__ = ["InvalidUpload", "Packed", "ServiceError", "cached_gt", "check", "default_limits", "limits_from", "pack"]

@@ -28,8 +28,8 @@ from evaluator.errors import Problem
 from evaluator.report import COLUMNS, column_values
 
 from ..db import Database
-from ..tasks import MetricColumn, TaskSpec, spec
 from ..models import Challenge, Evaluation, GtVersion, ResultRow, Split, Submission, Task, Team, as_utc
+from ..tasks import MetricColumn, TaskSpec, spec
 from . import tasks3d
 from .catalog import find_split
 from .errors import InvalidUpload

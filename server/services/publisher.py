@@ -77,7 +77,7 @@ def _publish_quietly(db: Database, dispatcher, message_ids: list[int]) -> None:
                     message_ids, type(exc).__name__, exc)
 
 
-_PUBLISHERS: "weakref.WeakKeyDictionary[object, BackgroundPublisher]" = weakref.WeakKeyDictionary()
+_PUBLISHERS: weakref.WeakKeyDictionary[object, BackgroundPublisher] = weakref.WeakKeyDictionary()
 _PUBLISHERS_LOCK = threading.Lock()
 
 

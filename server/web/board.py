@@ -11,7 +11,7 @@ import threading
 import time
 from concurrent.futures import Future, ThreadPoolExecutor
 from concurrent.futures import TimeoutError as FutureTimeout
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from urllib.parse import urlencode
 
 import orjson
@@ -21,10 +21,9 @@ from evaluator.joints import JOINT_NAMES
 
 from ..services.errors import InvalidUpload, NotFound
 from ..services.leaderboard import split_sort
-from ..tasks import TASKS, TaskSpec
-from . import plots
 from ..services.readmodel import split_versions
 from ..services.summaries import SUMMARIES, ResultSummary
+from ..tasks import TASKS, TaskSpec
 from . import plots
 
 DEFAULT_ROWS = 100

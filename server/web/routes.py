@@ -22,14 +22,14 @@ from evaluator.joints import JOINT_NAMES
 from evaluator.report import COLUMNS, column_values
 
 from ..services import catalog, submissions, tasks3d
-from ..tasks import TASKS
 from ..services.errors import InvalidUpload, NotFound, ServiceError, Unauthorized
 from ..services.leaderboard import available_tasks
+from ..services.readmodel import team_submissions
+from ..services.summaries import summarize
+from ..tasks import TASKS
 from . import favicon, plots
 from .auth import COOKIE, check_token, page_principal
 from .board import BOARDS, board_query
-from ..services.readmodel import team_submissions
-from ..services.summaries import summarize
 
 HERE = Path(__file__).resolve().parent
 STATIC = {"style.css": "text/css; charset=utf-8", "app.js": "text/javascript; charset=utf-8"}

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import threading
 import time
-from typing import Callable
+from collections.abc import Callable
 
 FIRST_WAIT = 1.0  # the first /health of a process waits this long for the first ping
 IDLE_STOP = 60.0

@@ -98,7 +98,7 @@ def _rescore_on_start(**_kwargs) -> None:
         planned = rescore.plan_all(database())
         log.info("rescore: %d submission(s) planned at start; %d queued", planned, rescore.feed(database(),
                                                                                              CeleryDispatcher()))
-    except Exception:  # noqa: BLE001 - a worker must start even with the database down; beat feeds later
+    except Exception:
         log.exception("planning the rescore at start failed")
 
 
@@ -106,7 +106,7 @@ def _feed_rescore() -> None:
     """After each job: the next rescore goes out if no upload waits (rescore.feed)."""
     try:
         rescore.feed(database(), CeleryDispatcher())
-    except Exception:  # noqa: BLE001 - the beat sweep feeds again
+    except Exception:
         log.exception("feeding the rescore failed")
 
 
@@ -180,7 +180,7 @@ class EvaluateRequest(Request):
             try:
                 evaluation.record_timeout(database(), int(self.args[0]), self.id,
                                           f"evaluation exceeded the hard time limit of {timeout:g} s")
-            except Exception:  # noqa: BLE001 - the lease-expiry sweep still recovers it
+            except Exception:
                 log.exception("recording the time-out of %s failed", self.id)
 
 
@@ -203,7 +203,7 @@ def evaluate_task(self, evaluation_id: int) -> str:
             results = evaluation.evaluate_whole(plan)
         except OperationalError:
             raise
-        except (Exception, SoftTimeLimitExceeded) as exc:  # noqa: BLE001
+        except (Exception, SoftTimeLimitExceeded) as exc:
             log.exception("evaluation %s failed", evaluation_id)
             evaluation.record_failure(database(), plan, evaluation.failure_message(exc))
             _feed_rescore()
@@ -226,7 +226,7 @@ class ChunkRequest(Request):
                 args = self.args[0]
                 evaluation.record_timeout(database(), int(args["evaluation_id"]), args["delivery_id"],
                                           f"an evaluation chunk exceeded the hard time limit of {timeout:g} s")
-            except Exception:  # noqa: BLE001 - the lease-expiry sweep still recovers it
+            except Exception:
                 log.exception("recording the time-out of chunk %s failed", self.id)
 
 
@@ -242,7 +242,7 @@ def evaluate_chunk_task(args: dict, names: list[str]) -> dict:
     try:
         with liveness.heartbeat(database(), plan):
             stats = base64.b64encode(evaluation.evaluate_chunk(plan, names)).decode()
-    except (Exception, SoftTimeLimitExceeded) as exc:  # noqa: BLE001
+    except (Exception, SoftTimeLimitExceeded) as exc:
         log.exception("chunk of evaluation %s failed", args["evaluation_id"])
         return {"error": evaluation.failure_message(exc)}
     try:

@@ -55,7 +55,7 @@ class EmbeddedWorker:
         self._threads.append(threading.Thread(target=self._sweep, name="posetrack-sweeper", daemon=True))
         self.processed = 0
 
-    def start(self) -> "EmbeddedWorker":
+    def start(self) -> EmbeddedWorker:
         # Messages of a previous process lived only in memory: publish every queued evaluation again.
         outbox.sweep(self.db, self.dispatcher, self.settings, redeliver_queued=True)
         # A newer evaluator than the one behind finished results: rescore them (in the background).
@@ -74,7 +74,7 @@ class EmbeddedWorker:
             try:
                 outcome = evaluation.run_in_process(self.db, self.settings, evaluation_id, delivery)
                 log.info("evaluation %s: %s", evaluation_id, outcome)
-            except Exception:  # noqa: BLE001 - keep the worker alive; the sweep retries the claim
+            except Exception:
                 log.exception("embedded worker: evaluation %s crashed", evaluation_id)
             finally:
                 self.processed += 1
@@ -83,7 +83,7 @@ class EmbeddedWorker:
     def _feed(self) -> None:
         try:
             rescore.feed(self.db, self.dispatcher)
-        except Exception:  # noqa: BLE001 - the next job or sweep feeds again
+        except Exception:
             log.exception("embedded worker: feeding the rescore failed")
 
     def _sweep(self) -> None:
@@ -94,7 +94,7 @@ class EmbeddedWorker:
                 fresh, _gave_up = liveness.requeue_silent(self.db)
                 outbox.publish(self.db, self.dispatcher, fresh)
                 rescore.feed(self.db, self.dispatcher)
-            except Exception:  # noqa: BLE001
+            except Exception:
                 log.exception("embedded sweep failed")
 
     def join(self) -> None:

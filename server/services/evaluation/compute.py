@@ -105,7 +105,7 @@ def run_in_process(db: Database, settings: Settings, evaluation_id: int, deliver
     with heartbeat(db, plan):
         try:
             results = evaluate_whole(plan)
-        except Exception as exc:  # noqa: BLE001 - any evaluator failure becomes the submission's error
+        except Exception as exc:
             log.exception("evaluation %s failed", evaluation_id)
             record_failure(db, plan, failure_message(exc))
             return "failed"
