@@ -102,7 +102,7 @@ def batch_stats(
     if tracking_inputs:
         _tracking_records(records, tracking_inputs, threshold, extended)
     stats = SequenceStats(
-        proto.name, tasks, [gt.name for gt, _ in pairs], [SequenceRecord(**rec) for rec in records], float(threshold)
+        proto.name, tasks, tuple(gt.name for gt, _ in pairs), tuple(SequenceRecord(**rec) for rec in records), float(threshold)
     )
     return merge_stats([stats])
 

@@ -9,6 +9,7 @@ the single-process document.
 from __future__ import annotations
 
 from collections.abc import Sequence as Seq
+from typing import TypeVar
 
 import numpy as np
 
@@ -25,6 +26,15 @@ from .metrics.trajectories import FIELDS as TRAJECTORY_FIELDS
 from .metrics.trajectories import TrajectoryCounts
 from .protocols import get_protocol
 from .stats import DEFAULT_BOOTSTRAP, THRESHOLDS, SequenceRecord, SequenceStats, merge_records, sequence_rows
+
+T = TypeVar("T")
+
+
+def _required(value: T | None, name: str) -> T:
+    """A record field that the tasks and options evaluated guarantee (a bug otherwise)."""
+    if value is None:
+        raise ValueError(f"sequence statistics lack {name!r}, which this result needs")
+    return value
 
 
 def _num(v) -> float | None:
@@ -94,10 +104,10 @@ def _pose_tracking(merged: SequenceRecord, counts: MotCounts, full: bool) -> dic
     out = {key: _json_values(values) for key, values in mot_metrics(counts).items()}
     out["counts"] = _counts_table(counts)
     if full and merged.hota is not None:
-        out["trajectories"] = _trajectories(merged.trajectories)
-        out["mota_vs_threshold"] = _mota_sweep(merged.mota_sweep)
+        out["trajectories"] = _trajectories(_required(merged.trajectories, "trajectories"))
+        out["mota_vs_threshold"] = _mota_sweep(_required(merged.mota_sweep, "mota_sweep"))
         out["hota"] = _nan_to_none(hota_result(merged.hota))
-        out["idf1"] = _nan_to_none(idf1_result(merged.idf1))
+        out["idf1"] = _nan_to_none(idf1_result(_required(merged.idf1, "idf1")))
     return out
 
 
@@ -110,7 +120,8 @@ def _blocks(stats: SequenceStats, records: Seq[SequenceRecord]) -> dict:
         detections = merged.detections if merged.detections is not None else DetectionInput.merge([])
         out["pose_estimation"] = _pose_estimation(detections, merged.pckh, proto.ap_ties)
         if merged.occlusion:
-            out["pose_estimation_occlusion"] = _pose_estimation(merged.detections_occlusion, merged.pckh_occlusion, proto.ap_ties)
+            out["pose_estimation_occlusion"] = _pose_estimation(
+                _required(merged.detections_occlusion, "detections_occlusion"), merged.pckh_occlusion, proto.ap_ties)
         if merged.oks is not None:
             out["oks_ap"] = oks_summary(merged.oks)
     if "pose-tracking" in stats.tasks:
@@ -118,7 +129,7 @@ def _blocks(stats: SequenceStats, records: Seq[SequenceRecord]) -> dict:
         counts = merged.mot if merged.mot is not None else MotCounts(*(zero for _ in MotCounts.FIELDS))
         out["pose_tracking"] = _pose_tracking(merged, counts, full=True)
         if merged.occlusion:
-            out["pose_tracking_occlusion"] = _pose_tracking(merged, merged.mot_occlusion, full=False)
+            out["pose_tracking_occlusion"] = _pose_tracking(merged, _required(merged.mot_occlusion, "mot_occlusion"), full=False)
     return out
 
 
@@ -127,7 +138,10 @@ def sequence_headlines(stats: SequenceStats) -> dict[str, np.ndarray]:
     proto = get_protocol(stats.protocol)
     out = {}
     if "pose-estimation" in stats.tasks:
-        out["map"] = np.array([nanmean_total(average_precision(r.detections, ties=proto.ap_ties).ap) for r in stats.records])
+        out["map"] = np.array([
+            nanmean_total(average_precision(_required(r.detections, "detections"), ties=proto.ap_ties).ap)
+            for r in stats.records
+        ])
     if "pose-tracking" in stats.tasks:
         counts = sequence_rows(stats.records, "mot")
         out["mota"] = joint_totals(mota(counts.objects, counts.misses, counts.false_positives, counts.switches))

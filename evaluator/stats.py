@@ -55,7 +55,7 @@ class SequenceRecord:
     idf1: IdStats | None = None
 
 
-def _statistics_types() -> dict[str, type]:
+def _statistics_types() -> dict[str, typing.Any]:
     """Field name -> statistics type of every ``SequenceRecord`` field but ``occlusion``."""
     hints = typing.get_type_hints(SequenceRecord)
     out = {}
@@ -125,7 +125,7 @@ class SequenceStats:
 
     def to_bytes(self) -> bytes:
         """An ``.npz`` archive: every record's arrays as ``i/field.array``, the rest as JSON."""
-        arrays = {f"{i}/{key}": value for i, rec in enumerate(self.records) for key, value in _record_arrays(rec).items()}
+        arrays: dict[str, typing.Any] = {f"{i}/{key}": value for i, rec in enumerate(self.records) for key, value in _record_arrays(rec).items()}
         meta = {
             "protocol": self.protocol, "tasks": list(self.tasks), "names": list(self.names), "version": __version__,
             "threshold": self.threshold,
@@ -145,7 +145,7 @@ class SequenceStats:
                     i, name = key.split("/", 1)
                     per_record[int(i)][name] = npz[key]
         records = [_record_of(arrays) for arrays in per_record]
-        return cls(meta["protocol"], tuple(meta["tasks"]), meta["names"], records, float(meta["threshold"]))
+        return cls(meta["protocol"], tuple(meta["tasks"]), tuple(meta["names"]), tuple(records), float(meta["threshold"]))
 
 
 def merge_stats(parts: Iterable[SequenceStats]) -> SequenceStats:
@@ -161,7 +161,7 @@ def merge_stats(parts: Iterable[SequenceStats]) -> SequenceStats:
     names = [n for n, _ in items]
     if len(set(names)) != len(names):
         raise ValueError("a sequence appears in more than one part")
-    return SequenceStats(protocol, tasks, names, [r for _, r in items], threshold)
+    return SequenceStats(protocol, tasks, tuple(names), tuple(r for _, r in items), threshold)
 
 
 def sequence_rows(records: Seq[SequenceRecord], name: str) -> MotCounts:

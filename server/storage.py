@@ -161,7 +161,7 @@ def unpack_zip(zip_path: Path, archive: str, target: Path, limits: UploadLimits)
     try:
         bundle = zipfile.ZipFile(zip_path)
     except zipfile.BadZipFile as exc:
-        raise InvalidUpload("not a valid zip archive", [Problem(archive, "", f"an unreadable archive ({exc})", "a zip file")])
+        raise InvalidUpload("not a valid zip archive", [Problem(archive, "", f"an unreadable archive ({exc})", "a zip file")]) from exc
     with bundle:
         members = [
             info for info in bundle.infolist()

@@ -380,7 +380,7 @@ def test_the_tree_search_hands_over_to_the_roof_dual_search(monkeypatch):
     for seed in range(20):
         problem = _crowd_problem(14, 800 + seed)
         group = GROUPINGS["joint types of <= 5"](problem.size, np.random.default_rng(seed))
-        chosen, nodes = ljpa_search.search(ljpa_module.cost_matrix(problem), problem.unary, group, 10**6)
+        chosen, _nodes = ljpa_search.search(ljpa_module.cost_matrix(problem), problem.unary, group, 10**6)
         best = _enumerated_optimum(problem)
         assert objective(problem, chosen) == pytest.approx(objective(problem, best), abs=1e-9), seed
     assert calls, "the second stage never ran"
@@ -482,7 +482,7 @@ def test_branching_takes_the_open_pair_most_pulled_and_pushed_beyond_its_own_cos
 
 
 def test_roof_dual_search_rejects_more_variables_than_its_trail_can_name():
-    with pytest.raises(ValueError, match="found 32768 variables.*at most 32767"):
+    with pytest.raises(ValueError, match=r"found 32768 variables.*at most 32767"):
         ljpa_flow.search(np.zeros((1, 1)), np.zeros(32768), 10)
 
 

@@ -80,9 +80,11 @@ def test_cli_evaluate_and_validate_reject_a_boolean_track_id(tmp_path):
 
 
 def doc17():
-    point = lambda j: {"id": [j], "x": [10.0 * j], "y": [5.0 * j], "score": [0.5]}
-    rect = lambda t: {"track_id": [t], "x1": [0], "y1": [0], "x2": [20], "y2": [30], "score": [0.9],
-                      "annopoints": [{"point": [point(j) for j in range(15)]}]}
+    def point(j):
+        return {"id": [j], "x": [10.0 * j], "y": [5.0 * j], "score": [0.5]}
+    def rect(t):
+        return {"track_id": [t], "x1": [0], "y1": [0], "x2": [20], "y2": [30], "score": [0.9],
+                          "annopoints": [{"point": [point(j) for j in range(15)]}]}
     return {"annolist": [{"image": [{"name": f"images/val/{SEQ}/{f:06d}.jpg"}], "annorect": [rect(0), rect(1)]}
                          for f in range(2)]}
 

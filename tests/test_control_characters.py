@@ -83,7 +83,7 @@ def _requests(app):
             json_body = {k: (v == "true" if v in ("true", "false") else int(v) if v == "1" else v)
                          for k, v in json_body.items()}
         for method in sorted(set(methods) - {"HEAD"}):
-            def build(path_values, q, f, j):
+            def build(path_values, q, f, j, route_path=route_path):
                 path = route_path
                 for name, value in path_values.items():
                     path = path.replace("{" + name + "}", quote(value, safe=""))

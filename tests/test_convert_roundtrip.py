@@ -179,7 +179,8 @@ def test_generated_2017_files_convert_both_ways_with_identical_metrics(tmp_path_
 def test_a_partly_scored_2017_person_converts_with_null_scores(tmp_path):
     # The case: a scored person beside one with "annopoints": [{"point": []}], and a
     # person whose points are partly scored.
-    point = lambda j, s=None: {"id": [j], "x": [100.0 + j], "y": [200.0 + j], **({"score": [s]} if s is not None else {})}
+    def point(j, s=None):
+        return {"id": [j], "x": [100.0 + j], "y": [200.0 + j], **({"score": [s]} if s is not None else {})}
     doc = {"annolist": [{"image": [{"name": "images/val/000009_mpii_test/000000.jpg"}], "annorect": [
         {"track_id": [0], "annopoints": [{"point": [point(j, 0.5) for j in range(15)]}]},
         {"track_id": [1], "annopoints": [{"point": []}]},

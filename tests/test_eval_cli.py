@@ -40,7 +40,7 @@ def test_evaluate_writes_json_and_csv_and_exits_0(tmp_path):
     rows = list(csv.DictReader(out_csv.open()))
     scopes = {r["scope"] for r in rows}
     assert scopes == {"total", "000001_mpii_test", "000002_mpii_test"}
-    ap_total = [r for r in rows if r["scope"] == "total" and r["metric"] == "ap"][0]
+    ap_total = next(r for r in rows if r["scope"] == "total" and r["metric"] == "ap")
     assert float(ap_total["total"]) == doc["pose_estimation"]["ap"]["total"]
 
 

@@ -48,7 +48,7 @@ def test_quadratic_roots_are_both_roots_plus_first():
 
 
 def test_true_bone_lengths_reconstruct_normalised_hand_to_1e_9_and_absolute_to_1e_6_mm(hands):
-    zeta, s = _true_zeta(hands)
+    _zeta, s = _true_zeta(hands)
     rec = reconstruct(hands.keypoints_25d, hands.cameras, hands.bone_lengths, prior_sigma=1e-15)
     assert np.abs(rec.normalised_3d - hands.keypoints_3d / s[:, None, None]).max() < 1e-9
     assert np.abs(rec.keypoints_3d - hands.keypoints_3d).max() < 1e-6
@@ -118,7 +118,7 @@ def test_hand25d_command_round_trip_is_exact_with_noise_free_input(tmp_path):
 
 
 def test_hand25d_command_rejects_a_bad_bone_length_file(tmp_path):
-    gt_dir, ev_dir = write_hand_split(tmp_path / "split", num_sequences=1, frames_per_sequence=2)
+    _gt_dir, ev_dir = write_hand_split(tmp_path / "split", num_sequences=1, frames_per_sequence=2)
     (tmp_path / "bones.json").write_text(json.dumps([30.0] * 19 + [-1.0]))
     res = CliRunner().invoke(cli, ["hand25d", str(ev_dir), str(tmp_path / "out"), "--bone-lengths", str(tmp_path / "bones.json")])
     assert res.exit_code == 2
@@ -126,7 +126,7 @@ def test_hand25d_command_rejects_a_bad_bone_length_file(tmp_path):
 
 
 def test_hand25d_command_uses_the_given_bone_lengths(tmp_path):
-    gt_dir, ev_dir = write_hand_split(tmp_path / "split", num_sequences=1, frames_per_sequence=5, sigma_2d=0.0, sigma_z=0.0)
+    _gt_dir, ev_dir = write_hand_split(tmp_path / "split", num_sequences=1, frames_per_sequence=5, sigma_2d=0.0, sigma_z=0.0)
     (tmp_path / "bones.json").write_text(json.dumps((2 * MEAN_BONE_LENGTHS).tolist()))
     runner = CliRunner()
     assert runner.invoke(cli, ["hand25d", str(ev_dir), str(tmp_path / "a")]).exit_code == 0

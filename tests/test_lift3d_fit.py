@@ -63,7 +63,7 @@ def test_pca_keeps_the_fewest_components_explaining_80_percent():
 
 
 def test_pose_fit_finds_an_exact_pose_inside_the_pca_span():
-    aligned, true_rot, true_t, intrinsics, uv, cam = _scene(n=4, seed=5)
+    aligned, _true_rot, _true_t, intrinsics, uv, cam = _scene(n=4, seed=5)
     rng = np.random.default_rng(6)
     direction = rng.normal(size=(4, 17, 3))
     direction /= np.linalg.norm(direction.reshape(4, -1), axis=1)[:, None, None]
@@ -72,5 +72,5 @@ def test_pose_fit_finds_an_exact_pose_inside_the_pca_span():
     models = pca_models(neighbours)
     assert models.kept.tolist() == [1, 1, 1, 1]
     rot, t = fit_camera(neighbours, uv, intrinsics)
-    poses, coef = fit_pose(models, rot, t, uv, intrinsics, alpha=1e-12, iterations=60)
+    poses, _coef = fit_pose(models, rot, t, uv, intrinsics, alpha=1e-12, iterations=60)
     np.testing.assert_allclose(poses, cam, atol=1e-3)

@@ -37,4 +37,4 @@ def test_every_export_resolves_and_every_function_has_an_example(name):
 
 def test_unknown_name_is_an_attribute_error():
     with pytest.raises(AttributeError, match="no attribute 'nope'"):
-        metrics.nope
+        _ = metrics.nope

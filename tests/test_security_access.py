@@ -122,7 +122,7 @@ def submissions(env):
         response = submit(env.client, "", env.user_token, "s", task, "test", zip_folder(env.splits_3d[(task, "pred")]))
         assert response.status_code == 202, response.text
         ids[f"alice_{task}"] = response.json()["id"]
-    for key, submission_id in ids.items():
+    for submission_id in ids.values():
         assert wait_status(env.client, "", submission_id, token=env.admin_token)["status"] == "finished"
     return ids
 
@@ -262,7 +262,7 @@ def every_request(env, submissions):
         for values in itertools.product(*choices):
             url = path
             for name, value in zip(names, values):
-                url = re.sub(r"{%s(?::\w+)?}" % name, value, url)
+                url = re.sub(rf"{{{name}(?::\w+)?}}", value, url)
             for method in sorted(methods):
                 if method == "HEAD":
                     continue

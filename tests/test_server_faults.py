@@ -39,7 +39,7 @@ def stack(tmp_path_factory):
                       broker_restore_interval_seconds=1)
         settings = Settings(database_url=database_url, broker_url=broker, data_dir=data_dir, daily_quota=50,
                             total_quota=100, write_rate_per_minute=0, **limits)
-        db, admin_token, user_token, _ = prepare_database(
+        db, _admin_token, user_token, _ = prepare_database(
             settings, [("f", "pose-tracking", "test", basic / "gt", "posetrack")])
         env = server_env(data_dir, database_url, broker, **limits)
         with TestClient(create_app(settings)) as client:

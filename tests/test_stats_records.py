@@ -67,5 +67,5 @@ def test_unknown_serialised_field_is_an_error_naming_it(stats):
     arrays["0/bogus.x"] = np.zeros(1)
     buffer = io.BytesIO()
     np.savez(buffer, **arrays)
-    with pytest.raises(ValueError, match="unknown field.*bogus"):
+    with pytest.raises(ValueError, match=r"unknown field.*bogus"):
         SequenceStats.from_bytes(buffer.getvalue())

@@ -86,7 +86,7 @@ def test_corrupt_evidence_is_rejected_naming_file_and_field(tmp_path):
 def test_not_an_evidence_file_is_rejected(tmp_path):
     path = tmp_path / "junk.npz"
     path.write_bytes(b"not a zip")
-    with pytest.raises(InvalidInput, match="junk.npz"):
+    with pytest.raises(InvalidInput, match=r"junk\.npz"):
         read_evidence(path)
 
 

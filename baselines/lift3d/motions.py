@@ -21,7 +21,7 @@ CMU_UNIT_MM = 25.4 / 0.45  # ASF ":units length 0.45" means 1 unit = 1/0.45 inch
 SIDES = ("left", "right")
 LIMBS = ("hip", "knee", "ankle", "shoulder", "elbow", "wrist")
 POINT_NAMES: tuple[str, ...] = ("pelvis", "spine", "thorax", "neck", "nose", "head_top") + tuple(
-    f"{s}_{l}" for s in SIDES for l in LIMBS
+    f"{side}_{limb}" for side in SIDES for limb in LIMBS
 )
 
 # Skeleton joint -> named point.
@@ -180,7 +180,7 @@ def synthetic_library_poses(skeleton: str, *, motions_per_kind: int = 4, num_fra
                             kinds: tuple[str, ...] = MOTION_KINDS) -> tuple[np.ndarray, np.ndarray]:
     """(P, J, 3) poses of the synthetic motion library and (P,) motion ids."""
     poses, ids = [], []
-    for m, (kind, rep) in enumerate((k, r) for k in kinds for r in range(motions_per_kind)):
+    for m, (kind, _rep) in enumerate((k, r) for k in kinds for r in range(motions_per_kind)):
         poses.append(to_skeleton(synthetic_points(kind, num_frames, seed * 1000 + m), skeleton))
         ids.append(np.full(num_frames, m))
     return np.concatenate(poses), np.concatenate(ids)

@@ -204,15 +204,13 @@ def _spanning_tree(cost, group_of, num_groups, adj, parent, order):  # pragma: n
     link = np.full(num_groups, -1, dtype=np.intp)
     best = np.full(num_groups, -1.0)
     adj[:, :] = False
-    count = 0
-    for _ in range(num_groups):
+    for count in range(num_groups):
         g = -1
         for h in range(num_groups):
             if not done[h] and (g < 0 or best[h] > best[g]):
                 g = h
         done[g] = True
         order[count] = g
-        count += 1
         if best[g] > 0.0:
             parent[g] = link[g]
             adj[g, link[g]] = True

@@ -339,10 +339,10 @@ def _fast_annotations(annotations: list, index_of_image: dict, num_kp: int, is_g
     person_scores = np.full(n, np.nan)
     present = [i for i, s in enumerate(person_list) if s is not None]
     if present:
-        values = [person_list[i] for i in present]
-        if not all(is_number(v) for v in values):
+        person_values = [person_list[i] for i in present]
+        if not all(is_number(v) for v in person_values):
             return None
-        person_scores[present] = values
+        person_scores[present] = person_values
     return frame_of, raw_kp, track_ids, raw_scores, person_scores, heads, boxes
 
 

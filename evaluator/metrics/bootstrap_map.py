@@ -111,7 +111,7 @@ class _RankedDetections:
         running = np.cumsum(starts)
         joint_first_group = np.searchsorted(group_joint, np.arange(NUM_JOINTS))
         before_joint = np.where(joint_first_group > 0, running[np.maximum(joint_first_group - 1, 0)], 0)
-        count = running - before_joint[group_joint]
+        count: np.ndarray = running - before_joint[group_joint]
         # TP groups belong to the latest start; FP-only groups to the next one (or a trailing bin).
         unit = np.where(has_tp, count - 1, count)
         self._bins["units"] = (unit[self.group].astype(np.int64), int(unit.max()) + 1)

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import fields
+from typing import Any, cast
 
 import numpy as np
 
@@ -20,15 +21,15 @@ class Additive:
     """Mixin for dataclasses of arrays that merge by element-wise addition over sequences."""
 
     def to_arrays(self) -> dict[str, np.ndarray]:
-        return {f.name: np.asarray(getattr(self, f.name)) for f in fields(self)}
+        return {f.name: np.asarray(getattr(self, f.name)) for f in fields(cast(Any, self))}
 
     @classmethod
     def from_arrays(cls, arrays: dict[str, np.ndarray]):
-        return cls(**{f.name: arrays[f.name] for f in fields(cls)})
+        return cls(**{f.name: arrays[f.name] for f in fields(cast(Any, cls))})
 
     @classmethod
     def merge(cls, items: Sequence):
         if not items:
             raise ValueError(f"{cls.__name__}.merge needs at least one item")
         # np.sum over the stacked items adds them in sequence order, one after the other.
-        return cls(**{f.name: np.sum([getattr(item, f.name) for item in items], axis=0) for f in fields(cls)})
+        return cls(**{f.name: np.sum([getattr(item, f.name) for item in items], axis=0) for f in fields(cast(Any, cls))})

@@ -134,7 +134,9 @@ def _stable_order(*keys: np.ndarray) -> np.ndarray:
     return order
 
 
-def _evaluate_category(gt: KeypointGroundTruth, det: KeypointDetections, sigmas: np.ndarray):
+def _evaluate_category(
+    gt: KeypointGroundTruth, det: KeypointDetections, sigmas: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Matching of one category: per area range and threshold, the pooled detections' flags."""
     images = gt.image_ids
     num_images = images.size
@@ -213,7 +215,7 @@ def _evaluate_category(gt: KeypointGroundTruth, det: KeypointDetections, sigmas:
     return matched_flat, ignored_flat, num_relevant_gt
 
 
-def _accumulate(matched: np.ndarray, ignored: np.ndarray, num_gt: np.ndarray):
+def _accumulate(matched: np.ndarray, ignored: np.ndarray, num_gt: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Per (threshold, area): precision at the recall points and final recall (-1 if no GT)."""
     num_areas, num_thr, num_det = matched.shape
     precision = -np.ones((num_thr, RECALL_POINTS.size, num_areas))

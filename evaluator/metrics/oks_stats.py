@@ -80,10 +80,10 @@ def oks_summary(stats: OksStats) -> dict[str, float]:
     precision, recall = _accumulate(stats.matched[..., order], stats.ignored[..., order], stats.num_gt)
     t50 = int(np.flatnonzero(OKS_THRESHOLDS == 0.5)[0])
     t75 = int(np.flatnonzero(OKS_THRESHOLDS == 0.75)[0])
-    stats = {
+    summary = {
         "AP": _summary(precision[:, :, 0]), "AP50": _summary(precision[t50, :, 0]),
         "AP75": _summary(precision[t75, :, 0]), "APm": _summary(precision[:, :, 1]),
         "APl": _summary(precision[:, :, 2]), "AR": _summary(recall[:, 0]), "AR50": _summary(recall[t50, 0]),
         "AR75": _summary(recall[t75, 0]), "ARm": _summary(recall[:, 1]), "ARl": _summary(recall[:, 2]),
     }
-    return {name: (100.0 * value if value >= 0 else -1.0) for name, value in stats.items()}
+    return {name: (100.0 * value if value >= 0 else -1.0) for name, value in summary.items()}

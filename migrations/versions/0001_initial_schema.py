@@ -1,7 +1,7 @@
 """Initial schema: accounts, challenges, GT versions, submissions, evaluations, outbox, audit log.
 
 Revision ID: 0001
-Revises: 
+Revises:
 Create Date: 2026-12-12 06:53:40.839344
 """
 import sqlalchemy as sa

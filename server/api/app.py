@@ -6,6 +6,7 @@ from __future__ import annotations
 import importlib
 import importlib.util
 import logging
+import typing
 from contextlib import asynccontextmanager
 from urllib.parse import parse_qsl
 
@@ -47,7 +48,7 @@ class SecurityHeaders:
     CSP on the interactive API docs, which FastAPI renders from a CDN with one inline script
     (the app's own pages set their stricter CSP themselves)."""
 
-    COMMON = [(b"x-content-type-options", b"nosniff"), (b"x-frame-options", b"DENY"),
+    COMMON: typing.ClassVar = [(b"x-content-type-options", b"nosniff"), (b"x-frame-options", b"DENY"),
               (b"referrer-policy", b"same-origin")]
     DOCS_CSP = (b"default-src 'none'; script-src 'self' 'unsafe-inline' https://cdn.jsdelivr.net; "
                 b"style-src 'self' https://cdn.jsdelivr.net; img-src 'self' data: https://fastapi.tiangolo.com; "

@@ -50,7 +50,7 @@ def _read() -> dict:
     except FileNotFoundError:
         return {}
     except (OSError, ValueError) as exc:
-        raise ConfigError(f"{path}: unreadable credentials file ({exc}); delete it and run `posetrack-submit login URL`")
+        raise ConfigError(f"{path}: unreadable credentials file ({exc}); delete it and run `posetrack-submit login URL`") from exc
     return data if isinstance(data, dict) else {}
 
 

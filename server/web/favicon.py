@@ -26,7 +26,7 @@ BONE_WIDTH, JOINT_RADIUS, HEAD_RADIUS, CORNER = 2.2, 2.0, 3.2, 6
 
 
 def svg() -> str:
-    bg = "#%02x%02x%02x" % BACKGROUND
+    bg = "#{:02x}{:02x}{:02x}".format(*BACKGROUND)
     lines = "".join(f'<line x1="{POINTS[a][0]}" y1="{POINTS[a][1]}" x2="{POINTS[b][0]}" y2="{POINTS[b][1]}"/>'
                     for a, b in BONES)
     dots = "".join(f'<circle cx="{x}" cy="{y}" r="{HEAD_RADIUS if name == "head" else JOINT_RADIUS}"/>'
