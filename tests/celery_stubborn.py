@@ -18,7 +18,15 @@ log = logging.getLogger(__name__)
 
 @app.task(name="tests.stubborn_evaluate", bind=True, Request=EvaluateRequest)
 def stubborn_evaluate(self, evaluation_id: int, seconds: float) -> str:
-    if evaluation.claim(database(), settings, evaluation_id, self.request.id) is None:
+    # The soft limit (1 s) can fire while the claim opens the process's first database connection
+    # on a loaded machine: ignore it there too, as a task that ignores it would.
+    while True:
+        try:
+            claimed = evaluation.claim(database(), settings, evaluation_id, self.request.id)
+            break
+        except SoftTimeLimitExceeded:
+            log.warning("stubborn task: ignoring the soft time limit during the claim")
+    if claimed is None:
         return "skipped"
     deadline = time.monotonic() + seconds
     while time.monotonic() < deadline:

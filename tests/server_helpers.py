@@ -122,7 +122,7 @@ class Process:
 
     def __init__(self, args: list[str], env: dict, log_path: Path):
         self.log_path = log_path
-        self._log = open(log_path, "wb")
+        self._log = open(log_path, "wb")  # noqa: SIM115 -- the process writes it until stop() closes it
         self.popen = subprocess.Popen(args, env=env, cwd=REPO_ROOT, stdout=self._log, stderr=subprocess.STDOUT,
                                       start_new_session=True)
 
@@ -169,32 +169,27 @@ def celery_worker(env: dict, log_path: Path, concurrency: int = 1):
         worker.stop()
 
 
-def task_outcome(env: dict, submission_id: int, timeout: float = 60):
-    """The ``server.evaluate`` task of the submission's newest outbox message as Celery's result
-    backend holds it (state and return value or exception): what a worker did, read from the
-    backend instead of the worker's log text. ``env`` is a :func:`server_env` with database and
-    broker."""
+def evaluation_shape(env: dict, submission_id: int) -> tuple[str, int | None, int]:
+    """(status, chunks_total, chunks_done) of the submission's newest evaluation, as the database
+    holds them: ``chunks_total`` is None for one ``server.evaluate`` task and the chunk count for a
+    chord. Read from the database, not from Celery's result backend (publishes ignore results)
+    or the worker's log. ``env`` is a :func:`server_env` with a database."""
     from sqlalchemy import select
 
     from server.db import Database
-    from server.models import Evaluation, OutboxMessage
-    from server.services.evaluation import delivery_id
-    from server.settings import Settings
-    from server.worker.celery_app import make_celery
+    from server.models import Evaluation
 
     db = Database(env["POSETRACK_DATABASE_URL"])
     try:
         with db.read_session() as session:
-            message = session.scalars(select(OutboxMessage).join(Evaluation)
-                                      .where(Evaluation.submission_id == submission_id)
-                                      .order_by(OutboxMessage.id.desc())).first()
-            delivery = delivery_id(message)
+            row = session.execute(select(Evaluation.status, Evaluation.chunks_total, Evaluation.chunks_done)
+                                  .where(Evaluation.submission_id == submission_id)
+                                  .order_by(Evaluation.id.desc())).first()
     finally:
         db.dispose()
-    celery = make_celery(Settings(broker_url=env["POSETRACK_BROKER_URL"], data_dir=Path(env["POSETRACK_DATA_DIR"])))
-    result = celery.AsyncResult(delivery)
-    value = result.get(timeout=timeout, propagate=False)
-    return result.state, value
+    if row is None:
+        raise AssertionError(f"submission {submission_id} has no evaluation")
+    return tuple(row)
 
 
 @contextmanager

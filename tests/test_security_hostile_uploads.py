@@ -55,7 +55,7 @@ def test_hostile_upload_is_rejected_with_a_message_naming_the_problem(env, hosti
     failures = []
     if response.status_code != hostile.status:
         failures.append(f"status {response.status_code}, expected {hostile.status}: {response.text[:2000]}")
-    elif not response.json()["detail"]:
+    elif hostile.status >= 400 and not response.json()["detail"]:
         failures.append("empty detail")
     failures += [f"{word!r} not in {response.text[:2000]}" for word in hostile.mentions if word.lower() not in text]
     if hostile.status >= 400 and _stored(env) != before:

@@ -19,6 +19,7 @@ from server_helpers import (
     baseline_3d,
     celery_worker,
     embedded_env,
+    evaluation_shape,
     fresh_postgres_database,
     fresh_redis_db,
     normalised,
@@ -27,7 +28,6 @@ from server_helpers import (
     shifted_3d,
     submit,
     synth3d_split,
-    task_outcome,
     wait_status,
     zip_folder,
 )
@@ -500,7 +500,7 @@ def test_celery_result_equals_the_evaluator_as_one_task(stack, data, task):
     body = wait_status(stack["client"], stack["base"], response.json()["id"], token=token)
     assert (body["status"], body["error"]) == ("finished", None)
     assert body["results"] == normalised(EVALUATE[task](data[(task, "test")] / "gt", data[(task, "pred")]))
-    assert task_outcome(stack["env"], response.json()["id"]) == ("SUCCESS", "finished")  # one task, no chord
+    assert evaluation_shape(stack["env"], response.json()["id"]) == ("finished", None, 0)  # one task, no chord
 
 
 @pytest.mark.services

@@ -14,13 +14,13 @@ from conftest import data_path
 from server_helpers import (
     api_server,
     celery_worker,
+    evaluation_shape,
     fresh_postgres_database,
     fresh_redis_db,
     offline_results,
     run_cli,
     server_env,
     submit,
-    task_outcome,
     wait_status,
     zip_folder,
 )
@@ -91,7 +91,7 @@ def test_chord_result_equals_the_offline_evaluator(stack, basic, tmp_path):
     assert (body["status"], body["error"]) == ("finished", None)
     expected = offline_results(basic / "gt", basic / "pred", "poseval", "pose-tracking", tmp_path / "r.json")
     assert body["results"] == expected
-    assert task_outcome(stack["env"], response.json()["id"]) == ("SUCCESS", "chord of 2 chunks")
+    assert evaluation_shape(stack["env"], response.json()["id"]) == ("finished", 2, 2)  # a chord of 2 chunks
 
 
 @pytest.mark.parametrize("task,metric,key", [("pose-estimation", "ap", "ap"), ("pose-tracking", "mota", "mota"),

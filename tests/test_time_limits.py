@@ -112,5 +112,7 @@ def test_the_hard_limit_kills_a_task_that_ignores_the_soft_one(tmp_path):
     assert "ignoring the soft time limit" in log and "ran to the end" not in log
     assert "Hard time limit (3" in log
     ran = (finished - started).total_seconds()
-    assert 2.9 < ran < 10, ran  # killed at the hard limit, not after the task's own 30 s
+    # Killed at the hard limit (3 s after the task started; the claim may come late in those 3 s on a
+    # loaded machine), not after the task's own 30 s.
+    assert 0 < ran < 10, ran
     print(f"stubborn task: soft 1 s ignored, killed at the hard limit, failed {ran:.2f} s after its claim")

@@ -70,8 +70,8 @@ def _patched(payload: bytes, member: str, **fields: int) -> bytes:
         start = 0
         while (start := data.find(signature, start)) >= 0:
             if data[start + name_at:start + name_at + len(name)] == name:
-                for field, value in fields.items():
-                    at, fmt = offsets[field]
+                for name_of_field, value in fields.items():
+                    at, fmt = offsets[name_of_field]
                     struct.pack_into(fmt, data, start + at, value)
             start += 4
     return bytes(data)
@@ -132,7 +132,7 @@ def _many_people(doc: dict, count: int) -> bytes:
     image_id = doc["images"][0]["id"]
     keypoints = ",".join(["100.0,100.0,1"] * 17)
     scores = ",".join(["0.5"] * 17)
-    person = '{"image_id":%d,"track_id":%%d,"keypoints":[%s],"scores":[%s]}' % (image_id, keypoints, scores)
+    person = f'{{"image_id":{image_id},"track_id":%d,"keypoints":[{keypoints}],"scores":[{scores}]}}'
     head = json.dumps({"images": doc["images"], "categories": doc["categories"]})[:-1]
     return (head + ',"annotations":[' + ",".join(person % i for i in range(count)) + "]}").encode()
 
@@ -248,9 +248,11 @@ def build_corpus(pred_dir: Path) -> list[HostileCase]:
 
     # --- sequences and frames ------------------------------------------------------------------------
     case("missing sequence", base.zip_with(drop=(second,)), 422, Path(second).stem)
-    case("wrong frame count (frames dropped)", base.mutate(lambda d: {**d, "images": d["images"][:-5],
+    # Fewer frames listed than nframes says is real data (mmpose's PoseTrack18 files; issue 16.1):
+    # evaluated like poseval does, the missing frames holding no predictions.
+    case("frames dropped (fewer listed than nframes)", base.mutate(lambda d: {**d, "images": d["images"][:-5],
                                                                        "annotations": [a for a in d["annotations"] if a["image_id"] in {i["id"] for i in d["images"][:-5]}]}),
-         422, first, "frame")
+         202, "queued")
     case("wrong frame count (a frame added)",
          base.mutate(lambda d: d["images"].append({**d["images"][-1], "id": d["images"][-1]["id"] + 1000,
                                                    "frame_id": d["images"][-1]["frame_id"] + 1000,
