@@ -3,4 +3,4 @@
 It imports nothing from ``server`` or ``baselines``; it is the single source of metric truth.
 """
 
-__version__ = "0.2.0"
+__version__ = "0.3.0"
