@@ -27,12 +27,14 @@ from .matching import (
 from .metrics.clear_mot import MotCounts, clear_mot
 from .metrics.clear_mot_sweep import clear_mot_sweep
 from .metrics.hota import hota_stats
+from .metrics.hota_pt21 import pt21_hota_stats
 from .metrics.idf1 import idf1_stats
 from .metrics.oks_stats import oks_sequence_stats
 from .metrics.pckh import pckh_counts
 from .metrics.trajectories import TrajectoryCounts, trajectory_counts
 from .model import Collection, Sequence
 from .prepare import prepare
+from .prepare_pt21 import kit_frames
 from .protocols import Protocol, get_protocol
 from .results import finalize
 from .stats import (  # noqa: F401  (re-exported: the pipeline's public names)
@@ -72,6 +74,7 @@ def batch_stats(
     ``threshold`` is the PCKh threshold in head sizes (AP matching, CLEAR MOT gate, PCKh).
     ``extended=False`` keeps only the official metrics (mAP, CLEAR MOT and their occlusion-aware
     variants); otherwise also OKS-AP, PCKh, trajectories, the MOTA sweep, HOTA and IDF1.
+    A PoseTrack21 GT (``Sequence.format``) also gets the PoseTrack21 kit's HOTA when tracking.
     """
     proto = get_protocol(protocol)
     tasks = normalise_tasks(tasks)
@@ -94,6 +97,9 @@ def batch_stats(
                 rec["detections_occlusion"] = detection_input(ep, fp, matched, occlusion_aware=True, threshold=threshold)
                 if extended:
                     rec["pckh_occlusion"] = pckh_counts(ep, fp, matched, threshold, occlusion_aware=True)
+        if "pose-tracking" in tasks and gt.format == "posetrack21":
+            # PoseTrack21's own tracking numbers, by its kit's rules (any protocol, even --basic).
+            rec["posetrack21_hota"] = pt21_hota_stats(kit_frames(gt, pred))
         if "pose-tracking" in tasks:
             tracking_inputs.append(
                 tracking_input(ep, fp, dummy_entries=proto.dummy_entries, gate=max(threshold, STANDARD_GATE))

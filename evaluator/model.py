@@ -41,7 +41,7 @@ class Sequence:
     head_boxes: np.ndarray  # (N, 4) float64 x1, y1, x2, y2; NaN where absent
     boxes: np.ndarray  # (N, 4) float64 person box x1, y1, x2, y2; NaN where absent
     vid_id: str | None = None
-    format: str = "posetrack18"  # "posetrack18" or "posetrack17": what the file was
+    format: str = "posetrack18"  # "posetrack18", "posetrack17" or "posetrack21": what the file was
     # Keypoints are NaN only where the file marks them missing ((0, 0, 0) in 2018, no point in
     # 2017); ``visibility`` keeps the file's flag, so each protocol applies its own GT rule.
     has_occlusion_flags: bool = False  # GT distinguishes occluded (1) from visible (2)

@@ -17,6 +17,7 @@ from .joints import JOINT_NAMES
 from .metrics.average_precision import average_precision, joint_totals, nanmean_total
 from .metrics.clear_mot import MotCounts, mot_metrics, mota
 from .metrics.hota import hota_result
+from .metrics.hota_pt21 import pt21_hota_result
 from .metrics.idf1 import idf1_result
 from .metrics.inputs import DetectionInput
 from .metrics.oks_stats import oks_summary
@@ -119,6 +120,8 @@ def _blocks(stats: SequenceStats, records: Seq[SequenceRecord]) -> dict:
         out["pose_tracking"] = _pose_tracking(merged, counts, full=True)
         if merged.occlusion:
             out["pose_tracking_occlusion"] = _pose_tracking(merged, merged.mot_occlusion, full=False)
+        if merged.posetrack21_hota is not None:
+            out["posetrack21_hota"] = pt21_hota_result(merged.posetrack21_hota)
     return out
 
 

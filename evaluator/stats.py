@@ -25,6 +25,7 @@ from . import __version__
 from .matching import THRESHOLD
 from .metrics.clear_mot import MotCounts
 from .metrics.hota import HotaStats
+from .metrics.hota_pt21 import Pt21HotaStats
 from .metrics.idf1 import IdStats
 from .metrics.inputs import DetectionInput
 from .metrics.oks_stats import OksStats
@@ -53,6 +54,7 @@ class SequenceRecord:
     trajectories: TrajectoryCounts | None = None  # MT / PT / ML / FM
     hota: HotaStats | None = None
     idf1: IdStats | None = None
+    posetrack21_hota: Pt21HotaStats | None = None  # the PoseTrack21 kit's HOTA (PoseTrack21 GT only)
 
 
 def _statistics_types() -> dict[str, type]:

@@ -32,7 +32,7 @@ def validate_sequence_pair(gt: Sequence, pred: Sequence, protocol: Protocol, tas
     if protocol.align_by == "position":
         if pred.num_frames != gt.num_frames:
             report.error(
-                file, "images" if pred.format == "posetrack18" else "annolist",
+                file, "annolist" if pred.format == "posetrack17" else "images",
                 f"{pred.num_frames} frames",
                 f"{gt.num_frames} frames, one per GT frame in the same order (protocol poseval aligns by position)",
             )

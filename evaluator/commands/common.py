@@ -58,5 +58,16 @@ def progress_option(func):
     )(func)
 
 
+def format_option(func):
+    """``--format``: the input format of every file read (default: detected per file)."""
+    from ..formats import FORMATS
+
+    return click.option(
+        "--format", "input_format", type=click.Choice(list(FORMATS)), default="auto", show_default=True,
+        help="Input format: auto (detected from each file's content: annolist -> posetrack17; images/annotations "
+             "-> posetrack21 when a person has person_id or an image has_labeled_person, else posetrack18).",
+    )(func)
+
+
 def want_progress(flag: bool | None) -> bool:
     return sys.stderr.isatty() if flag is None else flag

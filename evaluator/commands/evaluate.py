@@ -14,14 +14,23 @@ from ..formats import load_collection
 from ..protocols import PROTOCOLS
 from ..report import format_tables, write_csv, write_json
 from ..validation import validate_submission
-from .common import EXIT_INVALID, guarded, print_problems, progress_factory, progress_option, want_progress
+from .common import (
+    EXIT_INVALID,
+    format_option,
+    guarded,
+    print_problems,
+    progress_factory,
+    progress_option,
+    want_progress,
+)
 
 
-def load_pair(gt_path: Path, pred_path: Path, protocol: str, tasks, progress: bool):
+def load_pair(gt_path: Path, pred_path: Path, protocol: str, tasks, progress: bool, fmt: str = "auto"):
     """Read and validate GT and predictions; exit 2 after printing every problem."""
-    gt, gt_report = load_collection(gt_path, "gt", progress=progress_factory(progress, "reading GT"))
-    pred, pred_report = load_collection(pred_path, "pred", progress=progress_factory(progress, "reading predictions"))
-    if not gt_report.ok and looks_swapped(gt_path, pred_path, gt_report):
+    gt, gt_report = load_collection(gt_path, "gt", progress=progress_factory(progress, "reading GT"), format=fmt)
+    pred, pred_report = load_collection(pred_path, "pred", progress=progress_factory(progress, "reading predictions"),
+                                        format=fmt)
+    if not gt_report.ok and looks_swapped(gt_path, pred_path, gt_report, fmt):
         print_problems(swapped_report(gt_path, pred_path, gt_report))
         sys.exit(EXIT_INVALID)
     report = Report()
@@ -41,16 +50,16 @@ def load_pair(gt_path: Path, pred_path: Path, protocol: str, tasks, progress: bo
     return gt, pred
 
 
-def looks_swapped(gt_path: Path, pred_path: Path, gt_report: Report) -> bool:
+def looks_swapped(gt_path: Path, pred_path: Path, gt_report: Report, fmt: str = "auto") -> bool:
     """GT fails as ground truth, has no head box at all and reads cleanly as predictions, while
     PRED reads cleanly as GT: the arguments are most likely in the wrong order (predictions have
     no head boxes, so a swapped call gives one bbox_head error per person and nothing else)."""
     if gt_report.ok:
         return False
-    gt_as_pred, as_pred = load_collection(gt_path, "pred")
+    gt_as_pred, as_pred = load_collection(gt_path, "pred", format=fmt)
     if not as_pred.ok or any(not np.isnan(seq.head_boxes).all() for seq in gt_as_pred.values()):
         return False  # a GT with some head boxes is a GT with problems, not a prediction
-    pred_as_gt, as_gt = load_collection(pred_path, "gt")
+    pred_as_gt, as_gt = load_collection(pred_path, "gt", format=fmt)
     return as_gt.ok and bool(pred_as_gt)
 
 
@@ -90,17 +99,19 @@ def parse_tasks(ctx, param, value):
 @click.option("--basic", is_flag=True,
               help="Only the official metrics (mAP, CLEAR MOT); no OKS-AP, PCKh, HOTA, IDF1, sweep, intervals.")
 @click.option("--quiet", "-q", is_flag=True, help="Do not print the tables.")
+@format_option
 @progress_option
 @guarded
 def evaluate_command(gt, pred, protocol, tasks, per_sequence, output_json, output_csv, threshold, bootstrap, seed,
-                     basic, quiet, progress):
+                     basic, quiet, input_format, progress):
     """Evaluate predictions PRED against ground truth GT (folders of per-sequence PoseTrack
-    2017/2018 JSON files, or single files).
+    2017/2018/21 JSON files, or single files). A PoseTrack21 GT also gets the PoseTrack21 kit's
+    keypoint HOTA table (docs/formats.md).
 
     Exit codes: 0 success, 2 invalid input (every problem printed), 1 internal error.
     """
     show = want_progress(progress)
-    gt_seqs, pred_seqs = load_pair(gt, pred, protocol, tasks, show)
+    gt_seqs, pred_seqs = load_pair(gt, pred, protocol, tasks, show, input_format)
     result = evaluate(
         gt_seqs, pred_seqs, protocol=protocol, tasks=tasks, per_sequence=per_sequence,
         progress=progress_factory(show, "evaluating"), threshold=threshold,

@@ -11,7 +11,7 @@ from ..errors import Report
 from ..formats import load_collection
 from ..protocols import PROTOCOLS
 from ..validation import validate_submission
-from .common import EXIT_INVALID, guarded, print_problems
+from .common import EXIT_INVALID, format_option, guarded, print_problems
 from .evaluate import parse_tasks
 
 
@@ -23,17 +23,18 @@ from .evaluate import parse_tasks
               help="What PATH holds; auto: predictions when --gt is given, else GT.")
 @click.option("--protocol", type=click.Choice(sorted(PROTOCOLS)), default="posetrack", show_default=True)
 @click.option("--tasks", default="pose-estimation,pose-tracking", callback=parse_tasks, show_default=True)
+@format_option
 @guarded
-def validate_command(path, gt_path, role, protocol, tasks):
+def validate_command(path, gt_path, role, protocol, tasks, input_format):
     """Check a GT or prediction folder (or file) and print every problem.
 
     Exit codes: 0 valid (warnings may be printed), 2 invalid, 1 internal error.
     """
     role = ("pred" if gt_path else "gt") if role == "auto" else role
-    collection, report = load_collection(path, role, exact_types=True)
+    collection, report = load_collection(path, role, exact_types=True, format=input_format)
     full = Report(list(report.problems))
     if gt_path is not None:
-        gt, gt_report = load_collection(gt_path, "gt", exact_types=True)
+        gt, gt_report = load_collection(gt_path, "gt", exact_types=True, format=input_format)
         full.extend(gt_report.problems)
         if gt_report.ok and (collection or report.ok):  # nothing read: PATH's own problems say why
             full.extend(validate_submission(gt, collection, protocol=protocol, tasks=tasks,

@@ -1,8 +1,9 @@
-"""File formats at the edge: read PoseTrack 2017/2018 folders or merged files into Sequences.
+"""File formats at the edge: read PoseTrack 2017/2018/21 folders or merged files into Sequences.
 
 ``load_collection(path, role)`` accepts a folder of per-sequence ``*.json`` files or one file (a
 single sequence, or a merged file holding several sequences, split by the image folder names).
-The format of each file is detected from its content.
+The format of each file is detected from its content, or named (``format=``, the CLI's
+``--format``): one of ``FORMATS``.
 """
 
 from __future__ import annotations
@@ -17,8 +18,10 @@ from ..model import Collection, Sequence
 from .jsonio import FAILED, dumps, read_json_scanned, write_atomic
 from .posetrack17 import read_posetrack17, sequence_to_posetrack17
 from .posetrack18 import read_posetrack18, sequence_to_posetrack18
+from .posetrack21 import looks_like_posetrack21, read_posetrack21, sequence_to_posetrack21
 
 __all__ = [
+    "FORMATS",
     "detect_format",
     "load_collection",
     "read_sequence_document",
@@ -28,29 +31,50 @@ __all__ = [
 ]
 
 
+# Input formats a caller may name; "auto" detects each file's format from its content.
+FORMATS = ("auto", "posetrack18", "posetrack17", "posetrack21")
+
+
 def detect_format(doc: Any) -> str | None:
     if isinstance(doc, dict):
         if "annolist" in doc:
             return "posetrack17"
         if "images" in doc or "annotations" in doc:
-            return "posetrack18"
+            return "posetrack21" if looks_like_posetrack21(doc) else "posetrack18"
     return None
 
 
 def read_sequence_document(doc: Any, file: str, name: str, report: Report, *, role: str,
-                           exact_types: bool = False) -> Sequence | None:
+                           exact_types: bool = False, format: str = "auto") -> Sequence | None:
     """``exact_types``: also run the precise per-item checks on input the fast numeric path
-    accepted (it reads a JSON ``true`` among numbers as 1.0)."""
-    fmt = detect_format(doc)
-    if fmt == "posetrack17":
+    accepted (it reads a JSON ``true`` among numbers as 1.0). ``format``: "auto" (detected from
+    the content) or the format every file must be read as (a PoseTrack 2018 file named
+    ``posetrack21`` reads as PoseTrack21 without its extra fields, and the reverse drops them)."""
+    if format not in FORMATS:
+        raise ValueError(f"unknown format {format!r}; expected one of {list(FORMATS)}")
+    detected = detect_format(doc)
+    fmt = detected if format == "auto" else format
+    if fmt == "posetrack17" and detected == "posetrack17":
         return read_posetrack17(doc, file, name, report, role=role)
-    if fmt == "posetrack18":
+    if fmt == "posetrack18" and detected in ("posetrack18", "posetrack21"):
         return read_posetrack18(doc, file, name, report, role=role, exact_types=exact_types)
+    if fmt == "posetrack21" and detected in ("posetrack18", "posetrack21"):
+        return read_posetrack21(doc, file, name, report, role=role, exact_types=exact_types)
+    if format != "auto":
+        report.error(file, "", describe_top(doc), f"a {_DESCRIPTION[format]} (--format {format})")
+        return None
     report.error(
         file, "", describe_top(doc),
         "a PoseTrack 2018 object ('images', 'annotations', 'categories') or a PoseTrack 2017 object ('annolist')",
     )
     return None
+
+
+_DESCRIPTION = {
+    "posetrack18": "PoseTrack 2018 object ('images', 'annotations', 'categories')",
+    "posetrack21": "PoseTrack21 object ('images', 'annotations', 'categories'; the 2018 layout)",
+    "posetrack17": "PoseTrack 2017 object ('annolist')",
+}
 
 
 def describe_top(doc: Any) -> str:
@@ -70,7 +94,7 @@ def sequence_files(folder: Path) -> list[Path]:
 def _split_merged(doc: Any) -> dict[str, Any] | None:
     """A merged document as {sequence name: document}, or None when it holds one sequence."""
     fmt = detect_format(doc)
-    if fmt == "posetrack18" and isinstance(doc.get("images"), list):
+    if fmt in ("posetrack18", "posetrack21") and isinstance(doc.get("images"), list):
         folder_of = {}
         for image in doc["images"]:
             if isinstance(image, dict) and isinstance(image.get("file_name"), str):
@@ -133,6 +157,7 @@ def load_collection(
     *,
     progress: Callable[[Iterator], Iterator] | None = None,
     exact_types: bool = True,
+    format: str = "auto",
 ) -> tuple[Collection, Report]:
     """Read every sequence under ``path``; problems are collected in the returned report.
 
@@ -142,9 +167,12 @@ def load_collection(
     ``true``/``false`` as an array element also gets the precise per-item checks, so a boolean
     keypoint is an error instead of the number 1 (a few memory-speed scans of the bytes per file;
     ``bench/eval_speed.py`` measures the reader with them).
+    ``format``: one of ``FORMATS`` ("auto": each file's own, detected from its content).
     """
     if role not in ("gt", "pred"):
         raise ValueError(f"role must be 'gt' or 'pred', not {role!r}")
+    if format not in FORMATS:
+        raise ValueError(f"unknown format {format!r}; expected one of {list(FORMATS)}")
     report = Report()
     collection: Collection = {}
     documents = iter_documents(Path(path), report, scan=exact_types)
@@ -154,7 +182,7 @@ def load_collection(
         if name in collection:
             report.error(file, "", f"a second file for sequence {name!r}", "one file per sequence")
             continue
-        seq = read_sequence_document(doc, file, name, report, role=role, exact_types=suspicious)
+        seq = read_sequence_document(doc, file, name, report, role=role, exact_types=suspicious, format=format)
         if seq is not None:
             collection[name] = seq
     return dict(sorted(collection.items())), report
@@ -165,7 +193,9 @@ def sequence_document(seq: Sequence, format: str = "posetrack18") -> dict:
         return sequence_to_posetrack18(seq)
     if format == "posetrack17":
         return sequence_to_posetrack17(seq)
-    raise ValueError(f"unknown format {format!r}; expected 'posetrack18' or 'posetrack17'")
+    if format == "posetrack21":
+        return sequence_to_posetrack21(seq)
+    raise ValueError(f"unknown format {format!r}; expected 'posetrack18', 'posetrack17' or 'posetrack21'")
 
 
 def write_sequence(seq: Sequence, path: str | Path, format: str = "posetrack18") -> None:
