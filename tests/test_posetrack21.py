@@ -32,7 +32,6 @@ from evaluator.results import finalize
 from evaluator.stats import SequenceStats
 
 DATA = Path(__file__).parent / "data" / "posetrack21"
-CASES = ("basic", "empty_frames")
 
 
 def load(case: str, fmt: str = "auto"):
@@ -116,15 +115,34 @@ def test_gt_box_only_person_needs_its_head_box_as_the_kit_reads_it():
 
 # --- the kit's keypoint HOTA -----------------------------------------------------------------
 
-@pytest.mark.parametrize(("case", "reference"), [("basic", "kit.json"), ("empty_frames", "kit_fixed.json")])
+@pytest.mark.parametrize(("case", "reference"), [
+    ("basic", "kit.json"), ("crowded", "kit.json"), ("empty_frames", "kit_fixed.json"),
+])
 def test_kit_hota_fields_match_the_kit(case, reference):
     """Every field, every alpha, every column, against the kit (empty_frames: the kit with its
-    empty-frame FN count fixed; see README.md)."""
+    empty-frame FN count fixed; see README.md). ``crowded`` has persons closer than the gate, so
+    most of its frames go through the Hungarian assignment."""
     ours = kit_fields(*load(case))
     kit = json.loads((DATA / case / reference).read_text())
     assert set(kit) >= set(PRINT_ORDER)
     for name in PRINT_ORDER:
         np.testing.assert_allclose(ours[name], np.asarray(kit[name]), rtol=0, atol=1e-12, err_msg=name)
+
+
+def test_crowded_case_needs_the_hungarian():
+    """Most frame-joints of ``crowded`` have positive pairs that share a person (the fast path
+    does not apply), so its conformance covers the kit's per-frame assignment."""
+    from evaluator.metrics.hota_pt21 import _similarity
+
+    gt, pred = load("crowded")
+    conflicted = 0
+    for name in gt:
+        for f in kit_frames(gt[name], pred[name]):
+            gt_ok = (f.gt_xy[:, :, 0] > 0) & (f.gt_xy[:, :, 1] > 0)
+            pr_ok = (f.pr_xy[:, :, 0] > 0) & (f.pr_xy[:, :, 1] > 0)
+            positive = _similarity(f.gt_xy, gt_ok, f.gt_head, f.pr_xy, pr_ok) > 0
+            conflicted += int(((positive.sum(axis=1) > 1).any(axis=0) | (positive.sum(axis=0) > 1).any(axis=0)).sum())
+    assert conflicted >= 50
 
 
 def test_empty_frame_fix_is_the_only_difference_from_the_unpatched_kit():
@@ -147,6 +165,7 @@ def test_empty_frame_fix_is_the_only_difference_from_the_unpatched_kit():
 
 @pytest.mark.parametrize(("case", "summary", "results"), [
     ("basic", "kit_summary.txt", "kit_pose_hota_results.txt"),
+    ("crowded", "kit_summary.txt", "kit_pose_hota_results.txt"),
     ("empty_frames", "kit_fixed_summary.txt", "kit_fixed_pose_hota_results.txt"),
 ])
 def test_printed_tables_are_the_kits(case, summary, results):

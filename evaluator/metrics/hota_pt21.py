@@ -63,9 +63,10 @@ class Pt21HotaStats(Additive):
 
 def _similarity(gt_xy, gt_ok, gt_head, pr_xy, pr_ok) -> np.ndarray:
     """(G, P, 15) S of every GT and predicted person of a frame."""
-    diff = gt_xy[:, None, :, :] - pr_xy[None, :, :, :]
+    dx = gt_xy[:, None, :, 0] - pr_xy[None, :, :, 0]
+    dy = gt_xy[:, None, :, 1] - pr_xy[None, :, :, 1]
     with np.errstate(divide="ignore", invalid="ignore"):
-        dist = np.linalg.norm(diff, axis=-1) / gt_head[:, None, None]
+        dist = np.sqrt(dx * dx + dy * dy) / gt_head[:, None, None]
     dist = np.where(gt_ok[:, None, :] & pr_ok[None, :, :], dist, np.inf)
     return np.maximum(1.0 - dist / KIT_GATE, 0.0)
 
@@ -95,53 +96,57 @@ def pt21_hota_stats(frames: Seq) -> Pt21HotaStats:
         g0, p0 = g0 + frame.gt_ids.size, p0 + frame.pr_ids.size
         gt_ok = (frame.gt_xy[:, :, 0] > 0) & (frame.gt_xy[:, :, 1] > 0)
         pr_ok = (frame.pr_xy[:, :, 0] > 0) & (frame.pr_xy[:, :, 1] > 0)
-        np.add.at(gt_count, gt_ids, gt_ok)
-        np.add.at(pr_count, pr_ids, pr_ok)
+        gt_count[gt_ids] += gt_ok  # ids are unique within a frame
+        pr_count[pr_ids] += pr_ok
         n_gt, n_pr = gt_ok.sum(axis=0), pr_ok.sum(axis=0)
         fn += n_gt
         fp += n_pr
         if gt_ids.size == 0 or pr_ids.size == 0:
             continue  # the empty-frame fix: only this frame's own keypoints are FN / FP
         sim = _similarity(frame.gt_xy, gt_ok, frame.gt_head, frame.pr_xy, pr_ok)
-        for j in np.flatnonzero((sim > 0).any(axis=(0, 1))):
+        positive = sim > 0
+        # A joint whose positive pairs share no person: every optimal assignment holds them all
+        # (pairs with S = 0 are never TPs), so the kit's Hungarian is needed only on the others.
+        conflicted = (positive.sum(axis=1) > 1).any(axis=0) | (positive.sum(axis=0) > 1).any(axis=0)
+        rows, cols, js = np.nonzero(positive & ~conflicted)
+        events.append((js, gt_ids[rows], pr_ids[cols], sim[rows, cols, js]))
+        for j in np.flatnonzero(conflicted):
             rows, cols = linear_sum_assignment(-sim[:, :, j])
-            s = sim[rows, cols, j]
-            events.append((np.full(rows.size, j), gt_ids[rows], pr_ids[cols], s))
+            events.append((np.full(rows.size, j), gt_ids[rows], pr_ids[cols], sim[rows, cols, j]))
     if events:
         joint, gid, pid, s = (np.concatenate(parts) for parts in zip(*events))
     else:
         joint = gid = pid = np.zeros(0, np.intp)
         s = np.zeros(0)
     passes = np.searchsorted(ALPHAS - _EPS, s, side="right")  # alphas each match is a TP at
-    loca_sum = np.zeros((NUM_ALPHAS, NUM_JOINTS))
-    assa = np.zeros((NUM_ALPHAS, NUM_JOINTS))
-    assre = np.zeros((NUM_ALPHAS, NUM_JOINTS))
-    asspr = np.zeros((NUM_ALPHAS, NUM_JOINTS))
-    fraga = np.zeros((NUM_ALPHAS, NUM_JOINTS))
+    # (joint, GT id, predicted id) pairs of the matches, and their entry counts.
+    pairs, inverse = np.unique((joint.astype(np.int64) * ng_ids + gid) * np_ids + pid, return_inverse=True)
+    inverse = inverse.reshape(-1)
+    pj = pairs // (ng_ids * np_ids)
+    ng = gt_count[(pairs // np_ids) % ng_ids, pj]
+    nh = pr_count[pairs % np_ids, pj]
+    # Fragments: runs of consecutive TPs of one GT id (and joint) with one predicted id; the
+    # matches sorted by (joint, GT id), frame order kept.
+    order = np.lexsort((gid, joint))
+    track_sorted = (joint.astype(np.int64) * ng_ids + gid)[order]
+    pid_sorted, pair_sorted, passes_sorted = pid[order], inverse[order], passes[order]
+    shape = (NUM_ALPHAS, NUM_JOINTS)
+    loca_sum, assa, assre, asspr, fraga = (np.zeros(shape) for _ in range(5))
     for a in range(NUM_ALPHAS):
         hit = passes > a
-        j, g, h, sa = joint[hit], gid[hit], pid[hit], s[hit]
-        tp[a] = np.bincount(j, minlength=NUM_JOINTS)
-        loca_sum[a] = np.bincount(j, weights=sa, minlength=NUM_JOINTS)
-        key = (j.astype(np.int64) * ng_ids + g) * np_ids + h
-        pairs, inverse, mc = np.unique(key, return_inverse=True, return_counts=True)
-        pj = pairs // (ng_ids * np_ids)
-        pg = (pairs // np_ids) % ng_ids
-        ph = pairs % np_ids
-        ng, nh = gt_count[pg, pj], pr_count[ph, pj]
+        tp[a] = np.bincount(joint[hit], minlength=NUM_JOINTS)
+        loca_sum[a] = np.bincount(joint[hit], weights=s[hit], minlength=NUM_JOINTS)
+        mc = np.bincount(inverse[hit], minlength=pairs.size).astype(np.float64)
         union = np.maximum(1.0, ng + nh - mc)
         assa[a] = np.bincount(pj, weights=mc * (mc / union), minlength=NUM_JOINTS)
         assre[a] = np.bincount(pj, weights=mc * (mc / np.maximum(1.0, ng)), minlength=NUM_JOINTS)
         asspr[a] = np.bincount(pj, weights=mc * (mc / np.maximum(1.0, nh)), minlength=NUM_JOINTS)
-        # Fragments: runs of consecutive TPs of one GT id (and joint) with the same predicted id.
-        order = np.lexsort((g, j))  # stable: frame order within each (joint, GT id)
-        track = (j * ng_ids + g)[order]
-        new_run = np.ones(order.size, bool)
-        new_run[1:] = (track[1:] != track[:-1]) | (h[order][1:] != h[order][:-1])
-        run_id = np.cumsum(new_run) - 1
-        run_len = np.bincount(run_id).astype(np.float64)
-        run_pair = inverse.reshape(-1)[order][new_run]
-        frag = np.bincount(run_pair, weights=run_len * run_len, minlength=pairs.size)
+        keep = passes_sorted > a
+        track, h = track_sorted[keep], pid_sorted[keep]
+        new_run = np.ones(track.size, bool)
+        new_run[1:] = (track[1:] != track[:-1]) | (h[1:] != h[:-1])
+        run_len = np.bincount(np.cumsum(new_run) - 1).astype(np.float64)
+        frag = np.bincount(pair_sorted[keep][new_run], weights=run_len * run_len, minlength=pairs.size)
         fraga[a] = np.bincount(pj, weights=frag / union, minlength=NUM_JOINTS)
     fn -= tp  # the frames' keypoints less their matches
     fp -= tp

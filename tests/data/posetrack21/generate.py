@@ -134,6 +134,13 @@ def main() -> None:
         person(0, 3001, 0, 4, [90, 70], [2, 0], 15, lambda f: 1),
         person(1, 3002, 0, 3, [220, 60], [0, 2], 13, lambda f: 2, noise=0.2),
     ], rng, empty_pred_frames=(1,))
+    crowded = HERE / "crowded"  # persons closer than the gate: frames need the kit's Hungarian
+    write_sequence(crowded, "000004_mpii_test", 4, 7, [0, 1, 2, 3, 4, 5, 6], [
+        person(0, 4001, 0, 6, [120, 60], [1, 0], 14, lambda f: 1 if f < 3 else 2, noise=0.2),
+        person(1, 4002, 0, 6, [123, 62], [0, 0.5], 14, lambda f: 2 if f < 3 else 1, noise=0.2),
+        person(2, 4003, 0, 6, [300, 80], [-1, 0], 12, lambda f: 3, noise=0.15),
+        person(3, 4004, 1, 6, [302, 81], [-1, 0.2], 12, lambda f: 4 if f % 3 else 5, noise=0.3, missing=0.2),
+    ], rng)
 
 
 if __name__ == "__main__":
