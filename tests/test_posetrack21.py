@@ -143,6 +143,11 @@ def test_crowded_case_needs_the_hungarian():
             positive = _similarity(f.gt_xy, gt_ok, f.gt_head, f.pr_xy, pr_ok) > 0
             conflicted += int(((positive.sum(axis=1) > 1).any(axis=0) | (positive.sum(axis=0) > 1).any(axis=0)).sum())
     assert conflicted >= 50
+    # its ignore region holds two GT and two predicted persons whole: the kit drops them
+    seq = gt["000004_mpii_test"]
+    frame = kit_frames(seq, pred["000004_mpii_test"])[2]
+    assert seq.ignore_regions[2] and (frame.gt_ids.size, frame.pr_ids.size) == (2, 2)
+    assert np.diff(seq.frame_slices())[2] == 4 and np.diff(pred["000004_mpii_test"].frame_slices())[2] == 4
 
 
 def test_empty_frame_fix_is_the_only_difference_from_the_unpatched_kit():

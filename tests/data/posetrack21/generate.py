@@ -50,7 +50,8 @@ def person_keypoints(rng, centre, head, missing: float) -> np.ndarray:
 
 
 def write_sequence(case: Path, name: str, video: int, num_frames: int, labeled: list[int], people: list[dict],
-                   rng, *, empty_pred_frames=(), empty_gt_frames=(), region_frame=None) -> None:
+                   rng, *, empty_pred_frames=(), empty_gt_frames=(), region_frame=None,
+                   region=(0.0, 0.0, 110.0, 120.0)) -> None:
     """people: dicts with track, pid, start centre, velocity, head size, box_only, pred track ids per
     frame (a callable frame -> id or None), prediction noise."""
     gt_images, pr_images, gt_anns, pr_anns = [], [], [], []
@@ -59,12 +60,12 @@ def write_sequence(case: Path, name: str, video: int, num_frames: int, labeled: 
         file_name = f"images/val/{name}/{f:06d}.jpg"
         persons_here = [p for p in people if p["first"] <= f <= p["last"]]
         is_labeled = f in labeled
-        region = is_labeled and f == region_frame
+        in_region = is_labeled and f == region_frame
         gt_images.append({
             "is_labeled": is_labeled, "nframes": num_frames, "frame_id": iid, "id": iid, "vid_id": f"{video:06d}",
             "file_name": file_name, "has_labeled_person": bool(persons_here) and f not in empty_gt_frames,
-            "ignore_regions_y": [[0.0, 0.0, 120.0, 120.0]] if region else [],
-            "ignore_regions_x": [[0.0, 110.0, 110.0, 0.0]] if region else [],
+            "ignore_regions_y": [[region[1], region[1], region[3], region[3]]] if in_region else [],
+            "ignore_regions_x": [[region[0], region[2], region[2], region[0]]] if in_region else [],
         })
         pr_images.append({"file_name": file_name, "id": iid, "frame_id": iid})
         for k, p in enumerate(persons_here):
@@ -140,7 +141,7 @@ def main() -> None:
         person(1, 4002, 0, 6, [123, 62], [0, 0.5], 14, lambda f: 2 if f < 3 else 1, noise=0.2),
         person(2, 4003, 0, 6, [300, 80], [-1, 0], 12, lambda f: 3, noise=0.15),
         person(3, 4004, 1, 6, [302, 81], [-1, 0.2], 12, lambda f: 4 if f % 3 else 5, noise=0.3, missing=0.2),
-    ], rng)
+    ], rng, region_frame=2, region=(270.0, 55.0, 335.0, 200.0))  # covers persons 2 and 3 whole
 
 
 if __name__ == "__main__":
