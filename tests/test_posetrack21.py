@@ -303,3 +303,35 @@ def test_cli_format_option(tmp_path):
     named = runner.invoke(cli, ["evaluate", str(poseval / "gt"), str(poseval / "pred"), "--bootstrap", "0",
                                 "--format", "posetrack21"])
     assert named.exit_code == 0 and "PoseTrack21 kit" in named.output
+
+
+def _valid_counts(frames) -> tuple[int, int]:
+    gt = sum(int(((f.gt_xy[:, :, 0] > 0) & (f.gt_xy[:, :, 1] > 0)).sum()) for f in frames)
+    pr = sum(int(((f.pr_xy[:, :, 0] > 0) & (f.pr_xy[:, :, 1] > 0)).sum()) for f in frames)
+    return gt, pr
+
+
+@pytest.mark.parametrize("case", ["basic", "crowded", "empty_frames", "no_gt_frame"])
+def test_counts_are_the_frames_own_keypoints(case):
+    """With the empty-frame fix, FN = #GT keypoints - TP and FP = #predicted keypoints - TP at
+    every alpha; ``no_gt_frame``: a labeled frame without GT persons (on which the kit crashes)
+    adds exactly its predicted keypoints to FP."""
+    from dataclasses import replace
+
+    gt, pred = load("empty_frames" if case == "no_gt_frame" else case)
+    if case == "no_gt_frame":
+        seq = gt["000003_bonn_test"]
+        frame = int(np.flatnonzero(seq.is_labeled)[-1])
+        keep = seq.person_frame != frame
+        fields = ("person_frame", "track_ids", "keypoints", "visibility", "joint_scores", "person_scores",
+                  "head_boxes", "boxes")
+        gt = {seq.name: replace(seq, **{f: getattr(seq, f)[keep] for f in fields})}
+        assert keep.sum() < seq.num_persons
+    frames = {n: kit_frames(gt[n], pred[n]) for n in gt}
+    assert case != "no_gt_frame" or any(f.gt_ids.size == 0 and f.pr_ids.size for f in frames["000003_bonn_test"])
+    num_gt = sum(_valid_counts(f)[0] for f in frames.values())
+    num_pr = sum(_valid_counts(f)[1] for f in frames.values())
+    fields = pt21_hota_fields(Pt21HotaStats.merge([pt21_hota_stats(f) for f in frames.values()]))
+    tp = fields["HOTA_TP"][:, -1]
+    np.testing.assert_array_equal(fields["HOTA_FN"][:, -1], num_gt - tp)
+    np.testing.assert_array_equal(fields["HOTA_FP"][:, -1], num_pr - tp)
