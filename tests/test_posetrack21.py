@@ -85,7 +85,7 @@ def test_a_2018_file_is_not_posetrack21_and_format_can_be_named():
     as21 = read_sequence_document(plain, "f.json", "s", report, role="gt", format="posetrack21")
     as18 = read_sequence_document(doc, "f.json", "s", report, role="gt", format="posetrack18")
     assert report.ok and as21.format == "posetrack21" and as18.format == "posetrack18"
-    assert (as21.extra["person_ids"] == -1).all()
+    assert not as21.extra["has_person_id"].any()
     bad = read_sequence_document(doc, "f.json", "s", report, role="gt", format="posetrack17")
     assert bad is None and "--format posetrack17" in report.errors[0].expected
 
@@ -93,6 +93,7 @@ def test_a_2018_file_is_not_posetrack21_and_format_can_be_named():
 @pytest.mark.parametrize(("where", "value", "path"), [
     ("annotations", "1024", "annotations[0].person_id"),
     ("annotations", True, "annotations[0].person_id"),
+    ("annotations", 2**70, "annotations[0].person_id"),
     ("images", "yes", "images[0].has_labeled_person"),
 ])
 def test_invalid_posetrack21_fields_are_named(where, value, path):
@@ -207,7 +208,7 @@ def _without_box_only(collection):
         keep = ~np.isnan(seq.keypoints[:, :, 0]).all(axis=1)
         persons = {f: getattr(seq, f)[keep] for f in ("person_frame", "track_ids", "keypoints", "visibility",
                                                       "joint_scores", "person_scores", "head_boxes", "boxes")}
-        out[name] = replace(seq, **persons, extra={"person_ids": seq.extra["person_ids"][keep]})
+        out[name] = replace(seq, **persons, extra={k: seq.extra[k][keep] for k in ("person_ids", "has_person_id")})
     return out
 
 
@@ -269,6 +270,7 @@ def test_convert_keeps_posetrack21_fields_and_metrics(tmp_path):
     for name, seq in gt.items():
         assert again[name].format == "posetrack21"
         assert again[name].extra["person_ids"].tolist() == seq.extra["person_ids"].tolist()
+        assert again[name].extra["has_person_id"].tolist() == seq.extra["has_person_id"].tolist()
         assert again[name].extra["has_labeled_person"].tolist() == seq.extra["has_labeled_person"].tolist()
     assert evaluate(again, pred, bootstrap=0) == evaluate(gt, pred, bootstrap=0)
 

@@ -9,7 +9,8 @@ Its 17 keypoints include ``left_ear`` / ``right_ear`` only as placeholders; they
 The persons, keypoints and frames are read by the 2018 reader (same rules, same messages); this
 module checks the extra fields and keeps them in ``Sequence.extra``:
 
-- ``person_ids``: (N,) int64 in the sequence's person order, -1 where a person has none;
+- ``person_ids``: (N,) int64 in the sequence's person order (0 where a person has none) and
+  ``has_person_id``: (N,) bool;
 - ``has_labeled_person``: (F,) bool per frame, or absent when no image gives the flag.
 """
 
@@ -59,8 +60,8 @@ def _extra_field_problems(doc: dict, file: str, report: Report) -> bool:
     for k, ann in enumerate(doc.get("annotations") or []):
         if isinstance(ann, dict) and ann.get("person_id") is not None:
             pid = ann["person_id"]
-            if not is_int(pid):
-                error(f"annotations[{k}].person_id", describe(pid), "an integer person id (or null)")
+            if not is_int(pid) or not -(2**63) <= pid < 2**63:
+                error(f"annotations[{k}].person_id", describe(pid), "a 64-bit integer person id (or null)")
     if listed > MAX_LISTED:
         report.error(file, "", f"{listed - MAX_LISTED} further PoseTrack21 field problems (not listed)",
                      "a file with fewer problems; fix the listed ones first")
@@ -85,8 +86,9 @@ def read_posetrack21(doc: Any, file: str, name: str, report: Report, *, role: st
     frame_of = np.array([index_of_image[a["image_id"]] for a in annotations], dtype=np.intp)
     order = np.argsort(frame_of, kind="stable")
     raw_ids = [a.get("person_id") for a in annotations]
-    person_ids = np.array([-1 if p is None else int(p) for p in raw_ids], dtype=np.int64)[order]
-    extra: dict[str, Any] = {**seq.extra, "person_ids": person_ids}
+    person_ids = np.array([0 if p is None else p for p in raw_ids], dtype=np.int64)[order]
+    given = np.array([p is not None for p in raw_ids], dtype=bool)[order]
+    extra: dict[str, Any] = {**seq.extra, "person_ids": person_ids, "has_person_id": given}
     flags = [image.get("has_labeled_person") for image in images]
     if any(f is not None for f in flags):
         # No flag on an image: the frame has a labeled person when it has an annotation.
@@ -110,9 +112,9 @@ def sequence_to_posetrack21(seq: Sequence) -> dict:
         flags[seq.person_frame] = True
     for image, flag in zip(doc["images"], flags):
         image["has_labeled_person"] = bool(flag)
-    person_ids = seq.extra.get("person_ids")
-    if person_ids is not None:
-        for ann, pid in zip(doc["annotations"], person_ids):
-            if pid >= 0:
+    person_ids, given = seq.extra.get("person_ids"), seq.extra.get("has_person_id")
+    if person_ids is not None and given is not None:
+        for ann, pid, has in zip(doc["annotations"], person_ids, given):
+            if has:
                 ann["person_id"] = int(pid)
     return doc
