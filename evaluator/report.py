@@ -90,10 +90,11 @@ def format_tables(result: dict) -> str:
                 f"mean over t in [0, 0.95] {sweep['mean_mota']:.1f}"
             )
     if result.get("posetrack21_hota"):
-        from .metrics.hota_pt21 import format_pt21_table
+        from .metrics.hota_pt21 import format_pt21_sequences, format_pt21_table
 
-        parts.append("PoseTrack21 kit keypoint HOTA (HOTAeypoints Summary; empty-frame counts fixed)\n"
-                     + format_pt21_table(result["posetrack21_hota"]))
+        parts.append("PoseTrack21 kit keypoint HOTA (HOTAeypoints; empty-frame counts fixed), per sequence\n"
+                     + format_pt21_sequences(result.get("posetrack21_hota_sequences") or {}))
+        parts.append("PoseTrack21 kit keypoint HOTA, Summary\n" + format_pt21_table(result["posetrack21_hota"]))
     if result.get("oks_ap"):
         oks = result["oks_ap"]
         parts.append("OKS-AP (PoseTrack sigmas): " + "  ".join(f"{k} {v:.1f}" if v >= 0 else f"{k} n/a" for k, v in oks.items()))

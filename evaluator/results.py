@@ -17,7 +17,7 @@ from .joints import JOINT_NAMES
 from .metrics.average_precision import average_precision, joint_totals, nanmean_total
 from .metrics.clear_mot import MotCounts, mot_metrics, mota
 from .metrics.hota import hota_result
-from .metrics.hota_pt21 import pt21_hota_result
+from .metrics.hota_pt21 import pt21_hota_result, pt21_sequence_row
 from .metrics.idf1 import idf1_result
 from .metrics.inputs import DetectionInput
 from .metrics.oks_stats import oks_summary
@@ -200,6 +200,11 @@ def finalize(stats: SequenceStats, *, per_sequence: bool = False, bootstrap: int
         "num_sequences": len(stats.names),
     }
     result.update(_blocks(stats, stats.records))
+    if "posetrack21_hota" in result:  # the kit's per-sequence table
+        result["posetrack21_hota_sequences"] = {
+            name: pt21_sequence_row(rec.posetrack21_hota) for name, rec in zip(stats.names, stats.records)
+            if rec.posetrack21_hota is not None
+        }
     if bootstrap and stats.records:
         result["ci95"] = _confidence_intervals(stats, bootstrap, seed)
     if extended:

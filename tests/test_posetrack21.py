@@ -169,6 +169,22 @@ def test_empty_frame_fix_is_the_only_difference_from_the_unpatched_kit():
     assert kit["HOTA"][:, -1].mean() < ours["HOTA"][:, -1].mean()
 
 
+@pytest.mark.parametrize(("case", "table"), [
+    ("basic", "kit_sequences.txt"), ("crowded", "kit_sequences.txt"), ("empty_frames", "kit_fixed_sequences.txt"),
+])
+def test_per_sequence_table_is_the_kits(case, table):
+    """The kit's per-sequence rows: each sequence's Total column before combining (means over the
+    joints, DetA and HOTA included), which the Summary does not reproduce for one sequence."""
+    from evaluator.metrics.hota_pt21 import format_pt21_sequences
+
+    gt, pred = load(case)
+    result = evaluate(gt, pred, bootstrap=0)
+    ours = format_pt21_sequences(result["posetrack21_hota_sequences"]).splitlines()
+    kit = (DATA / case / table).read_text().splitlines()
+    assert [line.rstrip() for line in ours] == [line.rstrip() for line in kit]
+    assert set(result["posetrack21_hota_sequences"]) == set(gt)
+
+
 @pytest.mark.parametrize(("case", "summary", "results"), [
     ("basic", "kit_summary.txt", "kit_pose_hota_results.txt"),
     ("crowded", "kit_summary.txt", "kit_pose_hota_results.txt"),
@@ -254,8 +270,8 @@ def test_reading_as_posetrack18_changes_no_other_output():
     gt18, pred18 = load("basic", "posetrack18")
     a = evaluate(gt21, pred21, bootstrap=50, per_sequence=True)
     b = evaluate(gt18, pred18, bootstrap=50, per_sequence=True)
-    assert "posetrack21_hota" in a and "posetrack21_hota" not in b
-    del a["posetrack21_hota"]
+    assert "posetrack21_hota" in a and "posetrack21_hota" not in b and "posetrack21_hota_sequences" not in b
+    del a["posetrack21_hota"], a["posetrack21_hota_sequences"]
     for block in a["per_sequence"].values():
         del block["posetrack21_hota"]
     assert a == b

@@ -202,6 +202,55 @@ def pt21_hota_fields(stats: Pt21HotaStats) -> dict[str, np.ndarray]:
     return res
 
 
+# The order of the kit's per-sequence table (a sequence's result fields as the kit creates them).
+SEQUENCE_ORDER = FLOAT_ARRAY_FIELDS + INTEGER_ARRAY_FIELDS + FLOAT_FIELDS + INTEGER_FIELDS
+
+
+def pt21_sequence_row(stats: Pt21HotaStats) -> dict[str, float | int]:
+    """One sequence's row of the kit's per-sequence table: its Total column *before* combining,
+    which for every float field is the mean over the 15 joints of the per-joint values (DetA and
+    HOTA included), counts summed; float fields in percent, array fields averaged over alphas."""
+    tp, fn, fp = (getattr(stats, f)[:, :NUM_JOINTS] for f in ("tp", "fn", "fp"))
+    res = {name: getattr(stats, key)[:, :NUM_JOINTS] / np.maximum(1.0, tp) for name, key in
+           (("AssA", "assa"), ("AssRe", "assre"), ("AssPr", "asspr"), ("FragA", "fraga"))}
+    res["LocA"] = np.maximum(1e-10, stats.loca[:, :NUM_JOINTS]) / np.maximum(1e-10, tp)
+    res["DetRe"] = tp / np.maximum(1, tp + fn)
+    res["DetPr"] = tp / np.maximum(1, tp + fp)
+    res["DetA"] = tp / np.maximum(1, tp + fn + fp)
+    res["HOTA"] = np.sqrt(res["DetA"] * res["AssA"])
+    res["RHOTA"] = np.sqrt(res["DetRe"] * res["AssA"])
+    res["FA-HOTA"] = np.sqrt(res["DetA"] * np.sqrt(res["AssA"] * res["FragA"]))
+    res["FA-RHOTA"] = np.sqrt(res["DetRe"] * np.sqrt(res["AssA"] * res["FragA"]))
+    row: dict[str, float | int] = {}
+    for name in SEQUENCE_ORDER:
+        if name in FLOAT_ARRAY_FIELDS:
+            row[name] = float(100.0 * np.mean(res[name].mean(axis=1)))
+        elif name in INTEGER_ARRAY_FIELDS:
+            counts = {"HOTA_TP": tp, "HOTA_FN": fn, "HOTA_FP": fp}[name]
+            row[name] = int(np.mean(counts.sum(axis=1)))
+        elif name == "HOTALocA(0)":
+            row[name] = float(100.0 * np.mean(res["HOTA"][0] * res["LocA"][0]))
+        elif name in FLOAT_FIELDS:
+            row[name] = float(100.0 * np.mean(res[name.removesuffix("(0)")][0]))
+        else:
+            counts = {"HOTA_TP(0)": tp, "HOTA_FN(0)": fn, "HOTA_FP(0)": fp}[name]
+            row[name] = int(counts[0].sum())
+    return row
+
+
+def format_pt21_sequences(rows: dict[str, dict[str, float | int]]) -> str:
+    """The kit's per-sequence table (``print_table``, before its Summary): one row per sequence
+    file, the Total column of each field."""
+
+    def row(cells: Seq[str]) -> str:
+        return f"{cells[0]:<25}" + "".join(f"{c:<15}" for c in cells[1:])
+
+    lines = [row(["Sequence", *SEQUENCE_ORDER])]
+    for name in sorted(rows):
+        lines.append(row([f"{name}.json", *(_cell(rows[name][f]) for f in SEQUENCE_ORDER)]))
+    return "\n".join(lines)
+
+
 def pt21_hota_result(stats: Pt21HotaStats) -> dict[str, Any]:
     """The kit's Summary table as JSON: each field per joint (this project's joint names) and
     ``total``, in the kit's print order; float fields in percent (array fields: mean over the
