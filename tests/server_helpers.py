@@ -24,7 +24,8 @@ import pytest
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
 PG_ADMIN_DSN = "host=127.0.0.1 port=5432 user=postgres dbname=postgres connect_timeout=2"
-REDIS_DBS = range(8, 16)  # dedicated to the server tests; each test session claims one
+REDIS_DBS = range(1, 16)  # dedicated to the server tests (0 is left to a developer's own server); a test claims one
+REDIS_CLAIM_WAIT = 300
 
 
 def free_port() -> int:
@@ -82,13 +83,21 @@ def fresh_redis_db():
     if reason := redis_reachable():
         pytest.skip(reason)
     owner = uuid.uuid4().hex
-    for db in REDIS_DBS:
-        client = redis.Redis(host="127.0.0.1", port=6379, db=db)
-        if client.set("posetrack-test-session", owner, nx=True, ex=1800):
-            break
-    else:
-        pytest.skip(f"every Redis db in {list(REDIS_DBS)} at 127.0.0.1:6379 is claimed by another test session "
-                    "(key posetrack-test-session; claims expire after 30 min)")
+    deadline = time.monotonic() + REDIS_CLAIM_WAIT
+    while True:  # several pytest processes (xdist) and sessions share the server: wait for a free db
+        for db in REDIS_DBS:
+            client = redis.Redis(host="127.0.0.1", port=6379, db=db)
+            if client.set("posetrack-test-session", owner, nx=True, ex=1800):
+                break
+            client.close()
+        else:
+            if time.monotonic() > deadline:
+                raise RuntimeError(f"every Redis db in {list(REDIS_DBS)} at 127.0.0.1:6379 stayed claimed by other "
+                                   f"tests for {REDIS_CLAIM_WAIT} s (key posetrack-test-session; claims expire "
+                                   "after 30 min): fewer pytest workers (PYTEST_WORKERS) or a Redis of its own")
+            time.sleep(0.2)
+            continue
+        break
     for key in client.keys("*"):
         if key != b"posetrack-test-session":
             client.delete(key)
