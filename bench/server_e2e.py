@@ -24,10 +24,9 @@ import time
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(REPO / "tests"))
 
 import httpx  # noqa: E402
-from server_helpers import (  # noqa: E402
+from server.devstack import (  # noqa: E402
     api_server,
     celery_worker,
     fresh_postgres_database,

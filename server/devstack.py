@@ -1,0 +1,203 @@
+"""A local server stack for tests and benchmarks: fresh PostgreSQL databases and Redis dbs, and
+real ``celery worker`` / ``posetrack-server serve`` subprocesses on free loopback ports.
+
+PostgreSQL: 127.0.0.1:5432 (user postgres, trust auth), a new database per session, dropped
+afterwards. Redis: 127.0.0.1:6379, a db number claimed per session by a lock key, flushed.
+``bench/`` and ``tests/server_helpers.py`` use it; nothing in the server imports it.
+"""
+
+from __future__ import annotations
+
+import io
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+import uuid
+import zipfile
+from contextlib import contextmanager
+from pathlib import Path
+
+import httpx
+
+REPO_ROOT = Path(__file__).resolve().parent.parent  # the checkout: the processes run from it
+PG_ADMIN_DSN = "host=127.0.0.1 port=5432 user=postgres dbname=postgres connect_timeout=2"
+REDIS_DBS = range(8, 16)  # dedicated to the server tests; each test session claims one
+
+
+class StackUnavailable(RuntimeError):
+    """PostgreSQL or Redis cannot be reached, or no Redis db is free (the message says which)."""
+
+
+def free_port() -> int:
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        return sock.getsockname()[1]
+
+
+def postgres_reachable() -> str | None:
+    try:
+        import psycopg
+
+        with psycopg.connect(PG_ADMIN_DSN, autocommit=True) as connection:
+            connection.execute("SELECT 1")
+        return None
+    except Exception as exc:  # noqa: BLE001
+        return f"PostgreSQL unreachable at 127.0.0.1:5432 ({type(exc).__name__}: {exc})"
+
+
+def redis_reachable() -> str | None:
+    try:
+        import redis
+
+        redis.Redis(host="127.0.0.1", port=6379, socket_timeout=1, socket_connect_timeout=1).ping()
+        return None
+    except Exception as exc:  # noqa: BLE001
+        return f"Redis unreachable at 127.0.0.1:6379 ({type(exc).__name__}: {exc})"
+
+
+@contextmanager
+def fresh_postgres_database():
+    """Yield the SQLAlchemy URL of a new empty database; drop it afterwards."""
+    import psycopg
+
+    if reason := postgres_reachable():
+        raise StackUnavailable(reason)
+    name = f"posetrack_test_{uuid.uuid4().hex[:10]}"
+    with psycopg.connect(PG_ADMIN_DSN, autocommit=True) as connection:
+        connection.execute(f'CREATE DATABASE "{name}"')
+    try:
+        yield f"postgresql+psycopg://postgres@127.0.0.1:5432/{name}"
+    finally:
+        with psycopg.connect(PG_ADMIN_DSN, autocommit=True) as connection:
+            connection.execute(f'DROP DATABASE IF EXISTS "{name}" WITH (FORCE)')
+
+
+@contextmanager
+def fresh_redis_db():
+    """Yield the URL of a Redis db claimed for this test session (a lock key, so concurrent test
+    sessions never share a queue), flushed before and after use."""
+    import redis
+
+    if reason := redis_reachable():
+        raise StackUnavailable(reason)
+    owner = uuid.uuid4().hex
+    for db in REDIS_DBS:
+        client = redis.Redis(host="127.0.0.1", port=6379, db=db)
+        if client.set("posetrack-test-session", owner, nx=True, ex=1800):
+            break
+    else:
+        raise StackUnavailable(f"every Redis db in {list(REDIS_DBS)} is in use by another test session")
+    for key in client.keys("*"):
+        if key != b"posetrack-test-session":
+            client.delete(key)
+    try:
+        yield f"redis://127.0.0.1:6379/{db}"
+    finally:
+        client.flushdb()
+        client.close()
+
+
+def server_env(data_dir: Path, database_url: str | None = None, broker_url: str | None = None, **extra) -> dict:
+    env = {k: v for k, v in os.environ.items() if not k.startswith("POSETRACK_")}
+    env["POSETRACK_DATA_DIR"] = str(data_dir)
+    if database_url:
+        env["POSETRACK_DATABASE_URL"] = database_url
+    if broker_url:
+        env["POSETRACK_BROKER_URL"] = broker_url
+    for key, value in extra.items():
+        env[f"POSETRACK_{key.upper()}"] = str(value)
+    env["PYTHONUNBUFFERED"] = "1"
+    return env
+
+
+def run_cli(args: list[str], env: dict, timeout: float = 120) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "server.cli", *args], env=env, cwd=REPO_ROOT,
+                          capture_output=True, text=True, timeout=timeout)
+
+
+class Process:
+    """A subprocess whose output goes to a log file; stopped with SIGTERM, then SIGKILL."""
+
+    def __init__(self, args: list[str], env: dict, log_path: Path):
+        self.log_path = log_path
+        self._log = open(log_path, "wb")
+        self.popen = subprocess.Popen(args, env=env, cwd=REPO_ROOT, stdout=self._log, stderr=subprocess.STDOUT,
+                                      start_new_session=True)
+
+    def log(self) -> str:
+        return self.log_path.read_text(errors="replace")
+
+    def wait_for_log(self, text: str, timeout: float) -> None:
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            if text in self.log():
+                return
+            if self.popen.poll() is not None:
+                raise RuntimeError(f"process exited ({self.popen.returncode}):\n{self.log()[-3000:]}")
+            time.sleep(0.1)
+        raise TimeoutError(f"{text!r} not seen within {timeout} s:\n{self.log()[-3000:]}")
+
+    def kill(self, sig=signal.SIGKILL) -> None:
+        if self.popen.poll() is None:
+            os.killpg(self.popen.pid, sig)
+            self.popen.wait(10)
+
+    def stop(self) -> None:
+        if self.popen.poll() is None:
+            os.killpg(self.popen.pid, signal.SIGTERM)
+            try:
+                self.popen.wait(15)
+            except subprocess.TimeoutExpired:
+                os.killpg(self.popen.pid, signal.SIGKILL)
+                self.popen.wait(5)
+        self._log.close()
+
+
+@contextmanager
+def celery_worker(env: dict, log_path: Path, concurrency: int = 1):
+    """A real ``celery worker`` subprocess (prefork) with the beat sweep embedded."""
+    worker = Process([sys.executable, "-m", "celery", "-A", "server.worker.celery_app", "worker",
+                      "--loglevel=info", f"--concurrency={concurrency}", "-Q", "posetrack", "--beat",
+                      "--without-gossip", "--without-mingle", "--without-heartbeat",
+                      "-s", str(log_path.with_suffix(".beat"))], env, log_path)
+    try:
+        worker.wait_for_log("ready.", timeout=60)
+        yield worker
+    finally:
+        worker.stop()
+
+
+@contextmanager
+def api_server(env: dict, log_path: Path, *, embedded: bool):
+    """``posetrack-server serve`` on a free loopback port; yields its base URL."""
+    port = free_port()
+    args = [sys.executable, "-m", "server.cli", "serve", "--host", "127.0.0.1", "--port", str(port)]
+    if embedded:
+        args.append("--embedded")
+    server = Process(args, env, log_path)
+    base = f"http://127.0.0.1:{port}"
+    try:
+        deadline = time.monotonic() + 60
+        while True:
+            try:
+                if httpx.get(f"{base}/health", timeout=1).status_code in (200, 503):
+                    break
+            except httpx.TransportError:
+                pass
+            if server.popen.poll() is not None or time.monotonic() > deadline:
+                raise RuntimeError(f"server did not start:\n{server.log()[-3000:]}")
+            time.sleep(0.1)
+        yield base
+    finally:
+        server.stop()
+
+
+def zip_folder(folder: Path, prefix: str = "") -> bytes:
+    buffer = io.BytesIO()
+    with zipfile.ZipFile(buffer, "w", zipfile.ZIP_DEFLATED) as bundle:
+        for path in sorted(folder.glob("*.json")):
+            bundle.write(path, prefix + path.name)
+    return buffer.getvalue()
