@@ -41,12 +41,25 @@ import numpy as np
 
 from evaluator.joints import NUM_JOINTS
 
+from .logistic import fit_logistic_l2, linear_predictor
 from .pairwise_features import (  # noqa: F401  (re-exported: the models' feature set)
-    _logit, SPATIAL_DIM, TEMPORAL_DIM, UNARY_DIM, candidate_scales, quadratic_features, spatial_offsets, temporal_features,
-    tree_features, unary_features,
+    SPATIAL_DIM,
+    TEMPORAL_DIM,
+    UNARY_DIM,
+    _logit,
+    candidate_scales,
+    quadratic_features,
+    spatial_offsets,
+    temporal_features,
+    tree_features,
+    unary_features,
 )
 from .pairwise_labels import (  # noqa: F401  (re-exported: the training labels)
-    PCKH_THRESHOLD, _box_pair_labels, _frame_pairs, _in_box_candidates, match_candidates,
+    PCKH_THRESHOLD,
+    _box_pair_labels,
+    _frame_pairs,
+    _in_box_candidates,
+    match_candidates,
 )
 
 TRAIN_TAU = 0.2  # train on the candidates the baselines keep
@@ -103,7 +116,7 @@ class SpatialGrid:
                 + ty * ((1 - tx) * t[lo, hi, y0 + 1, x0] + tx * t[lo, hi, y0 + 1, x0 + 1]))
 
     @staticmethod
-    def from_trees(model) -> "SpatialGrid":
+    def from_trees(model) -> SpatialGrid:
         axis = -GRID_HALF_WIDTH + GRID_STEP * np.arange(int(round(2 * GRID_HALF_WIDTH / GRID_STEP)) + 1)
         g = axis.size
         gy, gx = np.meshgrid(axis, axis, indexing="ij")
@@ -161,7 +174,7 @@ class PairwiseModels:
 
     def temporal_probability(self, corr, gap, xy_a, xy_b, score_a, score_b, scale) -> np.ndarray:
         feats = temporal_features(corr, gap, xy_a, xy_b, score_a, score_b, scale)
-        return _sigmoid(self.temporal_intercept + feats @ self.temporal_coef)
+        return _sigmoid(linear_predictor(feats, self.temporal_coef, self.temporal_intercept))
 
 
 def _fit_trees(x: np.ndarray, y: np.ndarray, seed: int):
@@ -185,10 +198,10 @@ def _fit_trees(x: np.ndarray, y: np.ndarray, seed: int):
 def _fit_logistic(x: np.ndarray, y: np.ndarray, seed: int) -> tuple[np.ndarray, float]:
     """Standardised L2 logistic regression (C = 1), scaling folded back into the coefficients.
 
+    Fitted by :func:`baselines.logistic.fit_logistic_l2` (no BLAS, Newton to convergence), not
+    scikit-learn's lbfgs, whose BLAS products made the fit depend on the CPU's OpenBLAS kernel.
     A set with one class only yields a constant model at the smoothed rate (n+ + 1) / (n + 2).
     """
-    from sklearn.linear_model import LogisticRegression
-
     if x.shape[0] > MAX_SAMPLES:
         keep = np.sort(np.random.default_rng(seed).choice(x.shape[0], MAX_SAMPLES, replace=False))
         x, y = x[keep], y[keep]
@@ -199,10 +212,9 @@ def _fit_logistic(x: np.ndarray, y: np.ndarray, seed: int) -> tuple[np.ndarray, 
     mean = x.mean(axis=0)
     std = x.std(axis=0)
     std[std < 1e-12] = 1.0
-    model = LogisticRegression(C=1.0, max_iter=1000, solver="lbfgs")
-    model.fit((x - mean) / std, y.astype(int))
-    coef = model.coef_[0] / std
-    intercept = float(model.intercept_[0] - coef @ mean)
+    coef, intercept = fit_logistic_l2((x - mean) / std, y.astype(bool), c=1.0)
+    coef = coef / std
+    intercept = intercept - float(np.sum(coef * mean))
     return coef, intercept
 
 

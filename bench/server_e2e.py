@@ -23,10 +23,9 @@ import sys
 import time
 from pathlib import Path
 
-REPO = Path(__file__).resolve().parent.parent
+import httpx
 
-import httpx  # noqa: E402
-from server.devstack import (  # noqa: E402
+from server.devstack import (
     api_server,
     celery_worker,
     fresh_postgres_database,
@@ -37,6 +36,8 @@ from server.devstack import (  # noqa: E402
     server_env,
     zip_folder,
 )
+
+REPO = Path(__file__).resolve().parent.parent
 
 CHALLENGE, TASK, SPLIT = "bench", "pose-tracking", "val"
 
@@ -152,7 +153,7 @@ def leaderboard_latencies(base: str, clients: int, requests_each: int) -> list[f
 
 def percentile(values: list[float], q: float) -> float:
     ordered = sorted(values)
-    return ordered[min(len(ordered) - 1, int(round(q / 100 * (len(ordered) - 1))))]
+    return ordered[min(len(ordered) - 1, round(q / 100 * (len(ordered) - 1)))]
 
 
 def report_mode(name: str, pairs: list[tuple[float, float]], board: list[float]) -> None:

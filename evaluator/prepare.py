@@ -13,6 +13,7 @@ import numpy as np
 
 from .geometry import head_sizes, strictly_inside
 from .joints import NUM_JOINTS
+from .metrics.exact_mean import nan_row_mean
 from .model import OCCLUDED, Sequence
 from .protocols import Protocol
 
@@ -67,6 +68,7 @@ def align_frames(gt: Sequence, pred: Sequence, by: str) -> tuple[np.ndarray, str
         matched = int((out >= 0).sum())
         if best is None or matched > best[0]:
             best = (matched, out, key)
+    assert best is not None  # candidates is not empty
     return best[1], best[2]
 
 
@@ -133,10 +135,8 @@ def prepare(gt: Sequence, pred: Sequence | None, protocol: Protocol) -> EvalPers
 
     gt_heads = head_sizes(gt.head_boxes[g_sel])
     scores = np.where(np.isnan(pr_scores), protocol.missing_score, pr_scores)
-    with np.errstate(invalid="ignore"):
-        given = np.where(pr_has, pr_scores, np.nan)
-        counts = np.count_nonzero(~np.isnan(given), axis=1)
-        mean_joint = np.where(counts > 0, np.nansum(given, axis=1) / np.maximum(counts, 1), np.nan)
+    # Exact mean: a person whose every joint scores t passes the sweep's threshold t (issue 16.7).
+    mean_joint = nan_row_mean(np.where(pr_has, pr_scores, np.nan))
     person_score = np.where(np.isnan(pr_given_score), mean_joint, pr_given_score)
 
     # Prediction frames may come in another order than the GT's: sort persons by evaluated frame.

@@ -45,7 +45,8 @@ def postgres_reachable() -> str | None:
             connection.execute("SELECT 1")
         return None
     except Exception as exc:  # noqa: BLE001
-        return f"PostgreSQL unreachable at 127.0.0.1:5432 ({type(exc).__name__}: {exc})"
+        return (f"PostgreSQL unreachable at 127.0.0.1:5432 ({type(exc).__name__}: {exc}); scripts/test starts it "
+                "(scripts/services: pg_ctlcluster ... main start)")
 
 
 def redis_reachable() -> str | None:
@@ -55,7 +56,8 @@ def redis_reachable() -> str | None:
         redis.Redis(host="127.0.0.1", port=6379, socket_timeout=1, socket_connect_timeout=1).ping()
         return None
     except Exception as exc:  # noqa: BLE001
-        return f"Redis unreachable at 127.0.0.1:6379 ({type(exc).__name__}: {exc})"
+        return (f"Redis unreachable at 127.0.0.1:6379 ({type(exc).__name__}: {exc}); scripts/test starts it "
+                "(scripts/services: redis-server --daemonize yes --port 6379)")
 
 
 @contextmanager
@@ -89,7 +91,8 @@ def fresh_redis_db():
         if client.set("posetrack-test-session", owner, nx=True, ex=1800):
             break
     else:
-        raise StackUnavailable(f"every Redis db in {list(REDIS_DBS)} is in use by another test session")
+        raise StackUnavailable(f"every Redis db in {list(REDIS_DBS)} at 127.0.0.1:6379 is claimed by another test "
+                               "session (key posetrack-test-session; claims expire after 30 min)")
     for key in client.keys("*"):
         if key != b"posetrack-test-session":
             client.delete(key)
@@ -123,7 +126,7 @@ class Process:
 
     def __init__(self, args: list[str], env: dict, log_path: Path):
         self.log_path = log_path
-        self._log = open(log_path, "wb")
+        self._log = open(log_path, "wb")  # noqa: SIM115  (open while the process runs; stop() closes it)
         self.popen = subprocess.Popen(args, env=env, cwd=REPO_ROOT, stdout=self._log, stderr=subprocess.STDOUT,
                                       start_new_session=True)
 
@@ -201,3 +204,44 @@ def zip_folder(folder: Path, prefix: str = "") -> bytes:
         for path in sorted(folder.glob("*.json")):
             bundle.write(path, prefix + path.name)
     return buffer.getvalue()
+
+
+# --- a migrated database with accounts and GTs, and test data ---------------------------------
+
+def make_settings(data_dir: Path, **overrides):
+    from server.settings import Settings
+
+    values = dict(embedded=True, data_dir=data_dir, daily_quota=50, total_quota=100, write_rate_per_minute=0,
+                  failed_logins_per_minute=0, sweep_interval_seconds=3600)  # limits: off unless a test sets them
+    values.update(overrides)
+    return Settings(**values)
+
+
+def prepare_database(settings, gts: list[tuple[str, str, str, Path, str]]):
+    """Migrate, create admin/user/other tokens and load the given (challenge, task, split, dir, protocol) GTs."""
+    from server import migrate
+    from server.db import Database
+    from server.services import accounts, catalog
+
+    settings.ensure_dirs()
+    migrate.upgrade(settings.resolved_database_url)
+    db = Database(settings.resolved_database_url)
+    with db.session() as session:
+        _, admin_token = accounts.create_user(session, "admin", "hosts", admin=True)
+        _, user_token = accounts.create_user(session, "alice", "team-a")
+        _, other_token = accounts.create_user(session, "bob", "team-b")
+        for challenge, task, split, folder, protocol in gts:
+            catalog.load_gt(session, settings, challenge, task, split, folder, protocol=protocol)
+    return db, admin_token, user_token, other_token
+
+
+def degraded_copy(source: Path, target: Path, keep_every: int = 2) -> Path:
+    """Predictions with only every ``keep_every``-th person kept: a worse, still valid submission."""
+    import orjson
+
+    target.mkdir(parents=True, exist_ok=True)
+    for path in sorted(source.glob("*.json")):
+        doc = orjson.loads(path.read_bytes())
+        doc["annotations"] = doc["annotations"][::keep_every]
+        (target / path.name).write_bytes(orjson.dumps(doc))
+    return target

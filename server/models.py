@@ -6,7 +6,7 @@ Timestamps are stored in UTC (naive on SQLite, so read them through :func:`as_ut
 
 from __future__ import annotations
 
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 
 from sqlalchemy import (
     Boolean,
@@ -20,7 +20,10 @@ from sqlalchemy import (
     Text,
     UniqueConstraint,
 )
+from sqlalchemy import false as sa_false
 from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column, relationship
+
+from .tasks import TASK_NAMES
 
 # Deterministic constraint names, so migrations can drop and batch-alter them on every backend.
 NAMING = {
@@ -31,21 +34,22 @@ NAMING = {
     "pk": "pk_%(table_name)s",
 }
 
-TASK_KINDS = ("pose-estimation", "pose-tracking", "body-3d", "hand-3d")
+TASK_KINDS = TASK_NAMES  # server/tasks.py defines what each task is
 SPLIT_NAMES = ("val", "test")
 PROTOCOLS = ("posetrack", "poseval")
 STATUSES = ("queued", "running", "finished", "failed", "cancelled")
+# An evaluation (never a submission) may also be "pending": a rescore waiting for idle capacity.
 ACTIVE_STATUSES = ("queued", "running")
 
 
 def utcnow() -> datetime:
-    return datetime.now(timezone.utc)
+    return datetime.now(UTC)
 
 
 def as_utc(moment: datetime | None) -> datetime | None:
     if moment is None or moment.tzinfo is not None:
         return moment
-    return moment.replace(tzinfo=timezone.utc)
+    return moment.replace(tzinfo=UTC)
 
 
 class Base(DeclarativeBase):
@@ -131,7 +135,8 @@ class GtVersion(Base):
 
 class Submission(Base):
     __tablename__ = "submissions"
-    __table_args__ = (Index("ix_submissions_team_split_created", "team_id", "split_id", "created_at"),)
+    __table_args__ = (Index("ix_submissions_team_split_created", "team_id", "split_id", "created_at"),
+                      Index("ix_submissions_team_idempotency_key", "team_id", "idempotency_key", unique=True))
     id: Mapped[int] = mapped_column(primary_key=True)
     split_id: Mapped[int] = mapped_column(ForeignKey("splits.id"), index=True)
     team_id: Mapped[int] = mapped_column(ForeignKey("teams.id"))
@@ -151,6 +156,9 @@ class Submission(Base):
     upload_dir: Mapped[str] = mapped_column(String(500))  # relative to data_dir
     upload_sha256: Mapped[str] = mapped_column(String(64))
     num_sequences: Mapped[int] = mapped_column(Integer)
+    # The upload's Idempotency-Key header: a retry with the same key gets this submission back
+    # (unique per team; NULL for uploads without one).
+    idempotency_key: Mapped[str | None] = mapped_column(String(200))
     # The evaluation shown on leaderboards; no FK constraint, which would make the two tables
     # a cycle that SQLite migrations cannot create.
     current_evaluation_id: Mapped[int | None] = mapped_column(Integer)
@@ -182,6 +190,24 @@ class Evaluation(Base):
     finished_at: Mapped[datetime | None] = mapped_column(DateTime(timezone=True))
     results_json: Mapped[str | None] = mapped_column(Text)  # the evaluator's JSON, NaN as null
     created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
+    # Liveness of a running claim (services/evaluation/liveness.py): the worker's last heartbeat;
+    # for a chord, its chunk count, the chunks finished and the broker's run id at launch.
+    heartbeat_at: Mapped[datetime | None] = mapped_column(DateTime(timezone=True))
+    chunks_total: Mapped[int | None] = mapped_column(Integer)
+    chunks_done: Mapped[int] = mapped_column(Integer, default=0, server_default="0")
+    broker_run_id: Mapped[str | None] = mapped_column(String(64))
+    # Made by an automatic rescore (services/evaluation/rescore.py), not by an upload.
+    is_rescore: Mapped[bool] = mapped_column(Boolean, default=False, server_default=sa_false())
+
+
+class RescoreControl(Base):
+    """One row (id 1): whether automatic rescoring is paused, by whom and since when."""
+
+    __tablename__ = "rescore_control"
+    id: Mapped[int] = mapped_column(primary_key=True)
+    paused: Mapped[bool] = mapped_column(Boolean, default=False)
+    changed_at: Mapped[datetime | None] = mapped_column(DateTime(timezone=True))
+    changed_by: Mapped[str | None] = mapped_column(String(100))
 
 
 class ResultRow(Base):

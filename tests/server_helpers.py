@@ -10,7 +10,7 @@ from __future__ import annotations
 import subprocess
 import sys
 import time
-from contextlib import contextmanager
+from contextlib import ExitStack, contextmanager
 from pathlib import Path
 
 import httpx
@@ -18,32 +18,74 @@ import pytest
 
 from server import devstack
 from server.devstack import (  # noqa: F401  (the stack helpers the server tests use)
-    PG_ADMIN_DSN, REDIS_DBS, REPO_ROOT, Process, StackUnavailable, api_server, celery_worker, free_port,
-    postgres_reachable, redis_reachable, run_cli, server_env, zip_folder,
+    REPO_ROOT,
+    Process,
+    StackUnavailable,
+    api_server,
+    celery_worker,
+    degraded_copy,
+    free_port,
+    make_settings,
+    postgres_reachable,
+    prepare_database,
+    redis_reachable,
+    run_cli,
+    server_env,
+    zip_folder,
 )
 
 
 @contextmanager
 def fresh_postgres_database():
     """``devstack.fresh_postgres_database``; the test skips, with the reason, when PostgreSQL is down."""
-    if reason := postgres_reachable():
-        pytest.skip(reason)
-    with devstack.fresh_postgres_database() as url:
+    with _skip_unavailable(devstack.fresh_postgres_database()) as url:
         yield url
 
 
 @contextmanager
 def fresh_redis_db():
     """``devstack.fresh_redis_db``; the test skips, with the reason, when Redis is down or full."""
-    context = devstack.fresh_redis_db()
-    try:
-        url = context.__enter__()
-    except StackUnavailable as exc:
-        pytest.skip(str(exc))
-    try:
+    with _skip_unavailable(devstack.fresh_redis_db()) as url:
         yield url
+
+
+@contextmanager
+def _skip_unavailable(context):
+    """Enter ``context``; a :class:`StackUnavailable` on entry skips the test with its message."""
+    with ExitStack() as stack:
+        try:
+            value = stack.enter_context(context)
+        except StackUnavailable as exc:
+            pytest.skip(str(exc))
+        yield value
+
+
+def task_outcome(env: dict, submission_id: int, timeout: float = 60):
+    """The ``server.evaluate`` task of the submission's newest outbox message as Celery's result
+    backend holds it (state and return value or exception): what a worker did, read from the
+    backend instead of the worker's log text. ``env`` is a :func:`server_env` with database and
+    broker."""
+    from sqlalchemy import select
+
+    from server.db import Database
+    from server.models import Evaluation, OutboxMessage
+    from server.services.evaluation import delivery_id
+    from server.settings import Settings
+    from server.worker.celery_app import make_celery
+
+    db = Database(env["POSETRACK_DATABASE_URL"])
+    try:
+        with db.read_session() as session:
+            message = session.scalars(select(OutboxMessage).join(Evaluation)
+                                      .where(Evaluation.submission_id == submission_id)
+                                      .order_by(OutboxMessage.id.desc())).first()
+            delivery = delivery_id(message)
     finally:
-        context.__exit__(None, None, None)
+        db.dispose()
+    celery = make_celery(Settings(broker_url=env["POSETRACK_BROKER_URL"], data_dir=Path(env["POSETRACK_DATA_DIR"])))
+    result = celery.AsyncResult(delivery)
+    value = result.get(timeout=timeout, propagate=False)
+    return result.state, value
 
 
 def submit(client, base: str, token: str, challenge: str, task: str, split: str, payload: bytes,
@@ -89,33 +131,6 @@ class EmbeddedEnv:
     other_token: str
 
 
-def make_settings(data_dir: Path, **overrides):
-    from server.settings import Settings
-
-    values = dict(embedded=True, data_dir=data_dir, daily_quota=50, total_quota=100, write_rate_per_minute=0,
-                  sweep_interval_seconds=3600)
-    values.update(overrides)
-    return Settings(**values)
-
-
-def prepare_database(settings, gts: list[tuple[str, str, str, Path, str]]):
-    """Migrate, create admin/user/other tokens and load the given (challenge, task, split, dir, protocol) GTs."""
-    from server import migrate
-    from server.db import Database
-    from server.services import accounts, catalog
-
-    settings.ensure_dirs()
-    migrate.upgrade(settings.resolved_database_url)
-    db = Database(settings.resolved_database_url)
-    with db.session() as session:
-        _, admin_token = accounts.create_user(session, "admin", "hosts", admin=True)
-        _, user_token = accounts.create_user(session, "alice", "team-a")
-        _, other_token = accounts.create_user(session, "bob", "team-b")
-        for challenge, task, split, folder, protocol in gts:
-            catalog.load_gt(session, settings, challenge, task, split, folder, protocol=protocol)
-    return db, admin_token, user_token, other_token
-
-
 @contextmanager
 def embedded_env(data_dir: Path, gts, *, start_worker: bool = True, **overrides):
     """The app on SQLite; with ``start_worker=False`` queued work waits for :func:`drain`."""
@@ -151,18 +166,6 @@ def drain(env: EmbeddedEnv) -> list[str]:
         evaluation_id, delivery = dispatcher.take()
         outcomes.append(evaluation.run_in_process(env.db, env.settings, evaluation_id, delivery))
     return outcomes
-
-
-def degraded_copy(source: Path, target: Path, keep_every: int = 2) -> Path:
-    """Predictions with only every ``keep_every``-th person kept: a worse, still valid submission."""
-    import orjson
-
-    target.mkdir(parents=True, exist_ok=True)
-    for path in sorted(source.glob("*.json")):
-        doc = orjson.loads(path.read_bytes())
-        doc["annotations"] = doc["annotations"][::keep_every]
-        (target / path.name).write_bytes(orjson.dumps(doc))
-    return target
 
 
 # --- 3D tasks (body-3d, hand-3d) ----------------------------------------------------------------

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-
 import numpy as np
 import pytest
 
@@ -117,7 +116,6 @@ def test_connected_relabel_splits_a_disconnected_label():
 
 
 def test_bioimage_solver_agrees_with_numpy_on_easy_graph():
-    pytest.importorskip("bioimage_cpp")
     problem = _random_problem(5)
     numpy_labels = solve(problem, solver="numpy")
     bio_labels = solve(problem, solver="bioimage")

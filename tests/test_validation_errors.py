@@ -6,11 +6,11 @@ import json
 
 import pytest
 from click.testing import CliRunner
+from posetrack_builders import person, sequence, write
 
 from evaluator.cli import cli
 from evaluator.formats import load_collection
 from evaluator.validation import validate_submission
-from posetrack_builders import person, sequence, write
 
 SEQ = "000001_mpii_test"
 
@@ -157,7 +157,7 @@ def test_unreadable_files(tmp_path, data, found):
 
 def test_all_problems_are_reported_together(tmp_path):
     doc = pred_doc()
-    doc["annotations"][0]["scores"][0] = None
+    doc["annotations"][0]["scores"][0] = "0.5"  # null is "no score" (issue 16.2)
     doc["annotations"][1]["keypoints"] = "oops"
     doc["annotations"][2]["score"] = "high"
     paths = {p.path for p in only(problems_of(tmp_path, {SEQ: doc}))}
@@ -166,7 +166,7 @@ def test_all_problems_are_reported_together(tmp_path):
 
 def test_cli_exits_2_after_printing_every_problem(tmp_path):
     doc = pred_doc()
-    doc["annotations"][0]["scores"][0] = None
+    doc["annotations"][0]["scores"][0] = "0.5"  # null is "no score" (issue 16.2)
     doc["annotations"][1]["track_id"] = -3
     write(tmp_path / "gt", {SEQ: gt_doc()})
     write(tmp_path / "pred", {SEQ: doc})
@@ -176,12 +176,16 @@ def test_cli_exits_2_after_printing_every_problem(tmp_path):
     assert "2 error(s)" in result.output
 
 
-def test_images_disagreeing_with_nframes(tmp_path):
-    doc = pred_doc()
+def test_images_disagreeing_with_nframes_is_a_warning(tmp_path):
+    # Real files do it (issue 16.1); the listed images are the frames. tests/test_formats_realworld.py
+    # evaluates such files end to end.
+    doc = gt_doc()
     del doc["images"][-1]
     doc["annotations"] = [a for a in doc["annotations"] if a["image_id"] in {i["id"] for i in doc["images"]}]
-    problems = only(problems_of(tmp_path, {SEQ: doc}))
-    assert any(p.path == "images" and p.found == "2 frames listed" and "3 frames" in p.expected for p in problems)
+    problems = problems_of(tmp_path, {SEQ: doc}, gt=doc)
+    assert not [p for p in problems if p.severity == "error"], problems
+    assert any(p.severity == "warning" and p.path == "images" and p.found.startswith("2 frame(s) listed")
+               and "nframes says 3" in p.found for p in problems)
 
 
 def test_json_null_document_is_named_as_such(tmp_path):
@@ -199,7 +203,7 @@ def test_may_hold_array_booleans_only_flags_booleans_that_can_be_array_elements(
     assert may_hold_array_booleans(b'{"file_name": "true_story.jpg"}')  # conservative: precise checks decide
 
 
-def test_boolean_keypoint_is_an_error_when_validating_and_a_number_when_evaluating(tmp_path):
+def test_boolean_keypoint_is_an_error_when_validating_and_when_evaluating(tmp_path):
     doc = pred_doc()
     doc["annotations"][1]["keypoints"][4] = True
     doc["annotations"][2]["scores"][0] = False
@@ -214,8 +218,11 @@ def test_boolean_keypoint_is_an_error_when_validating_and_a_number_when_evaluati
     assert [p.found for p in sorted(report.errors, key=lambda p: p.path)] == ["the boolean true", "the boolean false"]
     assert all(p.expected == "a number" for p in report.errors)
     assert SEQ not in collection
-    # Evaluation reads validated input on the fast path: numpy takes the boolean as a number.
+    # Evaluation reads with the same byte scan (the default since issue 20.6); only an explicit
+    # exact_types=False lets numpy take the boolean as a number.
     collection, report = load_collection(folder, "pred")
+    assert not report.ok and SEQ not in collection
+    collection, report = load_collection(folder, "pred", exact_types=False)
     assert report.ok and SEQ in collection
     # The CLI's validate command is the exact one.
     write(tmp_path / "gt", {SEQ: gt_doc()})

@@ -45,8 +45,9 @@ FP = #prediction entries - TP, exactly.
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from dataclasses import dataclass
-from typing import Iterable
+from typing import Any
 
 import numpy as np
 from scipy.optimize import linear_sum_assignment
@@ -75,7 +76,7 @@ class HotaStats(Additive):
     asspr_sum: np.ndarray
     loca_sum: np.ndarray
 
-    def __add__(self, other: "HotaStats") -> "HotaStats":
+    def __add__(self, other: HotaStats) -> HotaStats:
         return HotaStats(*(getattr(self, f) + getattr(other, f) for f in _FIELDS))
 
     def to_array(self) -> np.ndarray:
@@ -83,11 +84,11 @@ class HotaStats(Additive):
         return np.stack([getattr(self, f).astype(np.float64) for f in _FIELDS])
 
     @classmethod
-    def from_array(cls, values: np.ndarray) -> "HotaStats":
+    def from_array(cls, values: np.ndarray) -> HotaStats:
         return cls(*(np.array(values[i], dtype=np.float64) for i in range(len(_FIELDS))))
 
     @classmethod
-    def zeros(cls) -> "HotaStats":
+    def zeros(cls) -> HotaStats:
         return cls.from_array(np.zeros((len(_FIELDS), NUM_JOINTS, NUM_ALPHAS)))
 
 
@@ -303,7 +304,7 @@ def hota_values(counts: np.ndarray) -> dict[str, np.ndarray]:
     }
 
 
-def hota_result(stats: HotaStats) -> dict:
+def hota_result(stats: HotaStats) -> dict[str, Any]:
     """Per-joint and Total HOTA, DetA, DetRe, DetPr, AssA, AssRe, AssPr, LocA in percent.
 
     Each value is the mean over the 19 alphas; ``per_alpha`` gives the Total curves and the pooled
@@ -326,7 +327,7 @@ def hota_result(stats: HotaStats) -> dict:
     per_joint = hota_values(counts)
     totals = hota_values(counts.sum(axis=1))
     empty = (counts[0] + counts[1] + counts[2]).sum(axis=1) == 0  # (15,) nothing to score
-    result: dict = {}
+    result: dict[str, Any] = {}
     for name, values in per_joint.items():
         means = 100.0 * values.mean(axis=1)
         means[empty] = np.nan

@@ -25,8 +25,9 @@ Assumes at most one GT entry per (frame, joint, GT id) and one prediction entry 
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from dataclasses import dataclass
-from typing import Iterable
+from typing import Any
 
 import numpy as np
 from scipy.optimize import linear_sum_assignment
@@ -44,7 +45,7 @@ class IdStats(Additive):
     idfp: np.ndarray  # (15,) int64
     idfn: np.ndarray  # (15,) int64
 
-    def __add__(self, other: "IdStats") -> "IdStats":
+    def __add__(self, other: IdStats) -> IdStats:
         return IdStats(self.idtp + other.idtp, self.idfp + other.idfp, self.idfn + other.idfn)
 
     def to_array(self) -> np.ndarray:
@@ -52,12 +53,12 @@ class IdStats(Additive):
         return np.stack([self.idtp, self.idfp, self.idfn])
 
     @classmethod
-    def from_array(cls, counts: np.ndarray) -> "IdStats":
+    def from_array(cls, counts: np.ndarray) -> IdStats:
         counts = np.asarray(counts, dtype=np.int64)
         return cls(counts[0].copy(), counts[1].copy(), counts[2].copy())
 
     @classmethod
-    def zeros(cls) -> "IdStats":
+    def zeros(cls) -> IdStats:
         return cls.from_array(np.zeros((3, NUM_JOINTS), dtype=np.int64))
 
 
@@ -137,7 +138,7 @@ def idf1_values(idtp: np.ndarray, idfp: np.ndarray, idfn: np.ndarray) -> dict[st
     }
 
 
-def idf1_result(stats: IdStats) -> dict:
+def idf1_result(stats: IdStats) -> dict[str, Any]:
     """Per-joint and Total IDF1 / IDP / IDR (percent) and the counts.
 
     Total pools the counts over the 15 joints before applying the formulas
@@ -156,7 +157,7 @@ def idf1_result(stats: IdStats) -> dict:
     """
     per_joint = idf1_values(stats.idtp, stats.idfp, stats.idfn)
     totals = idf1_values(stats.idtp.sum(), stats.idfp.sum(), stats.idfn.sum())
-    result: dict = {}
+    result: dict[str, Any] = {}
     for name, values in per_joint.items():
         table = {joint: float(values[j]) for j, joint in enumerate(JOINT_NAMES)}
         table["total"] = float(totals[name])

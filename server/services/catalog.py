@@ -15,13 +15,13 @@ from pathlib import Path
 from sqlalchemy import select, update
 from sqlalchemy.orm import Session
 
+from evaluator.errors import Problem
+
+from .. import storage
 from ..models import PROTOCOLS, SPLIT_NAMES, TASK_KINDS, Challenge, GtVersion, Split, Task
 from ..settings import Settings
-from .. import storage
 from . import audit, tasks3d
 from .errors import Forbidden, InvalidUpload, NotFound
-
-from evaluator.errors import Problem
 
 
 @dataclass(frozen=True)
@@ -131,6 +131,9 @@ def load_gt(session: Session, settings: Settings, challenge: str, task: str, spl
     else:
         existing.is_current = True
     session.flush()
+    from .evaluation import rescore  # a new current GT: its split's finished submissions are stale
+
+    rescore.plan(session, [split_row.id])
     audit.record(session, None, "gt.load", f"{challenge}/{task}/{split}", content_hash=content_hash,
                  protocol=protocol, sequences=num_sequences)
     return existing
