@@ -1,11 +1,13 @@
-"""The evaluation service package stays small and acyclic: every module under 400 lines, and no
-import cycle among the server's modules at import time (function-level imports are deferred on
-purpose and not counted)."""
+"""The evaluation service package stays small and acyclic: every module under 400 lines, no import
+cycle among the server's modules at import time, and function-level imports (deferred on purpose)
+close no cycle but the one listed in ``DEFERRED_CYCLE``."""
 
 from __future__ import annotations
 
 import ast
 from pathlib import Path
+
+from test_import_graph import cycles, import_graph
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
 SERVER = REPO_ROOT / "server"
@@ -38,30 +40,6 @@ def test_every_evaluation_module_is_under_400_lines():
     assert len(sizes) >= 8 and max(sizes.values()) < 400, sizes
 
 
-def find_cycles(graph: dict[str, set[str]]) -> list[list[str]]:
-    state: dict[str, int] = {}
-    cycles = []
-
-    def visit(node, stack):
-        state[node] = 1
-        for target in sorted(graph[node]):
-            if state.get(target) == 1:
-                cycles.append(stack[stack.index(target):] + [target])
-            elif target not in state:
-                visit(target, stack + [target])
-        state[node] = 2
-
-    for name in sorted(graph):
-        if name not in state:
-            visit(name, [name])
-    return cycles
-
-
-def test_the_cycle_finder_finds_cycles():
-    assert find_cycles({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}) == [["a", "b", "c", "a"]]
-    assert find_cycles({"a": {"b"}, "b": set()}) == []
-
-
 def test_no_import_cycle_among_server_modules():
     modules = {_module_name(p): p for p in SERVER.rglob("*.py")}
     graph = {name: {m for m in _top_level_imports(path) if m in modules and m != name}
@@ -70,4 +48,18 @@ def test_no_import_cycle_among_server_modules():
     for name in graph:
         graph[name] = {m for m in graph[name] if not m.startswith(name + ".") and not name.startswith(m + ".")}
     assert "server.services.evaluation" in graph["server.services.outbox"]  # the graph sees imports
-    assert find_cycles(graph) == []
+    assert cycles(graph) == []
+
+
+# Evaluation, GT loading, leaderboards and the outbox call each other inside functions (planning a
+# rescore on load-gt, bumping a board on a result, publishing a rescore): the one cycle allowed.
+DEFERRED_CYCLE = {"server.services.catalog", "server.services.leaderboard", "server.services.outbox",
+                  "server.services.evaluation", *(f"server.services.evaluation.{m}" for m in (
+                      "claims", "compute", "liveness", "lookups", "queueing", "rescore"))}
+
+
+def test_function_level_imports_close_no_other_cycle_in_server():
+    graph = import_graph("server")  # every import, also inside functions
+    assert "server.services.upload_validation" in graph["server.services.validation_pool"]  # the graph sees them
+    found = [c for c in cycles(graph) if not set(c) <= DEFERRED_CYCLE]
+    assert not found, "import cycles in server/: " + "; ".join(" <-> ".join(c) for c in found)

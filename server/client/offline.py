@@ -2,7 +2,7 @@
 
 ``validate`` runs exactly what an upload goes through on the server, on this machine: the
 archive checks and unpacking of ``server.storage.store_upload`` (with the server's limits when
-it is asked for them), then ``server.services.validation_pool.check_here`` -- the evaluator's
+it is asked for them), then ``server.services.upload_validation.validate`` -- the evaluator's
 ``load_collection`` + ``validate_submission`` (2D) or ``validate_body3d`` / ``validate_hand3d``
 (3D) against the GT. An upload that passes here passes the server's validation against the same
 GT, and an invalid one gets the same problem list, word for word.
@@ -18,7 +18,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from .. import storage
-from ..services import validation_pool
+from ..services import upload_validation
 from ..services.errors import InvalidUpload, ServiceError
 from ..settings import Settings
 
@@ -89,7 +89,7 @@ def check(packed: Packed, task: str, gt_dir: Path, protocol: str, limits: storag
     try:
         with open(packed.path, "rb") as source:
             stored = storage.store_upload(source, packed.filename, scratch, limits)
-        count, _pred = validation_pool.check_here(task, Path(gt_dir), stored.files_dir, protocol)
+        count, _pred = upload_validation.validate(task, Path(gt_dir), stored.files_dir, protocol)
         return count
     finally:
         shutil.rmtree(scratch, ignore_errors=True)

@@ -18,7 +18,6 @@ import hashlib
 import logging
 import threading
 from dataclasses import dataclass
-from pathlib import Path
 from typing import BinaryIO
 from urllib.parse import urlparse
 
@@ -26,13 +25,13 @@ import orjson
 from sqlalchemy import select, update
 from sqlalchemy.exc import IntegrityError, InterfaceError, OperationalError
 
-from evaluator.errors import InvalidInput, Problem
+from evaluator.errors import Problem
 
 from .. import storage
 from ..db import Database, is_sqlite
 from ..models import ACTIVE_STATUSES, Evaluation, Submission, Team, as_utc, utcnow
 from ..settings import Settings
-from . import audit, evaluation, publisher, quotas, validation_pool
+from . import audit, evaluation, publisher, quotas, upload_validation, validation_pool
 from .accounts import Principal
 from .catalog import SplitRef, current_gt, split_ref
 from .errors import Conflict, Forbidden, InvalidUpload, NotFound, Unavailable
@@ -132,56 +131,6 @@ def _limits(settings: Settings) -> storage.UploadLimits:
                                 settings.max_uncompressed_bytes, settings.max_compression_ratio)
 
 
-def _relative_problems(problems: list[Problem], folder: Path) -> list[Problem]:
-    """Problems name the uploaded member (``000100.json``), not where the server stored it."""
-    prefix = str(folder.resolve())
-    out = []
-    for p in problems:
-        file = p.file.removeprefix("./")
-        for root in (prefix, str(folder)):
-            if file.startswith(root):
-                file = file[len(root):].lstrip("/\\") or "upload"
-                break
-        out.append(Problem(file, p.path, p.found, p.expected, p.severity))
-    return out
-
-
-def validate_upload(gt_dir: Path, files_dir: Path, protocol: str, task: str):
-    """Parse the upload and check it against the GT; raises InvalidUpload with every error
-    (reading and validation problems together)."""
-    from evaluator.formats import load_collection
-    from evaluator.validation import validate_submission
-
-    try:
-        pred, report = load_collection(files_dir, role="pred", exact_types=True)
-        gt = evaluation.COLLECTIONS.get(gt_dir, "gt")
-        checked = validate_submission(gt, pred, protocol=protocol, tasks=(task,), pred_root=".", read_report=report)
-    except InvalidInput:
-        raise
-    except Exception as exc:
-        log.exception("reading upload %s failed", files_dir)
-        raise InvalidUpload("the submission could not be read", [Problem(
-            _unreadable_file(files_dir), "", f"content the reader cannot handle ({type(exc).__name__}: {exc})",
-            "a PoseTrack JSON file per sequence with the documented field types")]) from exc
-    problems = report.errors + checked.errors
-    if problems:
-        problems = _relative_problems(problems, files_dir)
-        raise InvalidUpload(f"{len(problems)} validation error(s) in the submission", problems)
-    return pred
-
-
-def _unreadable_file(files_dir: Path) -> str:
-    """The first member whose reading raises (one by one), for the error message."""
-    from evaluator.formats import load_collection
-
-    for path in sorted(files_dir.glob("*.json")):
-        try:
-            load_collection(path, role="pred")
-        except Exception:  # noqa: BLE001
-            return path.name
-    return "upload"
-
-
 def create_submission(db: Database, settings: Settings, dispatcher, principal: Principal, ref: SplitRef,
                       upload: BinaryIO, filename: str, card: MethodCard, *, is_baseline: bool = False) -> int:
     """Validate, store and queue a submission; returns its id."""
@@ -212,7 +161,7 @@ def accept_upload(db: Database, settings: Settings, dispatcher, principal: Princ
             num_sequences = validation_pool.check(settings.validation_processes, ref.task, gt_dir,
                                                   stored.files_dir, gt.protocol)
         else:
-            num_sequences, pred = validation_pool.check_here(ref.task, gt_dir, stored.files_dir, gt.protocol)
+            num_sequences, pred = upload_validation.validate(ref.task, gt_dir, stored.files_dir, gt.protocol)
             if pred is not None and getattr(dispatcher, "name", "") == "embedded":
                 # Hand the parsed predictions to the in-process worker, which then skips re-parsing.
                 evaluation.COLLECTIONS.put(stored.files_dir, "pred", pred)

@@ -1,27 +1,20 @@
-"""The 3D tasks (``body-3d``, ``hand-3d``): GT checks, upload validation and evaluation, all done by
-the evaluator's 3D readers and ``evaluate_body3d`` / ``evaluate_hand3d`` -- nothing is computed here.
+"""The 3D tasks (``body-3d``, ``hand-3d``): GT checks and evaluation, all done by the evaluator's 3D
+readers and ``evaluate_body3d`` / ``evaluate_hand3d`` -- nothing is computed here.
 
 The 3D evaluator has no mergeable per-sequence statistics (its merge is a concatenation of error
 arrays inside one call), so these tasks are always evaluated as one task, never as a chord.
 
-Upload validation is the evaluator's ``validate_body3d`` / ``validate_hand3d``: the same readers,
-pairing and skeleton checks as its evaluation (so an upload it accepts is one the worker can
-evaluate), every problem reported at once, no metrics computed.
+Upload validation, 2D and 3D, is ``upload_validation``.
 """
 
 from __future__ import annotations
 
-import logging
 from pathlib import Path
 
 from evaluator.errors import InvalidInput, Problem
 
 from ..tasks import TASKS, is_3d  # noqa: F401 - is_3d is this module's public test of a task
 from .errors import InvalidUpload
-
-log = logging.getLogger(__name__)
-
-TASKS_3D = tuple(name for name, spec in TASKS.items() if spec.is_3d)
 
 
 def _evaluate(task: str):
@@ -58,27 +51,6 @@ def _strip(text: str, folder: Path) -> str:
 
 def relative_problem(problem: Problem, folder: Path) -> Problem:
     return Problem(_strip(problem.file, folder), problem.path, problem.found, problem.expected, problem.severity)
-
-
-def _validate(task: str):
-    return TASKS[task].entry("validator")
-
-
-def validate_upload(task: str, gt_dir: Path, files_dir: Path) -> int:
-    """Check an unpacked upload against the GT; returns its number of evaluated sequences.
-    Raises InvalidUpload with every error at once (unreadable files, missing sequences and rows,
-    skeleton mismatches: file, JSON path, found, expected)."""
-    try:
-        report, evaluated = _validate(task)(gt_dir, files_dir)
-    except Exception as exc:
-        log.exception("reading 3D upload %s failed", files_dir)
-        raise InvalidUpload("the submission could not be read", [Problem(
-            "upload", "", f"content the reader cannot handle ({type(exc).__name__}: {exc})",
-            TASKS[task].file_format)]) from exc
-    if report.errors:
-        problems = [relative_problem(p, files_dir) for p in report.errors]
-        raise InvalidUpload(f"{len(problems)} validation error(s) in the submission", problems)
-    return evaluated
 
 
 def evaluate(task: str, gt_dir: Path, pred_dir: Path) -> dict:

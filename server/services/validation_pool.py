@@ -22,6 +22,7 @@ from pathlib import Path
 from evaluator.errors import Problem
 
 from .errors import InvalidUpload
+from .upload_validation import validate
 
 log = logging.getLogger(__name__)
 
@@ -60,21 +61,10 @@ def shutdown() -> None:
 atexit.register(shutdown)
 
 
-def check_here(task: str, gt_dir: Path, files_dir: Path, protocol: str):
-    """Validate in this process: ``(number of sequences, parsed 2D predictions or None)``;
-    raises InvalidUpload with every problem."""
-    from . import submissions, tasks3d
-
-    if tasks3d.is_3d(task):
-        return tasks3d.validate_upload(task, gt_dir, files_dir), None
-    pred = submissions.validate_upload(gt_dir, files_dir, protocol, task)
-    return len(pred), pred
-
-
 def _check_in_worker(task: str, gt_dir: str, files_dir: str, protocol: str) -> tuple:
     """Runs in a pool process; plain tuples cross back (exceptions with dataclasses need not)."""
     try:
-        count, _pred = check_here(task, Path(gt_dir), Path(files_dir), protocol)
+        count, _pred = validate(task, Path(gt_dir), Path(files_dir), protocol)
     except InvalidUpload as exc:
         return ("invalid", exc.detail, [(p.file, p.path, p.found, p.expected, p.severity) for p in exc.errors])
     return ("ok", count)
@@ -89,7 +79,7 @@ def check(processes: int, task: str, gt_dir: Path, files_dir: Path, protocol: st
     except BrokenProcessPool:
         log.exception("validation pool broke; validating %s in the API process", files_dir)
         _reset(pool)
-        return check_here(task, gt_dir, files_dir, protocol)[0]
+        return validate(task, gt_dir, files_dir, protocol)[0]
     if outcome[0] == "invalid":
         raise InvalidUpload(outcome[1], [Problem(*fields) for fields in outcome[2]])
     return int(outcome[1])
