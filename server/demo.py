@@ -23,7 +23,7 @@ import click
 from sqlalchemy import select
 
 from . import migrate
-from .models import Submission
+from .models import TERMINAL_STATUSES, Submission
 from .services import accounts, catalog, quotas
 from .services.accounts import Principal
 from .services.submissions import MethodCard, create_submission
@@ -159,7 +159,7 @@ def wait_for(runtime, ids: list[int], timeout: float = 600.0) -> dict[int, str]:
     while True:
         with runtime.db.read_session() as session:
             statuses = dict(session.execute(select(Submission.id, Submission.status).where(Submission.id.in_(ids))).all())
-        if all(s in ("finished", "failed", "cancelled") for s in statuses.values()) or time.monotonic() > deadline:
+        if all(s in TERMINAL_STATUSES for s in statuses.values()) or time.monotonic() > deadline:
             return statuses
         time.sleep(0.2)
 

@@ -40,6 +40,7 @@ PROTOCOLS = ("posetrack", "poseval")
 STATUSES = ("queued", "running", "finished", "failed", "cancelled")
 # An evaluation (never a submission) may also be "pending": a rescore waiting for idle capacity.
 ACTIVE_STATUSES = ("queued", "running")
+TERMINAL_STATUSES = ("finished", "failed", "cancelled")
 
 
 def utcnow() -> datetime:

@@ -13,7 +13,7 @@ from fastapi import Depends, FastAPI
 
 import evaluator
 
-from .. import auth_limits
+from .. import auth_limits, headers
 from ..db import Database
 from ..settings import Settings, get_settings
 from . import admin, errors, middleware, rescore, routes
@@ -47,8 +47,7 @@ class SecurityHeaders:
     CSP on the interactive API docs, which FastAPI renders from a CDN with one inline script
     (the app's own pages set their stricter CSP themselves)."""
 
-    COMMON = [(b"x-content-type-options", b"nosniff"), (b"x-frame-options", b"DENY"),
-              (b"referrer-policy", b"same-origin")]
+    COMMON = tuple((name.lower().encode(), value.encode()) for name, value in headers.COMMON.items())
     DOCS_CSP = (b"default-src 'none'; script-src 'self' 'unsafe-inline' https://cdn.jsdelivr.net; "
                 b"style-src 'self' https://cdn.jsdelivr.net; img-src 'self' data: https://fastapi.tiangolo.com; "
                 b"connect-src 'self'; worker-src blob:; base-uri 'none'; frame-ancestors 'none'")

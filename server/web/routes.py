@@ -21,6 +21,8 @@ from markupsafe import Markup
 from evaluator.joints import JOINT_NAMES
 from evaluator.report import COLUMNS, column_values
 
+from .. import headers
+from ..models import TERMINAL_STATUSES
 from ..services import catalog, submissions, tasks3d
 from ..services.errors import InvalidUpload, NotFound, ServiceError, Unauthorized
 from ..services.leaderboard import available_tasks
@@ -33,14 +35,7 @@ from .board import BOARDS, board_query
 
 HERE = Path(__file__).resolve().parent
 STATIC = {"style.css": "text/css; charset=utf-8", "app.js": "text/javascript; charset=utf-8"}
-SECURITY_HEADERS = {
-    "Content-Security-Policy": ("default-src 'none'; script-src 'self'; style-src 'self'; img-src 'self' data:; "
-                                "connect-src 'self'; form-action 'self'; base-uri 'none'; frame-ancestors 'none'"),
-    "X-Content-Type-Options": "nosniff",
-    "X-Frame-Options": "DENY",
-    "Referrer-Policy": "same-origin",
-}
-TERMINAL = ("finished", "failed", "cancelled")
+SECURITY_HEADERS = headers.PAGES
 
 templates = Jinja2Templates(directory=str(HERE / "templates"))
 templates.env.globals.update(task_title=lambda t: TASKS[t].title if t in TASKS else t, board_query=board_query)
@@ -202,7 +197,7 @@ def submission_page(request: Request, submission_id: int):
     return _page(request, "submission.html", {
         "view": view, "block": block, "metric_tables": metric_tables, "summary": summary,
         "per_sequence": per_sequence, "joint_names": JOINT_NAMES, "columns": COLUMNS,
-        "figures": {k: Markup(v) for k, v in figures.items()}, "terminal": view["status"] in TERMINAL,
+        "figures": {k: Markup(v) for k, v in figures.items()}, "terminal": view["status"] in TERMINAL_STATUSES,
         "footer": task_spec.footer})
 
 
@@ -250,7 +245,7 @@ def _submission_page_3d(request: Request, view: dict, results: dict) -> HTMLResp
         "joint_caption": f"Per-joint values ({unit}); Total is over all joints of all matched "
                          f"{'hands' if task == 'hand-3d' else 'poses'}.",
         "sequence_caption": f"Each sequence evaluated on its own (Total over joints; {unit}).",
-        "figures": {k: Markup(v) for k, v in figures.items()}, "terminal": view["status"] in TERMINAL,
+        "figures": {k: Markup(v) for k, v in figures.items()}, "terminal": view["status"] in TERMINAL_STATUSES,
         "footer": task_spec.footer})
 
 

@@ -16,7 +16,7 @@ This package re-exports the names its callers use (``evaluation.claim`` etc.).
 """
 
 from .cache import COLLECTIONS, CollectionCache
-from .claims import MAX_ATTEMPTS, TERMINAL, Plan, claim, give_up, record_failure, record_success, record_timeout
+from .claims import MAX_ATTEMPTS, Plan, claim, give_up, record_failure, record_success, record_timeout
 from .compute import chunks_of, evaluate_chunk, evaluate_whole, failure_message, finish_chunks, run_in_process
 from .lookups import MAX_ROW_ID, get_submission, reevaluate
 from .queueing import EVALUATOR_VERSION, bump_leaderboard, delivery_id, enqueue
@@ -27,7 +27,6 @@ __all__ = [
     "EVALUATOR_VERSION",
     "MAX_ATTEMPTS",
     "MAX_ROW_ID",
-    "TERMINAL",
     "CollectionCache",
     "Plan",
     "bump_leaderboard",

@@ -21,12 +21,11 @@ from sqlalchemy import or_, select, update
 from sqlalchemy.orm import Session
 
 from ...db import Database
-from ...models import Evaluation, GtVersion, ResultRow, Split, Submission, Task, utcnow
+from ...models import TERMINAL_STATUSES, Evaluation, GtVersion, ResultRow, Split, Submission, Task, utcnow
 from ...settings import Settings
 from .queueing import bump_leaderboard
 from .rows import flatten_results
 
-TERMINAL = ("finished", "failed", "cancelled")
 MAX_ATTEMPTS = 3
 
 
@@ -84,7 +83,7 @@ def claim(db: Database, settings: Settings, evaluation_id: int, delivery: str) -
 
 def _give_up_if_exhausted(session: Session, evaluation_id: int, now) -> None:
     evaluation = session.get(Evaluation, evaluation_id)
-    if evaluation is not None and evaluation.status not in TERMINAL and evaluation.attempts >= MAX_ATTEMPTS:
+    if evaluation is not None and evaluation.status not in TERMINAL_STATUSES and evaluation.attempts >= MAX_ATTEMPTS:
         give_up(session, evaluation, now)
 
 

@@ -27,6 +27,7 @@ from sqlalchemy.orm import Session, aliased
 
 from ...db import Database
 from ...models import (
+    STATUSES,
     Challenge,
     Evaluation,
     GtVersion,
@@ -150,7 +151,7 @@ def progress(db: Database) -> dict:
             .where(Evaluation.is_rescore.is_(True), GtVersion.is_current.is_(True),
                    Evaluation.evaluator_version == queueing.EVALUATOR_VERSION)
             .group_by(Challenge.slug, Task.kind, Split.name, Evaluation.status)).all()
-    statuses = ("pending", "queued", "running", "finished", "failed", "cancelled")
+    statuses = ("pending", *STATUSES)
     splits: dict[tuple, dict] = {}
     for challenge, task, split, status, count in rows:
         entry = splits.setdefault((challenge, task, split), {"challenge": challenge, "task": task, "split": split,
