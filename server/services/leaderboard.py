@@ -331,13 +331,6 @@ class LeaderboardCache:
         return body
 
 
-def leaderboard_rows(db: Database, challenge: str, task: str, split: str, sort: str | None = None) -> list[dict]:
-    """Uncached rows, for web pages and scripts."""
-    with db.read_session() as session:
-        ref = find_split(session, challenge, task, split)
-        return sort_rows(build_rows(session, ref.split_id, task), SortKey.parse(task, sort))
-
-
 def _ci_block(session: Session, wanted: bool):
     """The ``ci95`` block of the current result, extracted by the database (parsing each whole
     result document here would make the refresh after a finished evaluation slower than the
