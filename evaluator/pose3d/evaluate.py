@@ -28,16 +28,9 @@ import numpy as np
 
 from evaluator.errors import Report
 
-from .formats import (
-    BodySequence,
-    HandSequence,
-    body_keys,
-    hand_keys,
-    pair_sequences,
-    read_body3d,
-    read_hand3d,
-)
+from .formats import BodySequence, HandSequence, read_body3d, read_hand3d
 from .metrics import auc, joint_errors, pck, pck_curve, root_relative, similarity_procrustes
+from .pairing import body_keys, hand_keys, pair_sequences
 from .skeletons import HAND_KEYPOINT_NAMES, HAND_ROOT, NUM_HAND_KEYPOINTS, SKELETONS
 
 PCK3D_BODY_THRESHOLD = 150.0
