@@ -15,7 +15,7 @@ from ..errors import Report
 from ..joints import NUM_JOINTS
 from ..model import Sequence
 from .jsonio import describe, is_int, is_number
-from .posetrack18 import _FileProblems
+from .problems import FileProblems
 
 _MISSING = object()
 
@@ -37,10 +37,10 @@ def posetrack18_image_id(file_name: str, position: int) -> int:
 
 def read_posetrack17(doc: Any, file: str, name: str, report: Report, *, role: str) -> Sequence | None:
     """Convert a parsed PoseTrack 2017 document into a :class:`Sequence` (None on errors)."""
-    return _FileProblems.run(_read, doc, file, name, report, role)
+    return FileProblems.run(_read, doc, file, name, report, role)
 
 
-def _read(doc: Any, file: str, name: str, problems: _FileProblems, role: str) -> Sequence | None:
+def _read(doc: Any, file: str, name: str, problems: FileProblems, role: str) -> Sequence | None:
     is_gt = role == "gt"
     annolist = doc.get("annolist") if isinstance(doc, dict) else None
     if not isinstance(annolist, list):
@@ -175,7 +175,7 @@ def _read(doc: Any, file: str, name: str, problems: _FileProblems, role: str) ->
     )
 
 
-def _person_box(rect: dict, where: str, problems: _FileProblems) -> list[float]:
+def _person_box(rect: dict, where: str, problems: FileProblems) -> list[float]:
     """The person box ``bbox: [x, y, w, h]`` as x1, y1, x2, y2 (NaN when absent). Not in the
     official 2017 files (whose readers ignore it): ``convert`` writes it so the box of a 2018 file
     (OKS-AP's object area) survives a trip through 2017."""
@@ -196,7 +196,7 @@ def _points(rect: dict) -> list | None:
     return points if isinstance(points, list) else None
 
 
-def _ignore_regions(frame: dict, where: str, problems: _FileProblems) -> tuple[np.ndarray, ...]:
+def _ignore_regions(frame: dict, where: str, problems: FileProblems) -> tuple[np.ndarray, ...]:
     regions = frame.get("ignore_regions")
     if regions is None:
         return ()
