@@ -4,9 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import click
-
-from evaluator.pose3d.cli_output import run_evaluation, table
+from .output3d import gt_pred_command, run_evaluation, table
 
 _METRICS = (
     ("EPE2D px", "epe2d_mean"),
@@ -38,11 +36,7 @@ def _render(result: dict) -> str:
     return "\n".join(lines)
 
 
-@click.command("hand3d")
-@click.argument("gt", type=click.Path(exists=True, path_type=Path))
-@click.argument("pred", type=click.Path(exists=True, path_type=Path))
-@click.option("--output-json", type=click.Path(dir_okay=False, path_type=Path), help="Write the results as JSON.")
-@click.option("--per-sequence/--no-per-sequence", default=True, show_default=True, help="Per-sequence breakdown.")
+@gt_pred_command("hand3d")
 def hand3d_command(gt: Path, pred: Path, output_json: Path | None, per_sequence: bool) -> None:
     """Evaluate hand-3d predictions PRED against ground truth GT (a .json file or a folder).
 

@@ -1,4 +1,5 @@
-"""Terminal and JSON output of the `pose3d` and `hand3d` commands: exit codes, problem printing, tables."""
+"""What the ``pose3d`` and ``hand3d`` commands share: their arguments, running the evaluation with
+the exit codes of ``common`` (problems printed), the JSON file and the per-joint tables."""
 
 from __future__ import annotations
 
@@ -10,9 +11,27 @@ from pathlib import Path
 import click
 import orjson
 
-from evaluator.errors import InvalidInput
+from ..errors import InvalidInput
+from .common import EXIT_INTERNAL, EXIT_INVALID
 
-EXIT_OK, EXIT_INTERNAL, EXIT_INVALID = 0, 1, 2
+
+def gt_pred_command(name: str):
+    """``@click.command(name)`` with the arguments and options both 3D commands take: GT, PRED,
+    ``--output-json`` and ``--per-sequence/--no-per-sequence``."""
+
+    def decorate(func):
+        for option in (
+            click.option("--per-sequence/--no-per-sequence", default=True, show_default=True,
+                         help="Per-sequence breakdown."),
+            click.option("--output-json", type=click.Path(dir_okay=False, path_type=Path),
+                         help="Write the results as JSON."),
+            click.argument("pred", type=click.Path(exists=True, path_type=Path)),
+            click.argument("gt", type=click.Path(exists=True, path_type=Path)),
+        ):
+            func = option(func)
+        return click.command(name)(func)
+
+    return decorate
 
 
 def run_evaluation(compute: Callable[[], dict], output_json: Path | None, render: Callable[[dict], str]) -> None:
