@@ -123,7 +123,9 @@ def _value(unary, cost, state):  # pragma: no cover - compiled
     return total
 
 
-def _root_bound(unary, cost):  # pragma: no cover - compiled
+def _residual(unary, cost):  # pragma: no cover - compiled
+    """The implication network of f as a residual matrix R over its V = 2n + 2 nodes, with the
+    bitset adjacency rows A (W words each); returns V, W, R, A and the posiform's constant a0."""
     n = unary.shape[0]
     V = 2 * n + 2
     W = (V + 63) // 64
@@ -131,6 +133,11 @@ def _root_bound(unary, cost):  # pragma: no cover - compiled
     A = np.empty((V, W), dtype=np.uint64)
     a0 = _network(unary, cost, R)
     _set_bits(R, V, A)
+    return V, W, R, A, a0
+
+
+def _root_bound(unary, cost):  # pragma: no cover - compiled
+    V, W, R, A, a0 = _residual(unary, cost)
     L = np.empty((V + 1, W), dtype=np.uint64)
     trail = np.zeros(2, dtype=np.int64)  # nothing is undone here: a one-entry trail that overflows
     flow = _max_flow(R, V, np.inf, A, L, np.empty(V + 1, dtype=np.intp),
@@ -141,14 +148,9 @@ def _root_bound(unary, cost):  # pragma: no cover - compiled
 
 def _kernel(unary, cost, incumbent, incumbent_value, max_nodes, trail_size):  # pragma: no cover - compiled
     n = unary.shape[0]
-    V = 2 * n + 2
-    W = (V + 63) // 64
     # One residual matrix, changed in place; every change is on the undo trail, and a stack entry
     # holds the trail position of its parent's state plus the one fix that makes it the child.
-    R = np.empty((V, V))
-    A = np.empty((V, W), dtype=np.uint64)
-    root = _network(unary, cost, R)
-    _set_bits(R, V, A)
+    V, W, R, A, root = _residual(unary, cost)
     trail_at = np.empty(trail_size, dtype=np.int64)
     trail_old = np.empty(trail_size)
     trail = np.zeros(2, dtype=np.int64)  # entries used, overflow flag
@@ -239,6 +241,7 @@ def _kernel(unary, cost, incumbent, incumbent_value, max_nodes, trail_size):  # 
 _persistent = jit(_persistent)
 _choose = jit(_choose)
 _value = jit(_value)
+_residual = jit(_residual)
 _root_bound = jit(_root_bound)
 _kernel = jit(_kernel)
 

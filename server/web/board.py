@@ -148,13 +148,7 @@ def _plots(task_spec: TaskSpec, split: str, ordered: list[BoardRow], partner_row
 
     # Difficulty: sequences by the mean of the evaluator's per-sequence headline over all submissions.
     metric = task_spec.headline_label
-    by_sequence: dict[str, list[float]] = {}
-    for r in ordered:
-        summary = summaries.get(r.submission_id)
-        for name, value in (summary.per_sequence.items() if summary else ()):
-            if value is not None:
-                by_sequence.setdefault(name, []).append(value)
-    means = sorted((sum(v) / len(v), name) for name, v in by_sequence.items())
+    means = _sequence_means(ordered, summaries)
     shown = means[:20]
     out["difficulty"] = plots.bars([plots.Bar(name, mean) for mean, name in shown],
                                    title=f"Sequence difficulty ({len(shown)} hardest of {len(means)})",
@@ -184,18 +178,25 @@ def _plots(task_spec: TaskSpec, split: str, ordered: list[BoardRow], partner_row
     return out
 
 
-def _plots_3d(task_spec: TaskSpec, ordered: list[BoardRow], summaries: dict[int, ResultSummary]) -> dict[str, str]:
-    """3D boards: sequence difficulty (mean per-sequence headline error, largest first) and the
-    first row's per-joint error; no mAP/MOTA scatter (no partner task)."""
-    label = task_spec.metric(task_spec.per_joint).label
-    unit = task_spec.unit
+def _sequence_means(ordered: list[BoardRow], summaries: dict[int, ResultSummary], *,
+                    largest_first: bool = False) -> list[tuple[float, str]]:
+    """(mean, sequence) of each sequence's per-sequence headline over the rows' submissions
+    (missing values left out), smallest mean first unless ``largest_first``."""
     by_sequence: dict[str, list[float]] = {}
     for r in ordered:
         summary = summaries.get(r.submission_id)
         for name, value in (summary.per_sequence.items() if summary else ()):
             if value is not None:
                 by_sequence.setdefault(name, []).append(value)
-    means = sorted(((sum(v) / len(v), name) for name, v in by_sequence.items()), reverse=True)
+    return sorted(((sum(v) / len(v), name) for name, v in by_sequence.items()), reverse=largest_first)
+
+
+def _plots_3d(task_spec: TaskSpec, ordered: list[BoardRow], summaries: dict[int, ResultSummary]) -> dict[str, str]:
+    """3D boards: sequence difficulty (mean per-sequence headline error, largest first) and the
+    first row's per-joint error; no mAP/MOTA scatter (no partner task)."""
+    label = task_spec.metric(task_spec.per_joint).label
+    unit = task_spec.unit
+    means = _sequence_means(ordered, summaries, largest_first=True)
     shown = means[:20]
     out = {"difficulty": plots.bars([plots.Bar(name, mean) for mean, name in shown],
                                     title=f"Sequence difficulty ({len(shown)} hardest of {len(means)})",
