@@ -155,6 +155,24 @@ def _frames(doc, file: str, report: Report) -> list:
     return frames
 
 
+def _has_frame_id(frame: Any, file: str, path: str, report: Report) -> bool:
+    """Whether ``frame`` is an object with an integer ``frame_id``; an error otherwise."""
+    if isinstance(frame, dict) and _is_int(frame.get("frame_id")):
+        return True
+    found = frame.get("frame_id") if isinstance(frame, dict) else frame
+    report.error(file, f"{path}.frame_id", repr(found), "an integer")
+    return False
+
+
+def _entries(frame: dict, key: str, file: str, path: str, report: Report) -> list | None:
+    """The frame's list of people or hands (``key``); an error and None when it is not a list."""
+    entries = frame.get(key)
+    if isinstance(entries, list):
+        return entries
+    report.error(file, f"{path}.{key}", type(entries).__name__ if entries is not None else "nothing", f"a list of {key}")
+    return None
+
+
 def _fields(entry: dict, fields: dict[str, int], n: int, require: Iterable[str], file: str, path: str,
             report: Report) -> dict[str, np.ndarray] | None:
     out: dict[str, np.ndarray] = {}
@@ -212,14 +230,11 @@ def _read_body_file(file: Path, require: tuple[str, ...], report: Report) -> Bod
     seen: dict[tuple[int, int], str] = {}
     for f, frame in enumerate(_frames(doc, name, report)):
         fpath = f"frames[{f}]"
-        if not isinstance(frame, dict) or not _is_int(frame.get("frame_id")):
-            found = frame.get("frame_id") if isinstance(frame, dict) else frame
-            report.error(name, f"{fpath}.frame_id", repr(found), "an integer")
+        if not _has_frame_id(frame, name, fpath, report):
             continue
         frame_list.append(frame["frame_id"])
-        people = frame.get("people")
-        if not isinstance(people, list):
-            report.error(name, f"{fpath}.people", type(people).__name__ if people is not None else "nothing", "a list of people")
+        people = _entries(frame, "people", name, fpath, report)
+        if people is None:
             continue
         for p, person in enumerate(people):
             ppath = f"{fpath}.people[{p}]"
@@ -297,14 +312,11 @@ def _read_hand_file(file: Path, require: tuple[str, ...], report: Report) -> Han
     seen: dict[tuple[int, str], str] = {}
     for f, frame in enumerate(_frames(doc, name, report)):
         fpath = f"frames[{f}]"
-        if not isinstance(frame, dict) or not _is_int(frame.get("frame_id")):
-            found = frame.get("frame_id") if isinstance(frame, dict) else frame
-            report.error(name, f"{fpath}.frame_id", repr(found), "an integer")
+        if not _has_frame_id(frame, name, fpath, report):
             continue
         camera = _camera(frame.get("camera"), name, f"{fpath}.camera", report)
-        hands = frame.get("hands")
-        if not isinstance(hands, list):
-            report.error(name, f"{fpath}.hands", type(hands).__name__ if hands is not None else "nothing", "a list of hands")
+        hands = _entries(frame, "hands", name, fpath, report)
+        if hands is None:
             continue
         if camera is None:
             continue
