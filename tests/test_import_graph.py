@@ -1,4 +1,5 @@
-"""evaluator/ and baselines/ have no import cycle (every import counted, also inside functions)."""
+"""evaluator/ and baselines/ have no import cycle (every import counted, also inside functions);
+bench/ imports nothing from tests/."""
 
 from __future__ import annotations
 
@@ -88,3 +89,19 @@ def test_package_has_no_import_cycle(package):
 def test_the_cycle_finder_finds_a_cycle():
     assert cycles({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}) == [["a", "b", "c"]]
     assert cycles({"a": {"b"}, "b": set()}) == []
+
+
+def test_bench_scripts_import_nothing_from_tests():
+    # bench/ runs against the product alone: the server stack it needs is server/devstack.py.
+    test_modules = {"tests"} | {p.stem for p in (REPO_ROOT / "tests").glob("*.py")}
+    found = []
+    for path in sorted((REPO_ROOT / "bench").glob("*.py")):
+        for node in ast.walk(ast.parse(path.read_text(), str(path))):
+            if isinstance(node, ast.Import):
+                names = [alias.name for alias in node.names]
+            elif isinstance(node, ast.ImportFrom) and not node.level:
+                names = [node.module or ""]
+            else:
+                continue
+            found += [f"{path.name}: {name}" for name in names if name.split(".")[0] in test_modules]
+    assert not found, found
