@@ -57,7 +57,7 @@ def read_bvh(path: str | Path) -> BvhMotion:
         raise InvalidInput(report)
 
     lines = iter(enumerate(tokens_by_line))
-    for _line_no, tokens in lines:
+    for line_no, tokens in lines:  # noqa: B007 -- fail() reports the current line_no
         if not tokens:
             continue
         head = tokens[0]
@@ -111,7 +111,7 @@ def read_bvh(path: str | Path) -> BvhMotion:
     counts = np.array([len(c) for c in channels])
     channel_start = np.concatenate([[0], np.cumsum(counts)[:-1]]).astype(np.intp)
     header: dict[str, str] = {}
-    for _line_no, tokens in lines:
+    for line_no, tokens in lines:  # noqa: B007 -- fail() reports the current line_no
         if tokens:
             key, _, value = " ".join(tokens).partition(":")
             header[key.strip()] = value.strip()
