@@ -8,7 +8,8 @@ Generates (once, into the cache directory) 170 sequences of 100 frames, 30 of th
   reference  CPU time of json.load of every GT and prediction file
   reader     CPU time of load_collection of the GT and the predictions (target <= 1x)
   process    CPU time of a ``posetrack-eval evaluate --basic`` process, start included (<= 1.1x)
-and, for the 2018 data, a full in-process evaluation (the official evaluator needs about 57x the
+and the wait for a small case (tests/data/poseval/handcrafted_tiny, --basic) against a bare
+``python -c pass``; and, for the 2018 data, a full in-process evaluation (the official evaluator needs about 57x the
 parse time) and its peak memory against the total JSON size.
 """
 
@@ -134,6 +135,27 @@ def time_process(gt_dir: Path, pred_dir: Path, extra: list[str]) -> float:
     return (after.ru_utime + after.ru_stime) - (before.ru_utime + before.ru_stime)
 
 
+def time_small_case(repeat: int) -> tuple[float, float, float, float]:
+    """(wall, CPU) of the small case's evaluate process and of a bare interpreter, best of repeat."""
+    import time
+
+    case = ROOT / "tests" / "data" / "poseval" / "handcrafted_tiny"
+    runs = {}
+    for label, cmd in (("bare", [sys.executable, "-c", "pass"]),
+                       ("eval", [sys.executable, "-m", "evaluator.cli", "evaluate", str(case / "gt"), str(case / "pred"),
+                                 "--basic", "--quiet"])):
+        for _ in range(repeat):
+            before = resource.getrusage(resource.RUSAGE_CHILDREN)
+            start = time.perf_counter()
+            subprocess.run(cmd, check=True, cwd=ROOT, capture_output=True)
+            wall = time.perf_counter() - start
+            after = resource.getrusage(resource.RUSAGE_CHILDREN)
+            cpu_time = (after.ru_utime + after.ru_stime) - (before.ru_utime + before.ru_stime)
+            best = runs.get(label)
+            runs[label] = (min(best[0], wall), min(best[1], cpu_time)) if best else (wall, cpu_time)
+    return (*runs["eval"], *runs["bare"])
+
+
 def as_posetrack17(cache: Path, gt_dir: Path, pred_dir: Path) -> tuple[Path, Path]:
     """The same data in the 2017 annolist format (converted once, next to the 2018 files)."""
     from evaluator.formats import load_collection
@@ -186,6 +208,9 @@ def main() -> None:
         print(f"  readers (load_collection, GT + predictions): {read:.3f} s CPU, ratio {read / ref:.2f}x (target <= 1x)")
         print(f"  posetrack-eval evaluate --basic process, start included: {proc:.3f} s CPU, "
               f"ratio {proc / ref:.2f}x (target <= 1.1x)")
+    wall, cpu_time, bare_wall, bare_cpu = time_small_case(max(args.repeat, 5))
+    print(f"small case (handcrafted_tiny, --basic) process: {wall:.3f} s wall, {cpu_time:.3f} s CPU; "
+          f"bare python -c pass: {bare_wall:.3f} s wall, {bare_cpu:.3f} s CPU")
     files = sorted(gt_dir.glob("*.json")) + sorted(pred_dir.glob("*.json"))
     size = sum(f.stat().st_size for f in files)
     ref = min(time_json_load(files) for _ in range(args.repeat))

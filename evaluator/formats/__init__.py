@@ -42,7 +42,7 @@ def read_sequence_document(doc: Any, file: str, name: str, report: Report, *, ro
     accepted (it reads a JSON ``true`` among numbers as 1.0)."""
     fmt = detect_format(doc)
     if fmt == "posetrack17":
-        return read_posetrack17(doc, file, name, report, role=role)
+        return read_posetrack17(doc, file, name, report, role=role, exact_types=exact_types)
     if fmt == "posetrack18":
         return read_posetrack18(doc, file, name, report, role=role, exact_types=exact_types)
     report.error(

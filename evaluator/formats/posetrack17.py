@@ -15,6 +15,7 @@ from ..errors import Report
 from ..joints import NUM_JOINTS
 from ..model import Sequence
 from .jsonio import describe, is_int, is_number
+from .posetrack17_fast import read_fast
 from .posetrack18 import _FileProblems
 
 _MISSING = object()
@@ -35,9 +36,49 @@ def posetrack18_image_id(file_name: str, position: int) -> int:
     return 10_000_000_000 + int(match.group(1)) * 10_000 + int(match.group(2))
 
 
-def read_posetrack17(doc: Any, file: str, name: str, report: Report, *, role: str) -> Sequence | None:
-    """Convert a parsed PoseTrack 2017 document into a :class:`Sequence` (None on errors)."""
+def read_posetrack17(doc: Any, file: str, name: str, report: Report, *, role: str,
+                     exact_types: bool = False) -> Sequence | None:
+    """Convert a parsed PoseTrack 2017 document into a :class:`Sequence` (None on errors).
+    ``exact_types``: the file may hold a boolean array element; skip the fast path."""
+    if not exact_types and isinstance(doc, dict) and isinstance(doc.get("annolist"), list):
+        arrays = read_fast(doc["annolist"], role == "gt")
+        if arrays is not None:
+            problems = _FileProblems(file, report)
+            regions = [()] * len(arrays["file_names"])
+            for f in arrays["region_frames"]:
+                regions[f] = _ignore_regions(doc["annolist"][f], f"annolist[{f}]", problems)
+            if not problems.count:
+                return _sequence(name, file, role == "gt", arrays, regions)
+            problems.finish()
+            return None
     return _FileProblems.run(_read, doc, file, name, report, role)
+
+
+def _sequence(name: str, file: str, is_gt: bool, a: dict, regions: list) -> Sequence:
+    file_names = a["file_names"]
+    ids = [posetrack18_image_id(fn, i) for i, fn in enumerate(file_names)]
+    if len(set(ids)) != len(ids):
+        ids = list(range(len(file_names)))
+    n = len(a["person_frame"])
+    return Sequence(
+        name=name,
+        source=file,
+        image_ids=np.asarray(ids, dtype=np.int64),
+        frame_ids=np.asarray(ids, dtype=np.int64),
+        file_names=tuple(file_names),
+        is_labeled=np.asarray(a["labeled"], dtype=bool),
+        ignore_regions=tuple(regions),
+        person_frame=np.asarray(a["person_frame"], dtype=np.intp),
+        track_ids=np.asarray(a["track_ids"], dtype=np.int64),
+        keypoints=np.asarray(a["keypoints"], dtype=np.float64).reshape(n, NUM_JOINTS, 2),
+        visibility=np.asarray(a["visibility"], dtype=np.int8).reshape(n, NUM_JOINTS),
+        joint_scores=np.asarray(a["joint_scores"], dtype=np.float64).reshape(n, NUM_JOINTS),
+        person_scores=np.asarray(a["person_scores"], dtype=np.float64),
+        head_boxes=np.asarray(a["heads"], dtype=np.float64).reshape(n, 4),
+        boxes=np.asarray(a["boxes"], dtype=np.float64).reshape(n, 4),
+        format="posetrack17",
+        has_occlusion_flags=bool(is_gt and a["any_hidden"]),
+    )
 
 
 def _read(doc: Any, file: str, name: str, problems: _FileProblems, role: str) -> Sequence | None:
@@ -151,28 +192,12 @@ def _read(doc: Any, file: str, name: str, problems: _FileProblems, role: str) ->
     if problems.count:
         return None
     n = len(person_frame)
-    ids = [posetrack18_image_id(fn, i) for i, fn in enumerate(file_names)]
-    if len(set(ids)) != len(ids):
-        ids = list(range(len(file_names)))
-    return Sequence(
-        name=name,
-        source=file,
-        image_ids=np.asarray(ids, dtype=np.int64),
-        frame_ids=np.asarray(ids, dtype=np.int64),
-        file_names=tuple(file_names),
-        is_labeled=np.asarray(labeled, dtype=bool),
-        ignore_regions=tuple(regions),
-        person_frame=np.asarray(person_frame, dtype=np.intp),
-        track_ids=np.asarray(track_ids, dtype=np.int64),
-        keypoints=np.asarray(keypoints, dtype=np.float64).reshape(n, NUM_JOINTS, 2),
-        visibility=np.asarray(visibility, dtype=np.int8).reshape(n, NUM_JOINTS),
-        joint_scores=np.asarray(joint_scores, dtype=np.float64).reshape(n, NUM_JOINTS),
-        person_scores=np.asarray(person_scores, dtype=np.float64),
-        head_boxes=np.asarray(heads, dtype=np.float64).reshape(n, 4),
-        boxes=np.asarray(boxes, dtype=np.float64).reshape(n, 4),
-        format="posetrack17",
-        has_occlusion_flags=bool(is_gt and any_hidden),
-    )
+    arrays = {
+        "file_names": file_names, "labeled": labeled, "person_frame": person_frame, "track_ids": track_ids,
+        "person_scores": person_scores, "heads": heads, "boxes": boxes, "keypoints": keypoints,
+        "visibility": visibility, "joint_scores": joint_scores, "any_hidden": any_hidden,
+    }
+    return _sequence(name, file, is_gt, arrays, regions)
 
 
 def _person_box(rect: dict, where: str, problems: _FileProblems) -> list[float]:

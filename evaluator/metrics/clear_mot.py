@@ -23,7 +23,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.optimize import linear_sum_assignment
+from .assignment import linear_sum_assignment  # SciPy imported on first use
 
 from ..joints import NUM_JOINTS
 from .inputs import TrackingInput

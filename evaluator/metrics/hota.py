@@ -49,7 +49,7 @@ from dataclasses import dataclass
 from typing import Iterable
 
 import numpy as np
-from scipy.optimize import linear_sum_assignment
+from .assignment import linear_sum_assignment  # SciPy imported on first use
 
 from ..joints import JOINT_NAMES, NUM_JOINTS
 from .inputs import TrackingInput
