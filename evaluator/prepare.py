@@ -12,8 +12,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from .geometry import head_sizes, strictly_inside
-from .metrics.exact_mean import nan_row_mean
 from .joints import NUM_JOINTS
+from .metrics.exact_mean import nan_row_mean
 from .model import OCCLUDED, Sequence
 from .protocols import Protocol
 
@@ -68,6 +68,7 @@ def align_frames(gt: Sequence, pred: Sequence, by: str) -> tuple[np.ndarray, str
         matched = int((out >= 0).sum())
         if best is None or matched > best[0]:
             best = (matched, out, key)
+    assert best is not None  # candidates is not empty
     return best[1], best[2]
 
 

@@ -27,6 +27,7 @@ from server_helpers import (
     shifted_3d,
     submit,
     synth3d_split,
+    task_outcome,
     wait_status,
     zip_folder,
 )
@@ -125,8 +126,9 @@ def test_hand_result_rows_are_the_evaluator_numbers_per_protocol_and_keypoint(en
 
 
 def test_3d_tasks_never_use_a_chord(data, tmp_path):
-    from server.services.evaluation import Plan, chunks_of
     from server_helpers import make_settings
+
+    from server.services.evaluation import Plan, chunks_of
 
     settings = make_settings(tmp_path, chord_min_sequences=1, chord_chunk_sequences=1)
     for task in TASKS:
@@ -486,7 +488,7 @@ def stack(tmp_path_factory, data):
             import httpx
 
             with httpx.Client(timeout=30) as client:
-                yield {"base": base, "tokens": tokens, "client": client, "worker": worker}
+                yield {"base": base, "tokens": tokens, "client": client, "worker": worker, "env": env}
 
 
 @pytest.mark.services
@@ -498,7 +500,7 @@ def test_celery_result_equals_the_evaluator_as_one_task(stack, data, task):
     body = wait_status(stack["client"], stack["base"], response.json()["id"], token=token)
     assert (body["status"], body["error"]) == ("finished", None)
     assert body["results"] == normalised(EVALUATE[task](data[(task, "test")] / "gt", data[(task, "pred")]))
-    assert "chord of" not in stack["worker"].log()
+    assert task_outcome(stack["env"], response.json()["id"]) == ("SUCCESS", "finished")  # one task, no chord
 
 
 @pytest.mark.services

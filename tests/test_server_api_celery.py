@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import shutil
+import time
 
 import httpx
 import pytest
@@ -14,14 +15,17 @@ from server_helpers import (
     api_server,
     celery_worker,
     fresh_postgres_database,
-    offline_results,
     fresh_redis_db,
+    offline_results,
     run_cli,
     server_env,
     submit,
+    task_outcome,
     wait_status,
     zip_folder,
 )
+
+from server.tasks import TASKS
 
 pytestmark = pytest.mark.services
 
@@ -87,7 +91,7 @@ def test_chord_result_equals_the_offline_evaluator(stack, basic, tmp_path):
     assert (body["status"], body["error"]) == ("finished", None)
     expected = offline_results(basic / "gt", basic / "pred", "poseval", "pose-tracking", tmp_path / "r.json")
     assert body["results"] == expected
-    assert "chord of 2 chunks" in stack["worker"].log()
+    assert task_outcome(stack["env"], response.json()["id"]) == ("SUCCESS", "chord of 2 chunks")
 
 
 @pytest.mark.parametrize("task,metric,key", [("pose-estimation", "ap", "ap"), ("pose-tracking", "mota", "mota"),
@@ -101,7 +105,16 @@ def test_poseval_conformance_numbers_through_celery(stack, basic, task, metric, 
 
 
 def test_leaderboard_lists_finished_submissions_with_team_and_metrics(stack):
-    board = stack["client"].get(f"{stack['base']}/api/v1/challenges/small/leaderboard",
-                                params={"task": "pose-tracking", "split": "test"}).json()
+    # A board changed by another process (the worker) may be served from before the change while
+    # its refresh takes longer than the readers' budget (STALE_AFTER); the refresh then finishes
+    # in the background and a later read has the rows (docs/server.md, POSETRACK_LEADERBOARD_CACHE_SECONDS).
+    deadline = time.monotonic() + 5
+    while True:
+        board = stack["client"].get(f"{stack['base']}/api/v1/challenges/small/leaderboard",
+                                    params={"task": "pose-tracking", "split": "test"}).json()
+        if board["rows"] or time.monotonic() > deadline:
+            break
+        time.sleep(0.1)
     assert board["rows"] and all(row["team"] == "team-c" for row in board["rows"])
-    assert set(board["rows"][0]["metrics"]) == {"mota", "motp", "precision", "recall"}
+    assert list(board["rows"][0]["metrics"]) == [m.key for m in TASKS["pose-tracking"].metrics]
+    assert {"mota", "motp", "precision", "recall", "hota", "idf1", "mota.Head"} <= set(board["rows"][0]["metrics"])

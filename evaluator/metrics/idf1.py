@@ -25,25 +25,27 @@ Assumes at most one GT entry per (frame, joint, GT id) and one prediction entry 
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from dataclasses import dataclass
-from typing import Iterable
+from typing import Any
 
 import numpy as np
 from .assignment import linear_sum_assignment  # SciPy imported on first use
 
 from ..joints import JOINT_NAMES, NUM_JOINTS
 from .inputs import TrackingInput
+from .mergeable import Additive
 
 
 @dataclass(frozen=True, eq=False)
-class IdStats:
+class IdStats(Additive):
     """Identity counts per joint; sequences merge by addition."""
 
     idtp: np.ndarray  # (15,) int64
     idfp: np.ndarray  # (15,) int64
     idfn: np.ndarray  # (15,) int64
 
-    def __add__(self, other: "IdStats") -> "IdStats":
+    def __add__(self, other: IdStats) -> IdStats:
         return IdStats(self.idtp + other.idtp, self.idfp + other.idfp, self.idfn + other.idfn)
 
     def to_array(self) -> np.ndarray:
@@ -51,12 +53,12 @@ class IdStats:
         return np.stack([self.idtp, self.idfp, self.idfn])
 
     @classmethod
-    def from_array(cls, counts: np.ndarray) -> "IdStats":
+    def from_array(cls, counts: np.ndarray) -> IdStats:
         counts = np.asarray(counts, dtype=np.int64)
         return cls(counts[0].copy(), counts[1].copy(), counts[2].copy())
 
     @classmethod
-    def zeros(cls) -> "IdStats":
+    def zeros(cls) -> IdStats:
         return cls.from_array(np.zeros((3, NUM_JOINTS), dtype=np.int64))
 
 
@@ -77,7 +79,20 @@ def _joint_keys(joint: np.ndarray, track_id: np.ndarray) -> tuple[np.ndarray, np
 
 
 def idf1_stats(inp: TrackingInput) -> IdStats:
-    """IDTP, IDFP, IDFN per joint of one sequence (global ID assignment per joint, gate d <= 0.5)."""
+    """IDTP, IDFP, IDFN per joint of one sequence (global ID assignment per joint, gate d <= 0.5):
+    IDTP = max over one-to-one id assignments of the matched frames, IDFN = #GT - IDTP,
+    IDFP = #pred - IDTP.
+
+    >>> import numpy as np
+    >>> from evaluator.metrics.inputs import TrackingInput
+    >>> a = np.array  # one GT track (id 7) of joint 0 in two frames, predicted as id 1 then id 2
+    >>> inp = TrackingInput(num_frames=2, gt_joint=a([0, 0]), gt_frame=a([0, 1]), gt_id=a([7, 7]),
+    ...     gt_occluded=a([False, False]), pred_joint=a([0, 0]), pred_frame=a([0, 1]), pred_id=a([1, 2]),
+    ...     pred_score=a([0.9, 0.4]), pair_gt=a([0, 1]), pair_pred=a([0, 1]), pair_dist=a([0.1, 0.2]))
+    >>> stats = idf1_stats(inp)  # GT id 7 keeps one of the two predicted ids for one frame
+    >>> int(stats.idtp[0]), int(stats.idfp[0]), int(stats.idfn[0])
+    (1, 1, 1)
+    """
     num_gt = np.bincount(inp.gt_joint, minlength=NUM_JOINTS).astype(np.int64)
     num_pred = np.bincount(inp.pred_joint, minlength=NUM_JOINTS).astype(np.int64)
     idtp = np.zeros(NUM_JOINTS, dtype=np.int64)
@@ -107,7 +122,14 @@ def _ratio(numerator: np.ndarray, denominator: np.ndarray) -> np.ndarray:
 
 
 def idf1_values(idtp: np.ndarray, idfp: np.ndarray, idfn: np.ndarray) -> dict[str, np.ndarray]:
-    """IDF1, IDP, IDR in percent from counts of any shape (NaN where undefined)."""
+    """IDF1, IDP, IDR in percent from counts of any shape (NaN where undefined):
+
+        IDF1 = 2 IDTP / (2 IDTP + IDFP + IDFN),  IDP = IDTP / (IDTP + IDFP),  IDR = IDTP / (IDTP + IDFN)
+
+    >>> values = idf1_values(3, 1, 1)
+    >>> float(values["idf1"]), float(values["idp"]), float(values["idr"])
+    (75.0, 75.0, 75.0)
+    """
     idtp, idfp, idfn = (np.asarray(a, dtype=np.float64) for a in (idtp, idfp, idfn))
     return {
         "idf1": _ratio(2 * idtp, 2 * idtp + idfp + idfn),
@@ -116,16 +138,26 @@ def idf1_values(idtp: np.ndarray, idfp: np.ndarray, idfn: np.ndarray) -> dict[st
     }
 
 
-def idf1_result(stats: IdStats) -> dict:
+def idf1_result(stats: IdStats) -> dict[str, Any]:
     """Per-joint and Total IDF1 / IDP / IDR (percent) and the counts.
 
     Total pools the counts over the 15 joints before applying the formulas
     (IDF1_total = 2 sum_j IDTP_j / sum_j (2 IDTP_j + IDFP_j + IDFN_j)), i.e. every GT and
     predicted joint entry weighs the same. A joint with neither GT nor predictions is NaN (JSON null).
+
+    >>> import numpy as np
+    >>> from evaluator.metrics.inputs import TrackingInput
+    >>> a = np.array  # one GT track (id 7) of joint 0 in two frames, predicted as id 1 then id 2
+    >>> inp = TrackingInput(num_frames=2, gt_joint=a([0, 0]), gt_frame=a([0, 1]), gt_id=a([7, 7]),
+    ...     gt_occluded=a([False, False]), pred_joint=a([0, 0]), pred_frame=a([0, 1]), pred_id=a([1, 2]),
+    ...     pred_score=a([0.9, 0.4]), pair_gt=a([0, 1]), pair_pred=a([0, 1]), pair_dist=a([0.1, 0.2]))
+    >>> result = idf1_result(idf1_stats(inp))
+    >>> result["idf1"]["total"], result["counts"]["idtp"]["total"]
+    (50.0, 1)
     """
     per_joint = idf1_values(stats.idtp, stats.idfp, stats.idfn)
     totals = idf1_values(stats.idtp.sum(), stats.idfp.sum(), stats.idfn.sum())
-    result: dict = {}
+    result: dict[str, Any] = {}
     for name, values in per_joint.items():
         table = {joint: float(values[j]) for j, joint in enumerate(JOINT_NAMES)}
         table["total"] = float(totals[name])

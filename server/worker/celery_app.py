@@ -19,13 +19,15 @@ import logging
 
 from celery import Celery, chord
 from celery.exceptions import SoftTimeLimitExceeded
-from celery.signals import worker_process_init
+from celery.signals import worker_process_init, worker_ready
 from celery.worker.request import Request
 from sqlalchemy.exc import OperationalError
 
 from ..db import Database
 from ..services import evaluation, outbox
+from ..services.evaluation import liveness, rescore
 from ..settings import Settings, get_settings
+from .broker_probe import BrokerProbe
 
 log = logging.getLogger(__name__)
 
@@ -36,14 +38,21 @@ def make_celery(settings: Settings) -> Celery:
         task_acks_late=True,
         task_reject_on_worker_lost=True,
         worker_prefetch_multiplier=1,
-        task_soft_time_limit=settings.task_soft_time_limit,
+        task_soft_time_limit=settings.task_soft_time_limit or None,  # 0: no soft limit
         task_time_limit=settings.task_hard_time_limit,
         # A killed worker's unacknowledged message becomes visible again after the visibility
         # timeout; workers scan for such messages every restore interval (no throttling).
+        # Bounded socket waits: a frozen Redis accepts connections (the kernel does) but never
+        # answers, and without a timeout a publish waits as long as it stays frozen.
         broker_transport_options={"visibility_timeout": settings.broker_visibility_timeout,
                                   "unacked_restore_interval": settings.broker_restore_interval_seconds,
-                                  "unacked_restore_throttle": 1},
+                                  "unacked_restore_throttle": 1,
+                                  "socket_timeout": settings.broker_socket_timeout,
+                                  "socket_connect_timeout": settings.broker_connect_timeout},
+        broker_connection_timeout=settings.broker_connect_timeout,
         result_backend_transport_options={"visibility_timeout": settings.broker_visibility_timeout},
+        redis_socket_timeout=settings.broker_socket_timeout,
+        redis_socket_connect_timeout=settings.broker_connect_timeout,
         result_expires=24 * 3600,
         task_serializer="json",
         result_serializer="json",
@@ -82,6 +91,25 @@ def _import_the_evaluator(**_kwargs) -> None:
         importlib.import_module(name)
 
 
+@worker_ready.connect
+def _rescore_on_start(**_kwargs) -> None:
+    # A worker with a newer evaluator than the one behind finished results starts their rescore.
+    try:
+        planned = rescore.plan_all(database())
+        log.info("rescore: %d submission(s) planned at start; %d queued", planned, rescore.feed(database(),
+                                                                                             CeleryDispatcher()))
+    except Exception:
+        log.exception("planning the rescore at start failed")
+
+
+def _feed_rescore() -> None:
+    """After each job: the next rescore goes out if no upload waits (rescore.feed)."""
+    try:
+        rescore.feed(database(), CeleryDispatcher())
+    except Exception:
+        log.exception("feeding the rescore failed")
+
+
 def database() -> Database:
     global _db
     if _db is None:
@@ -96,18 +124,37 @@ class CeleryDispatcher:
 
     def __init__(self, celery: Celery | None = None):
         self.celery = celery or app
+        self._probe: BrokerProbe | None = None
 
     def publish(self, evaluation_id: int, delivery: str) -> None:
-        self.celery.send_task("server.evaluate", args=[evaluation_id], task_id=delivery,
+        # ignore_result: the outcome is recorded in the database; without it every publish also
+        # subscribes on the result backend (Celery's ~19 s reconnect when Redis is down).
+        self.celery.send_task("server.evaluate", args=[evaluation_id], task_id=delivery, ignore_result=True,
                               retry=True, retry_policy={"max_retries": 2, "interval_start": 0.2,
                                                         "interval_step": 0.5, "interval_max": 1.0})
 
     def ping(self) -> str:
+        # The last outcome of a background ping: /health never waits on a frozen broker.
+        if self._probe is None:
+            self._probe = BrokerProbe(self._ping_now)
+        return self._probe.status()
+
+    def _ping_now(self) -> None:
         import redis
 
         # This dispatcher's broker, not the module's (an app may be made for other settings).
         redis.Redis.from_url(self.celery.conf.broker_url, socket_timeout=1, socket_connect_timeout=1).ping()
-        return "ok"
+
+    def broker_run_id(self) -> str | None:
+        """Redis' id of its server process (new after every restart); None when unreachable."""
+        import redis
+
+        try:
+            client = redis.Redis.from_url(self.celery.conf.broker_url, socket_timeout=1, socket_connect_timeout=1)
+            return str(client.info("server")["run_id"])
+        except Exception as exc:  # noqa: BLE001 - no restart is detected while the broker is down
+            log.warning("broker run id unavailable: %s", exc)
+            return None
 
 
 def _plan_args(plan: evaluation.Plan) -> dict:
@@ -133,7 +180,7 @@ class EvaluateRequest(Request):
             try:
                 evaluation.record_timeout(database(), int(self.args[0]), self.id,
                                           f"evaluation exceeded the hard time limit of {timeout:g} s")
-            except Exception:  # noqa: BLE001 - the lease-expiry sweep still recovers it
+            except Exception:
                 log.exception("recording the time-out of %s failed", self.id)
 
 
@@ -143,20 +190,27 @@ def evaluate_task(self, evaluation_id: int) -> str:
     plan = evaluation.claim(database(), settings, evaluation_id, self.request.id)
     if plan is None:
         return "skipped"
-    try:
-        chunks = evaluation.chunks_of(plan, settings)
-        if chunks is not None:
-            args = _plan_args(plan)
-            chord(evaluate_chunk_task.s(args, names) for names in chunks)(merge_chunks_task.s(args))
-            return f"chord of {len(chunks)} chunks"
-        results = evaluation.evaluate_whole(plan)
-    except OperationalError:
-        raise
-    except (Exception, SoftTimeLimitExceeded) as exc:  # noqa: BLE001
-        log.exception("evaluation %s failed", evaluation_id)
-        evaluation.record_failure(database(), plan, evaluation.failure_message(exc))
-        return "failed"
-    return "finished" if evaluation.record_success(database(), plan, results) else "discarded"
+    with liveness.heartbeat(database(), plan):
+        try:
+            chunks = evaluation.chunks_of(plan, settings)
+            if chunks is not None:
+                # Counted before the chord exists, so a lost chord is recognised (liveness).
+                if not liveness.chord_started(database(), plan, len(chunks), CeleryDispatcher().broker_run_id()):
+                    return "discarded"
+                args = _plan_args(plan)
+                chord(evaluate_chunk_task.s(args, names) for names in chunks)(merge_chunks_task.s(args))
+                return f"chord of {len(chunks)} chunks"
+            results = evaluation.evaluate_whole(plan)
+        except OperationalError:
+            raise
+        except (Exception, SoftTimeLimitExceeded) as exc:
+            log.exception("evaluation %s failed", evaluation_id)
+            evaluation.record_failure(database(), plan, evaluation.failure_message(exc))
+            _feed_rescore()
+            return "failed"
+        outcome = "finished" if evaluation.record_success(database(), plan, results) else "discarded"
+    _feed_rescore()
+    return outcome
 
 
 class ChunkRequest(Request):
@@ -172,35 +226,62 @@ class ChunkRequest(Request):
                 args = self.args[0]
                 evaluation.record_timeout(database(), int(args["evaluation_id"]), args["delivery_id"],
                                           f"an evaluation chunk exceeded the hard time limit of {timeout:g} s")
-            except Exception:  # noqa: BLE001 - the lease-expiry sweep still recovers it
+            except Exception:
                 log.exception("recording the time-out of chunk %s failed", self.id)
 
 
 @app.task(name="server.evaluate_chunk", Request=ChunkRequest)
 def evaluate_chunk_task(args: dict, names: list[str]) -> dict:
     # Errors travel as values: a raising header task would leave the chord body never called.
+    plan = _plan(args)
     try:
-        return {"stats": base64.b64encode(evaluation.evaluate_chunk(_plan(args), names)).decode()}
-    except (Exception, SoftTimeLimitExceeded) as exc:  # noqa: BLE001
+        if not liveness.beat(database(), plan.evaluation_id, plan.delivery_id):
+            return {"error": "the evaluation was re-queued; this chunk's chord is void"}  # skip at once
+    except OperationalError as exc:  # the database is down: compute anyway, the merge retries
+        log.warning("chunk of evaluation %s: heartbeat failed: %s", plan.evaluation_id, exc)
+    try:
+        with liveness.heartbeat(database(), plan):
+            stats = base64.b64encode(evaluation.evaluate_chunk(plan, names)).decode()
+    except (Exception, SoftTimeLimitExceeded) as exc:
         log.exception("chunk of evaluation %s failed", args["evaluation_id"])
         return {"error": evaluation.failure_message(exc)}
-
-
-@app.task(name="server.merge_chunks")
-def merge_chunks_task(chunks: list[dict], args: dict) -> str:
-    plan = _plan(args)
-    errors = [c["error"] for c in chunks if "error" in c]
-    if errors:
-        evaluation.record_failure(database(), plan, errors[0])
-        return "failed"
     try:
-        results = evaluation.finish_chunks(plan, [base64.b64decode(c["stats"]) for c in chunks])
-    except (Exception, SoftTimeLimitExceeded) as exc:  # noqa: BLE001
-        evaluation.record_failure(database(), plan, evaluation.failure_message(exc))
-        return "failed"
-    return "finished" if evaluation.record_success(database(), plan, results) else "discarded"
+        liveness.chunk_finished(database(), plan.evaluation_id, plan.delivery_id)
+    except OperationalError as exc:  # the merge step counts every chunk as reported anyway
+        log.warning("chunk of evaluation %s: progress not recorded: %s", plan.evaluation_id, exc)
+    return {"stats": stats}
+
+
+@app.task(name="server.merge_chunks", bind=True, autoretry_for=(OperationalError,), retry_backoff=True,
+          max_retries=5)
+def merge_chunks_task(self, chunks: list[dict], args: dict) -> str:
+    plan = _plan(args)
+    # From here the chord has nothing outstanding: if this step's outcome is never recorded
+    # (PostgreSQL down beyond the retries, worker lost), the silent claim is re-queued promptly.
+    if not liveness.chunk_finished(database(), plan.evaluation_id, plan.delivery_id, all_done=True):
+        return "discarded"
+    with liveness.heartbeat(database(), plan):
+        errors = [c["error"] for c in chunks if "error" in c]
+        if errors:
+            evaluation.record_failure(database(), plan, errors[0])
+            return "failed"
+        try:
+            results = evaluation.finish_chunks(plan, [base64.b64decode(c["stats"]) for c in chunks])
+        except (Exception, SoftTimeLimitExceeded) as exc:  # noqa: BLE001
+            evaluation.record_failure(database(), plan, evaluation.failure_message(exc))
+            _feed_rescore()
+            return "failed"
+        outcome = "finished" if evaluation.record_success(database(), plan, results) else "discarded"
+    _feed_rescore()
+    return outcome
 
 
 @app.task(name="server.sweep")
 def sweep_task() -> dict:
-    return outbox.sweep(database(), CeleryDispatcher(), settings)
+    dispatcher = CeleryDispatcher()
+    counts = outbox.sweep(database(), dispatcher, settings)
+    fresh, gave_up = liveness.requeue_silent(database(), dispatcher.broker_run_id())
+    counts["silent_requeued"], counts["silent_gave_up"] = len(fresh), gave_up
+    counts["published"] += outbox.publish(database(), dispatcher, fresh)
+    counts["rescore_queued"] = rescore.feed(database(), dispatcher)
+    return counts
