@@ -164,7 +164,7 @@ def as_posetrack17(cache: Path, gt_dir: Path, pred_dir: Path) -> tuple[Path, Pat
     marker = out / f"complete-{len(list(gt_dir.glob('*.json')))}"
     if not marker.exists():
         for role, folder in (("gt", gt_dir), ("pred", pred_dir)):
-            collection, report = load_collection(folder, role)
+            collection, _ = load_collection(folder, role)
             for name, seq in collection.items():
                 write_sequence(seq, out / role / f"{name}.json", format="posetrack17")
         marker.write_text("ok")

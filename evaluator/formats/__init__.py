@@ -14,7 +14,7 @@ from typing import Any
 
 from ..errors import Report
 from ..model import Collection, Sequence
-from .jsonio import FAILED, dumps, read_json_scanned, write_atomic
+from .jsonio import FAILED, dumps, gc_paused, read_json_scanned, write_atomic
 from .posetrack17 import read_posetrack17, sequence_to_posetrack17
 from .posetrack18 import read_posetrack18, sequence_to_posetrack18
 
@@ -43,7 +43,7 @@ def read_sequence_document(doc: Any, file: str, name: str, report: Report, *, ro
     accepted (it reads a JSON ``true`` among numbers as 1.0)."""
     fmt = detect_format(doc)
     if fmt == "posetrack17":
-        return read_posetrack17(doc, file, name, report, role=role, exact_types=exact_types)
+        return read_posetrack17(doc, file, name, report, role=role)
     if fmt == "posetrack18":
         return read_posetrack18(doc, file, name, report, role=role, exact_types=exact_types)
     report.error(
@@ -150,13 +150,14 @@ def load_collection(
     documents = iter_documents(Path(path), report, scan=exact_types)
     if progress is not None:
         documents = progress(documents)
-    for file, name, doc, suspicious in documents:
-        if name in collection:
-            report.error(file, "", f"a second file for sequence {name!r}", "one file per sequence")
-            continue
-        seq = read_sequence_document(doc, file, name, report, role=role, exact_types=suspicious)
-        if seq is not None:
-            collection[name] = seq
+    with gc_paused():
+        for file, name, doc, suspicious in documents:
+            if name in collection:
+                report.error(file, "", f"a second file for sequence {name!r}", "one file per sequence")
+                continue
+            seq = read_sequence_document(doc, file, name, report, role=role, exact_types=suspicious)
+            if seq is not None:
+                collection[name] = seq
     return dict(sorted(collection.items())), report
 
 

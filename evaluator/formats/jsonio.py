@@ -2,8 +2,11 @@
 
 from __future__ import annotations
 
+import gc
 import os
 import tempfile
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any, TypeGuard
 
@@ -16,6 +19,25 @@ MAX_JSON_BYTES = 2 * 1024**3  # a single file larger than this is refused, not p
 
 
 FAILED = object()  # read_json's result for a file that could not be parsed (None is JSON null)
+
+
+@contextmanager
+def gc_paused() -> Iterator[None]:
+    """Pause Python's cyclic garbage collector while JSON documents are parsed and read.
+
+    A parsed document is millions of dicts and lists, each counted towards the collector's
+    thresholds, so the collector runs over and over on the growing (acyclic, never collectable)
+    document: most of a big file's parse time (measured in ``bench/eval_speed.py``). Parsing and
+    reading create no reference cycles, so pausing frees nothing later; the collector's previous
+    state is restored on exit.
+    """
+    enabled = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if enabled:
+            gc.enable()
 
 
 def read_json(path: Path, report: Report) -> Any:

@@ -36,21 +36,26 @@ def posetrack18_image_id(file_name: str, position: int) -> int:
     return 10_000_000_000 + int(match.group(1)) * 10_000 + int(match.group(2))
 
 
-def read_posetrack17(doc: Any, file: str, name: str, report: Report, *, role: str,
-                     exact_types: bool = False) -> Sequence | None:
+def read_posetrack17(doc: Any, file: str, name: str, report: Report, *, role: str) -> Sequence | None:
     """Convert a parsed PoseTrack 2017 document into a :class:`Sequence` (None on errors).
-    ``exact_types``: the file may hold a boolean array element; skip the fast path."""
-    if not exact_types and isinstance(doc, dict) and isinstance(doc.get("annolist"), list):
+
+    The fast path (``posetrack17_fast``) reads well-formed files column by column with exact type
+    checks (a JSON boolean is no number there either, so it needs no byte scan); anything it does
+    not take goes to the precise reader, which names every problem."""
+    if isinstance(doc, dict) and isinstance(doc.get("annolist"), list):
         arrays = read_fast(doc["annolist"], role == "gt")
         if arrays is not None:
             problems = _FileProblems(file, report)
-            regions = [()] * len(arrays["file_names"])
+            regions: list[tuple[np.ndarray, ...]] = [()] * len(arrays["file_names"])
             for f in arrays["region_frames"]:
                 regions[f] = _ignore_regions(doc["annolist"][f], f"annolist[{f}]", problems)
-            if not problems.count:
-                return _sequence(name, file, role == "gt", arrays, regions)
             problems.finish()
-            return None
+            return None if problems.count else _sequence(name, file, role == "gt", arrays, regions)
+    return read_posetrack17_precise(doc, file, name, report, role=role)
+
+
+def read_posetrack17_precise(doc: Any, file: str, name: str, report: Report, *, role: str) -> Sequence | None:
+    """The precise reader alone: item by item, every problem named (file, JSON path, found, expected)."""
     return _FileProblems.run(_read, doc, file, name, report, role)
 
 
@@ -191,7 +196,6 @@ def _read(doc: Any, file: str, name: str, problems: _FileProblems, role: str) ->
             joint_scores.append(sc)
     if problems.count:
         return None
-    n = len(person_frame)
     arrays = {
         "file_names": file_names, "labeled": labeled, "person_frame": person_frame, "track_ids": track_ids,
         "person_scores": person_scores, "heads": heads, "boxes": boxes, "keypoints": keypoints,

@@ -23,9 +23,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from .assignment import linear_sum_assignment  # SciPy imported on first use
 
 from ..joints import NUM_JOINTS
+from .assignment import linear_sum_assignment  # SciPy imported on first use
 from .inputs import TrackingInput
 from .mergeable import Additive
 

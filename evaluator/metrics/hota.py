@@ -50,9 +50,9 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from .assignment import linear_sum_assignment  # SciPy imported on first use
 
 from ..joints import JOINT_NAMES, NUM_JOINTS
+from .assignment import linear_sum_assignment  # SciPy imported on first use
 from .inputs import TrackingInput
 from .mergeable import Additive
 
@@ -338,6 +338,6 @@ def hota_result(stats: HotaStats) -> dict[str, Any]:
     result["per_alpha"] = {
         "alphas": [float(a) for a in ALPHAS],
         **{name: [float(100.0 * v) for v in totals[name]] for name in ("hota", "deta", "assa", "loca")},
-        **{name: [int(round(v)) for v in getattr(stats, name).sum(axis=0)] for name in ("tp", "fn", "fp")},
+        **{name: [round(v) for v in getattr(stats, name).sum(axis=0)] for name in ("tp", "fn", "fp")},
     }
     return result

@@ -30,9 +30,9 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from .assignment import linear_sum_assignment  # SciPy imported on first use
 
 from ..joints import JOINT_NAMES, NUM_JOINTS
+from .assignment import linear_sum_assignment  # SciPy imported on first use
 from .inputs import TrackingInput
 from .mergeable import Additive
 
