@@ -8,9 +8,11 @@ Generates (once, into the cache directory) 170 sequences of 100 frames, 30 of th
   reference  CPU time of json.load of every GT and prediction file
   reader     CPU time of load_collection of the GT and the predictions (target <= 1x)
   process    CPU time of a ``posetrack-eval evaluate --basic`` process, start included (<= 1.1x)
-and the wait for a small case (tests/data/poseval/handcrafted_tiny, --basic) against a bare
-``python -c pass``; and, for the 2018 data, a full in-process evaluation (the official evaluator needs about 57x the
-parse time) and its peak memory against the total JSON size.
+(json.load is also timed with the cyclic GC paused, as the readers parse: for reference only);
+the wait for a small case (tests/data/poseval/handcrafted_tiny: ``--help``, ``evaluate --basic``
+and a full evaluate) against a bare ``python -c pass``; and, for the 2018 data, a full
+in-process evaluation (the official evaluator needs about 57x the parse time) and its peak
+memory against the total JSON size.
 """
 
 from __future__ import annotations
@@ -89,13 +91,18 @@ def cpu() -> float:
     return usage.ru_utime + usage.ru_stime
 
 
-def time_json_load(files: list[Path]) -> float:
+def time_json_load(files: list[Path], *, gc_paused: bool = False) -> float:
+    """json.load of every file; ``gc_paused``: with the cyclic GC paused, as the readers run."""
     gc.collect()
+    if gc_paused:
+        gc.disable()
     start = cpu()
     for f in files:
         with open(f) as handle:
             json.load(handle)
-    return cpu() - start
+    elapsed = cpu() - start
+    gc.enable()
+    return elapsed
 
 
 def time_evaluate(gt_dir: Path, pred_dir: Path, extra: list[str]) -> float:
@@ -135,15 +142,21 @@ def time_process(gt_dir: Path, pred_dir: Path, extra: list[str]) -> float:
     return (after.ru_utime + after.ru_stime) - (before.ru_utime + before.ru_stime)
 
 
-def time_small_case(repeat: int) -> tuple[float, float, float, float]:
-    """(wall, CPU) of the small case's evaluate process and of a bare interpreter, best of repeat."""
+def time_small_case(repeat: int) -> dict[str, tuple[float, float]]:
+    """Best-of-repeat (wall, CPU) of small-case processes: a bare interpreter, ``--help`` and
+    ``evaluate`` of tests/data/poseval/handcrafted_tiny (--basic and everything)."""
     import time
 
     case = ROOT / "tests" / "data" / "poseval" / "handcrafted_tiny"
-    runs = {}
-    for label, cmd in (("bare", [sys.executable, "-c", "pass"]),
-                       ("eval", [sys.executable, "-m", "evaluator.cli", "evaluate", str(case / "gt"), str(case / "pred"),
-                                 "--basic", "--quiet"])):
+    evaluate = [sys.executable, "-m", "evaluator.cli", "evaluate", str(case / "gt"), str(case / "pred"), "--quiet"]
+    commands = {
+        "python -c pass": [sys.executable, "-c", "pass"],
+        "posetrack-eval --help": [sys.executable, "-m", "evaluator.cli", "--help"],
+        "evaluate --basic": [*evaluate, "--basic"],
+        "evaluate (everything, 1000 resamples)": evaluate,
+    }
+    runs: dict[str, tuple[float, float]] = {}
+    for label, cmd in commands.items():
         for _ in range(repeat):
             before = resource.getrusage(resource.RUSAGE_CHILDREN)
             start = time.perf_counter()
@@ -153,7 +166,7 @@ def time_small_case(repeat: int) -> tuple[float, float, float, float]:
             cpu_time = (after.ru_utime + after.ru_stime) - (before.ru_utime + before.ru_stime)
             best = runs.get(label)
             runs[label] = (min(best[0], wall), min(best[1], cpu_time)) if best else (wall, cpu_time)
-    return (*runs["eval"], *runs["bare"])
+    return runs
 
 
 def as_posetrack17(cache: Path, gt_dir: Path, pred_dir: Path) -> tuple[Path, Path]:
@@ -201,16 +214,18 @@ def main() -> None:
         files = sorted(gt.glob("*.json")) + sorted(pred.glob("*.json"))
         size = sum(f.stat().st_size for f in files)
         ref = min(time_json_load(files) for _ in range(args.repeat))
+        ref_paused = min(time_json_load(files, gc_paused=True) for _ in range(args.repeat))
         read = min(time_readers(gt, pred) for _ in range(args.repeat))
         proc = min(time_process(gt, pred, core) for _ in range(args.repeat))
         print(f"{name}: {args.sequences} sequences, {len(files)} files, {size / 1e6:.1f} MB JSON; "
-              f"json.load (reference) {ref:.3f} s CPU")
+              f"json.load (reference) {ref:.3f} s CPU ({ref_paused:.3f} s with the GC paused, as the readers run)")
         print(f"  readers (load_collection, GT + predictions): {read:.3f} s CPU, ratio {read / ref:.2f}x (target <= 1x)")
         print(f"  posetrack-eval evaluate --basic process, start included: {proc:.3f} s CPU, "
               f"ratio {proc / ref:.2f}x (target <= 1.1x)")
-    wall, cpu_time, bare_wall, bare_cpu = time_small_case(max(args.repeat, 5))
-    print(f"small case (handcrafted_tiny, --basic) process: {wall:.3f} s wall, {cpu_time:.3f} s CPU; "
-          f"bare python -c pass: {bare_wall:.3f} s wall, {bare_cpu:.3f} s CPU")
+    print("small case (tests/data/poseval/handcrafted_tiny), whole processes, best of "
+          f"{max(args.repeat, 5)}:")
+    for label, (wall, cpu_time) in time_small_case(max(args.repeat, 5)).items():
+        print(f"  {label}: {wall:.3f} s wall, {cpu_time:.3f} s CPU")
     files = sorted(gt_dir.glob("*.json")) + sorted(pred_dir.glob("*.json"))
     size = sum(f.stat().st_size for f in files)
     ref = min(time_json_load(files) for _ in range(args.repeat))
