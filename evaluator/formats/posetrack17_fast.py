@@ -20,7 +20,6 @@ import numpy as np
 
 from ..joints import NUM_JOINTS
 
-_FIRST = itemgetter(0)
 _INTEGER = frozenset({int})
 _NUMBER = frozenset({int, float})
 _FLAG = frozenset({int, float, bool})  # is_visible: only its truth value is read
@@ -34,11 +33,9 @@ def _unwrapped(values: list) -> list | None:
     so a mix is only slower, never read differently)."""
     types = set(map(type, values))
     if types == {list}:
-        if sum(map(len, values)) != len(values):
-            return None
         try:
-            return list(map(_FIRST, values))  # IndexError on [] (the sum then hides a longer one)
-        except IndexError:
+            return [scalar for [scalar] in values]  # one C-level unpacking per value
+        except ValueError:  # a list of another length
             return None
     return None if list in types else values
 
