@@ -7,227 +7,80 @@ Tests needing them skip with the reason when the service is unreachable.
 
 from __future__ import annotations
 
-import io
-import os
-import signal
-import socket
 import subprocess
 import sys
 import time
-import uuid
-import zipfile
-from contextlib import contextmanager
+from contextlib import ExitStack, contextmanager
 from pathlib import Path
 
 import httpx
 import pytest
 
-REPO_ROOT = Path(__file__).resolve().parent.parent
-PG_ADMIN_DSN = "host=127.0.0.1 port=5432 user=postgres dbname=postgres connect_timeout=2"
-REDIS_DBS = range(8, 16)  # dedicated to the server tests; each test session claims one
-
-
-def free_port() -> int:
-    with socket.socket() as sock:
-        sock.bind(("127.0.0.1", 0))
-        return sock.getsockname()[1]
-
-
-def postgres_reachable() -> str | None:
-    try:
-        import psycopg
-
-        with psycopg.connect(PG_ADMIN_DSN, autocommit=True) as connection:
-            connection.execute("SELECT 1")
-        return None
-    except Exception as exc:  # noqa: BLE001
-        return (f"PostgreSQL unreachable at 127.0.0.1:5432 ({type(exc).__name__}: {exc}); scripts/test starts it "
-                "(scripts/services: pg_ctlcluster ... main start)")
-
-
-def redis_reachable() -> str | None:
-    try:
-        import redis
-
-        redis.Redis(host="127.0.0.1", port=6379, socket_timeout=1, socket_connect_timeout=1).ping()
-        return None
-    except Exception as exc:  # noqa: BLE001
-        return (f"Redis unreachable at 127.0.0.1:6379 ({type(exc).__name__}: {exc}); scripts/test starts it "
-                "(scripts/services: redis-server --daemonize yes --port 6379)")
+from server import devstack
+from server.devstack import (  # noqa: F401  (the stack helpers the server tests use)
+    REPO_ROOT,
+    Process,
+    StackUnavailable,
+    api_server,
+    celery_worker,
+    degraded_copy,
+    free_port,
+    make_settings,
+    postgres_reachable,
+    prepare_database,
+    redis_reachable,
+    run_cli,
+    server_env,
+    zip_folder,
+)
 
 
 @contextmanager
 def fresh_postgres_database():
-    """Yield the SQLAlchemy URL of a new empty database; drop it afterwards."""
-    import psycopg
-
-    if reason := postgres_reachable():
-        pytest.skip(reason)
-    name = f"posetrack_test_{uuid.uuid4().hex[:10]}"
-    with psycopg.connect(PG_ADMIN_DSN, autocommit=True) as connection:
-        connection.execute(f'CREATE DATABASE "{name}"')
-    try:
-        yield f"postgresql+psycopg://postgres@127.0.0.1:5432/{name}"
-    finally:
-        with psycopg.connect(PG_ADMIN_DSN, autocommit=True) as connection:
-            connection.execute(f'DROP DATABASE IF EXISTS "{name}" WITH (FORCE)')
+    """``devstack.fresh_postgres_database``; the test skips, with the reason, when PostgreSQL is down."""
+    with _skip_unavailable(devstack.fresh_postgres_database()) as url:
+        yield url
 
 
 @contextmanager
 def fresh_redis_db():
-    """Yield the URL of a Redis db claimed for this test session (a lock key, so concurrent test
-    sessions never share a queue), flushed before and after use."""
-    import redis
-
-    if reason := redis_reachable():
-        pytest.skip(reason)
-    owner = uuid.uuid4().hex
-    for db in REDIS_DBS:
-        client = redis.Redis(host="127.0.0.1", port=6379, db=db)
-        if client.set("posetrack-test-session", owner, nx=True, ex=1800):
-            break
-    else:
-        pytest.skip(f"every Redis db in {list(REDIS_DBS)} at 127.0.0.1:6379 is claimed by another test session "
-                    "(key posetrack-test-session; claims expire after 30 min)")
-    for key in client.keys("*"):
-        if key != b"posetrack-test-session":
-            client.delete(key)
-    try:
-        yield f"redis://127.0.0.1:6379/{db}"
-    finally:
-        client.flushdb()
-        client.close()
-
-
-def server_env(data_dir: Path, database_url: str | None = None, broker_url: str | None = None, **extra) -> dict:
-    env = {k: v for k, v in os.environ.items() if not k.startswith("POSETRACK_")}
-    env["POSETRACK_DATA_DIR"] = str(data_dir)
-    if database_url:
-        env["POSETRACK_DATABASE_URL"] = database_url
-    if broker_url:
-        env["POSETRACK_BROKER_URL"] = broker_url
-    for key, value in extra.items():
-        env[f"POSETRACK_{key.upper()}"] = str(value)
-    env["PYTHONUNBUFFERED"] = "1"
-    return env
-
-
-def run_cli(args: list[str], env: dict, timeout: float = 120) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "server.cli", *args], env=env, cwd=REPO_ROOT,
-                          capture_output=True, text=True, timeout=timeout)
-
-
-class Process:
-    """A subprocess whose output goes to a log file; stopped with SIGTERM, then SIGKILL."""
-
-    def __init__(self, args: list[str], env: dict, log_path: Path):
-        self.log_path = log_path
-        self._log = open(log_path, "wb")
-        self.popen = subprocess.Popen(args, env=env, cwd=REPO_ROOT, stdout=self._log, stderr=subprocess.STDOUT,
-                                      start_new_session=True)
-
-    def log(self) -> str:
-        return self.log_path.read_text(errors="replace")
-
-    def wait_for_log(self, text: str, timeout: float) -> None:
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            if text in self.log():
-                return
-            if self.popen.poll() is not None:
-                raise RuntimeError(f"process exited ({self.popen.returncode}):\n{self.log()[-3000:]}")
-            time.sleep(0.1)
-        raise TimeoutError(f"{text!r} not seen within {timeout} s:\n{self.log()[-3000:]}")
-
-    def kill(self, sig=signal.SIGKILL) -> None:
-        if self.popen.poll() is None:
-            os.killpg(self.popen.pid, sig)
-            self.popen.wait(10)
-
-    def stop(self) -> None:
-        if self.popen.poll() is None:
-            os.killpg(self.popen.pid, signal.SIGTERM)
-            try:
-                self.popen.wait(15)
-            except subprocess.TimeoutExpired:
-                os.killpg(self.popen.pid, signal.SIGKILL)
-                self.popen.wait(5)
-        self._log.close()
+    """``devstack.fresh_redis_db``; the test skips, with the reason, when Redis is down or full."""
+    with _skip_unavailable(devstack.fresh_redis_db()) as url:
+        yield url
 
 
 @contextmanager
-def celery_worker(env: dict, log_path: Path, concurrency: int = 1):
-    """A real ``celery worker`` subprocess (prefork) with the beat sweep embedded."""
-    worker = Process([sys.executable, "-m", "celery", "-A", "server.worker.celery_app", "worker",
-                      "--loglevel=info", f"--concurrency={concurrency}", "-Q", "posetrack", "--beat",
-                      "--without-gossip", "--without-mingle", "--without-heartbeat",
-                      "-s", str(log_path.with_suffix(".beat"))], env, log_path)
-    try:
-        worker.wait_for_log("ready.", timeout=60)
-        yield worker
-    finally:
-        worker.stop()
+def _skip_unavailable(context):
+    """Enter ``context``; a :class:`StackUnavailable` on entry skips the test with its message."""
+    with ExitStack() as stack:
+        try:
+            value = stack.enter_context(context)
+        except StackUnavailable as exc:
+            pytest.skip(str(exc))
+        yield value
 
 
-def task_outcome(env: dict, submission_id: int, timeout: float = 60):
-    """The ``server.evaluate`` task of the submission's newest outbox message as Celery's result
-    backend holds it (state and return value or exception): what a worker did, read from the
-    backend instead of the worker's log text. ``env`` is a :func:`server_env` with database and
-    broker."""
+def evaluation_shape(env: dict, submission_id: int) -> tuple[str, int | None, int]:
+    """(status, chunks_total, chunks_done) of the submission's newest evaluation, as the database
+    holds them: ``chunks_total`` is None for one ``server.evaluate`` task and the chunk count for a
+    chord. Read from the database, not from Celery's result backend (publishes ignore results)
+    or the worker's log. ``env`` is a :func:`server_env` with a database."""
     from sqlalchemy import select
 
     from server.db import Database
-    from server.models import Evaluation, OutboxMessage
-    from server.services.evaluation import delivery_id
-    from server.settings import Settings
-    from server.worker.celery_app import make_celery
+    from server.models import Evaluation
 
     db = Database(env["POSETRACK_DATABASE_URL"])
     try:
         with db.read_session() as session:
-            message = session.scalars(select(OutboxMessage).join(Evaluation)
-                                      .where(Evaluation.submission_id == submission_id)
-                                      .order_by(OutboxMessage.id.desc())).first()
-            delivery = delivery_id(message)
+            row = session.execute(select(Evaluation.status, Evaluation.chunks_total, Evaluation.chunks_done)
+                                  .where(Evaluation.submission_id == submission_id)
+                                  .order_by(Evaluation.id.desc())).first()
     finally:
         db.dispose()
-    celery = make_celery(Settings(broker_url=env["POSETRACK_BROKER_URL"], data_dir=Path(env["POSETRACK_DATA_DIR"])))
-    result = celery.AsyncResult(delivery)
-    value = result.get(timeout=timeout, propagate=False)
-    return result.state, value
-
-
-@contextmanager
-def api_server(env: dict, log_path: Path, *, embedded: bool):
-    """``posetrack-server serve`` on a free loopback port; yields its base URL."""
-    port = free_port()
-    args = [sys.executable, "-m", "server.cli", "serve", "--host", "127.0.0.1", "--port", str(port)]
-    if embedded:
-        args.append("--embedded")
-    server = Process(args, env, log_path)
-    base = f"http://127.0.0.1:{port}"
-    try:
-        deadline = time.monotonic() + 60
-        while True:
-            try:
-                if httpx.get(f"{base}/health", timeout=1).status_code in (200, 503):
-                    break
-            except httpx.TransportError:
-                pass
-            if server.popen.poll() is not None or time.monotonic() > deadline:
-                raise RuntimeError(f"server did not start:\n{server.log()[-3000:]}")
-            time.sleep(0.1)
-        yield base
-    finally:
-        server.stop()
-
-
-def zip_folder(folder: Path, prefix: str = "") -> bytes:
-    buffer = io.BytesIO()
-    with zipfile.ZipFile(buffer, "w", zipfile.ZIP_DEFLATED) as bundle:
-        for path in sorted(folder.glob("*.json")):
-            bundle.write(path, prefix + path.name)
-    return buffer.getvalue()
+    if row is None:
+        raise AssertionError(f"submission {submission_id} has no evaluation")
+    return tuple(row)
 
 
 def submit(client, base: str, token: str, challenge: str, task: str, split: str, payload: bytes,
@@ -273,33 +126,6 @@ class EmbeddedEnv:
     other_token: str
 
 
-def make_settings(data_dir: Path, **overrides):
-    from server.settings import Settings
-
-    values = dict(embedded=True, data_dir=data_dir, daily_quota=50, total_quota=100, write_rate_per_minute=0,
-                  failed_logins_per_minute=0, sweep_interval_seconds=3600)  # limits: off unless a test sets them
-    values.update(overrides)
-    return Settings(**values)
-
-
-def prepare_database(settings, gts: list[tuple[str, str, str, Path, str]]):
-    """Migrate, create admin/user/other tokens and load the given (challenge, task, split, dir, protocol) GTs."""
-    from server import migrate
-    from server.db import Database
-    from server.services import accounts, catalog
-
-    settings.ensure_dirs()
-    migrate.upgrade(settings.resolved_database_url)
-    db = Database(settings.resolved_database_url)
-    with db.session() as session:
-        _, admin_token = accounts.create_user(session, "admin", "hosts", admin=True)
-        _, user_token = accounts.create_user(session, "alice", "team-a")
-        _, other_token = accounts.create_user(session, "bob", "team-b")
-        for challenge, task, split, folder, protocol in gts:
-            catalog.load_gt(session, settings, challenge, task, split, folder, protocol=protocol)
-    return db, admin_token, user_token, other_token
-
-
 @contextmanager
 def embedded_env(data_dir: Path, gts, *, start_worker: bool = True, **overrides):
     """The app on SQLite; with ``start_worker=False`` queued work waits for :func:`drain`."""
@@ -335,18 +161,6 @@ def drain(env: EmbeddedEnv) -> list[str]:
         evaluation_id, delivery = dispatcher.take()
         outcomes.append(evaluation.run_in_process(env.db, env.settings, evaluation_id, delivery))
     return outcomes
-
-
-def degraded_copy(source: Path, target: Path, keep_every: int = 2) -> Path:
-    """Predictions with only every ``keep_every``-th person kept: a worse, still valid submission."""
-    import orjson
-
-    target.mkdir(parents=True, exist_ok=True)
-    for path in sorted(source.glob("*.json")):
-        doc = orjson.loads(path.read_bytes())
-        doc["annotations"] = doc["annotations"][::keep_every]
-        (target / path.name).write_bytes(orjson.dumps(doc))
-    return target
 
 
 # --- 3D tasks (body-3d, hand-3d) ----------------------------------------------------------------

@@ -16,7 +16,7 @@ from ..joints import NUM_JOINTS
 from ..model import Sequence
 from .jsonio import describe, is_int, is_number
 from .posetrack17_fast import read_fast
-from .posetrack18 import _FileProblems
+from .problems import FileProblems
 
 _MISSING = object()
 
@@ -45,7 +45,7 @@ def read_posetrack17(doc: Any, file: str, name: str, report: Report, *, role: st
     if isinstance(doc, dict) and isinstance(doc.get("annolist"), list):
         arrays = read_fast(doc["annolist"], role == "gt")
         if arrays is not None:
-            problems = _FileProblems(file, report)
+            problems = FileProblems(file, report)
             regions: list[tuple[np.ndarray, ...]] = [()] * len(arrays["file_names"])
             for f in arrays["region_frames"]:
                 regions[f] = _ignore_regions(doc["annolist"][f], f"annolist[{f}]", problems)
@@ -56,7 +56,7 @@ def read_posetrack17(doc: Any, file: str, name: str, report: Report, *, role: st
 
 def read_posetrack17_precise(doc: Any, file: str, name: str, report: Report, *, role: str) -> Sequence | None:
     """The precise reader alone: item by item, every problem named (file, JSON path, found, expected)."""
-    return _FileProblems.run(_read, doc, file, name, report, role)
+    return FileProblems.run(_read, doc, file, name, report, role)
 
 
 def _sequence(name: str, file: str, is_gt: bool, a: dict, regions: list) -> Sequence:
@@ -86,7 +86,7 @@ def _sequence(name: str, file: str, is_gt: bool, a: dict, regions: list) -> Sequ
     )
 
 
-def _read(doc: Any, file: str, name: str, problems: _FileProblems, role: str) -> Sequence | None:
+def _read(doc: Any, file: str, name: str, problems: FileProblems, role: str) -> Sequence | None:
     is_gt = role == "gt"
     annolist = doc.get("annolist") if isinstance(doc, dict) else None
     if not isinstance(annolist, list):
@@ -204,7 +204,7 @@ def _read(doc: Any, file: str, name: str, problems: _FileProblems, role: str) ->
     return _sequence(name, file, is_gt, arrays, regions)
 
 
-def _person_box(rect: dict, where: str, problems: _FileProblems) -> list[float]:
+def _person_box(rect: dict, where: str, problems: FileProblems) -> list[float]:
     """The person box ``bbox: [x, y, w, h]`` as x1, y1, x2, y2 (NaN when absent). Not in the
     official 2017 files (whose readers ignore it): ``convert`` writes it so the box of a 2018 file
     (OKS-AP's object area) survives a trip through 2017."""
@@ -225,7 +225,7 @@ def _points(rect: dict) -> list | None:
     return points if isinstance(points, list) else None
 
 
-def _ignore_regions(frame: dict, where: str, problems: _FileProblems) -> tuple[np.ndarray, ...]:
+def _ignore_regions(frame: dict, where: str, problems: FileProblems) -> tuple[np.ndarray, ...]:
     regions = frame.get("ignore_regions")
     if regions is None:
         return ()

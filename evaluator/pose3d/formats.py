@@ -1,4 +1,5 @@
-"""Readers, writers and pairing checks for the ``body-3d`` and ``hand-3d`` JSON formats.
+"""Readers and writers for the ``body-3d`` and ``hand-3d`` JSON formats (pairing GT and
+predictions: ``pairing``).
 
 body-3d (one file per sequence, GT and predictions alike)::
 
@@ -154,6 +155,24 @@ def _frames(doc, file: str, report: Report) -> list:
     return frames
 
 
+def _has_frame_id(frame: Any, file: str, path: str, report: Report) -> bool:
+    """Whether ``frame`` is an object with an integer ``frame_id``; an error otherwise."""
+    if isinstance(frame, dict) and _is_int(frame.get("frame_id")):
+        return True
+    found = frame.get("frame_id") if isinstance(frame, dict) else frame
+    report.error(file, f"{path}.frame_id", repr(found), "an integer")
+    return False
+
+
+def _entries(frame: dict, key: str, file: str, path: str, report: Report) -> list | None:
+    """The frame's list of people or hands (``key``); an error and None when it is not a list."""
+    entries = frame.get(key)
+    if isinstance(entries, list):
+        return entries
+    report.error(file, f"{path}.{key}", type(entries).__name__ if entries is not None else "nothing", f"a list of {key}")
+    return None
+
+
 def _fields(entry: dict, fields: dict[str, int], n: int, require: Iterable[str], file: str, path: str,
             report: Report) -> dict[str, np.ndarray] | None:
     out: dict[str, np.ndarray] = {}
@@ -211,14 +230,11 @@ def _read_body_file(file: Path, require: tuple[str, ...], report: Report) -> Bod
     seen: dict[tuple[int, int], str] = {}
     for f, frame in enumerate(_frames(doc, name, report)):
         fpath = f"frames[{f}]"
-        if not isinstance(frame, dict) or not _is_int(frame.get("frame_id")):
-            found = frame.get("frame_id") if isinstance(frame, dict) else frame
-            report.error(name, f"{fpath}.frame_id", repr(found), "an integer")
+        if not _has_frame_id(frame, name, fpath, report):
             continue
         frame_list.append(frame["frame_id"])
-        people = frame.get("people")
-        if not isinstance(people, list):
-            report.error(name, f"{fpath}.people", type(people).__name__ if people is not None else "nothing", "a list of people")
+        people = _entries(frame, "people", name, fpath, report)
+        if people is None:
             continue
         for p, person in enumerate(people):
             ppath = f"{fpath}.people[{p}]"
@@ -296,14 +312,11 @@ def _read_hand_file(file: Path, require: tuple[str, ...], report: Report) -> Han
     seen: dict[tuple[int, str], str] = {}
     for f, frame in enumerate(_frames(doc, name, report)):
         fpath = f"frames[{f}]"
-        if not isinstance(frame, dict) or not _is_int(frame.get("frame_id")):
-            found = frame.get("frame_id") if isinstance(frame, dict) else frame
-            report.error(name, f"{fpath}.frame_id", repr(found), "an integer")
+        if not _has_frame_id(frame, name, fpath, report):
             continue
         camera = _camera(frame.get("camera"), name, f"{fpath}.camera", report)
-        hands = frame.get("hands")
-        if not isinstance(hands, list):
-            report.error(name, f"{fpath}.hands", type(hands).__name__ if hands is not None else "nothing", "a list of hands")
+        hands = _entries(frame, "hands", name, fpath, report)
+        if hands is None:
             continue
         if camera is None:
             continue
@@ -363,48 +376,3 @@ def hand3d_document(seq: HandSequence, *, digits: int = 9) -> dict:
 def write_hand3d(seq: HandSequence, path: str | Path) -> None:
     Path(path).write_bytes(orjson.dumps(hand3d_document(seq)))
 
-
-# ---- pairing GT and predictions --------------------------------------------------------------
-def _pair_keys(gt_keys: list[tuple], pred_keys: list[tuple]) -> np.ndarray:
-    """For each GT key, the index of the equal prediction key, or -1."""
-    index = {k: i for i, k in enumerate(pred_keys)}
-    return np.array([index.get(k, -1) for k in gt_keys], dtype=np.intp)
-
-
-def pair_sequences(gt: dict, pred: dict, key_of, what: str, pred_root: str, report: Report,
-                   unreadable: frozenset[str] = frozenset()) -> dict[str, np.ndarray]:
-    """Per GT sequence, the prediction row of every GT row (by ``key_of(seq)``); problems for gaps.
-
-    Missing sequences and missing rows are errors; extra prediction sequences and rows are
-    warnings (they are ignored). Sequences in ``unreadable`` (their file already has an error)
-    are skipped without a second "no prediction file" error.
-    """
-    pairs: dict[str, np.ndarray] = {}
-    for name, g in gt.items():
-        p = pred.get(name)
-        if p is None and name in unreadable:
-            continue
-        if p is None:
-            report.error(f"{pred_root}/{name}.json", "", "no prediction file", f"predictions for GT sequence {name!r}")
-            continue
-        gt_keys, pred_keys = key_of(g), key_of(p)
-        rows = _pair_keys(gt_keys, pred_keys)
-        for i in np.flatnonzero(rows < 0):
-            report.error(p.source, "frames", f"no {what} for frame {gt_keys[i][0]}, {gt_keys[i][1]}",
-                         f"a prediction for every GT {what}")
-        extra = len(pred_keys) - int((rows >= 0).sum())
-        if extra:
-            report.warning(p.source, "frames", f"{extra} {what}(s) that are not in the GT",
-                           "only GT entries (extra ones are ignored)")
-        pairs[name] = rows
-    for name in pred.keys() - gt.keys():
-        report.warning(pred[name].source, "", "a sequence that is not in the GT", "GT sequence names (ignored)")
-    return pairs
-
-
-def body_keys(seq: BodySequence) -> list[tuple]:
-    return [(int(f), f"track {int(t)}") for f, t in zip(seq.frame_ids, seq.track_ids)]
-
-
-def hand_keys(seq: HandSequence) -> list[tuple]:
-    return [(int(f), f"{s} hand") for f, s in zip(seq.frame_ids, seq.sides)]
