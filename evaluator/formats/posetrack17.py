@@ -15,6 +15,7 @@ from ..errors import Report
 from ..joints import NUM_JOINTS
 from ..model import Sequence
 from .jsonio import describe, is_int, is_number
+from .posetrack17_fast import read_fast
 from .problems import FileProblems
 
 _MISSING = object()
@@ -36,8 +37,53 @@ def posetrack18_image_id(file_name: str, position: int) -> int:
 
 
 def read_posetrack17(doc: Any, file: str, name: str, report: Report, *, role: str) -> Sequence | None:
-    """Convert a parsed PoseTrack 2017 document into a :class:`Sequence` (None on errors)."""
+    """Convert a parsed PoseTrack 2017 document into a :class:`Sequence` (None on errors).
+
+    The fast path (``posetrack17_fast``) reads well-formed files column by column with exact type
+    checks (a JSON boolean is no number there either, so it needs no byte scan); anything it does
+    not take goes to the precise reader, which names every problem."""
+    if isinstance(doc, dict) and isinstance(doc.get("annolist"), list):
+        arrays = read_fast(doc["annolist"], role == "gt")
+        if arrays is not None:
+            problems = FileProblems(file, report)
+            regions: list[tuple[np.ndarray, ...]] = [()] * len(arrays["file_names"])
+            for f in arrays["region_frames"]:
+                regions[f] = _ignore_regions(doc["annolist"][f], f"annolist[{f}]", problems)
+            problems.finish()
+            return None if problems.count else _sequence(name, file, role == "gt", arrays, regions)
+    return read_posetrack17_precise(doc, file, name, report, role=role)
+
+
+def read_posetrack17_precise(doc: Any, file: str, name: str, report: Report, *, role: str) -> Sequence | None:
+    """The precise reader alone: item by item, every problem named (file, JSON path, found, expected)."""
     return FileProblems.run(_read, doc, file, name, report, role)
+
+
+def _sequence(name: str, file: str, is_gt: bool, a: dict, regions: list) -> Sequence:
+    file_names = a["file_names"]
+    ids = [posetrack18_image_id(fn, i) for i, fn in enumerate(file_names)]
+    if len(set(ids)) != len(ids):
+        ids = list(range(len(file_names)))
+    n = len(a["person_frame"])
+    return Sequence(
+        name=name,
+        source=file,
+        image_ids=np.asarray(ids, dtype=np.int64),
+        frame_ids=np.asarray(ids, dtype=np.int64),
+        file_names=tuple(file_names),
+        is_labeled=np.asarray(a["labeled"], dtype=bool),
+        ignore_regions=tuple(regions),
+        person_frame=np.asarray(a["person_frame"], dtype=np.intp),
+        track_ids=np.asarray(a["track_ids"], dtype=np.int64),
+        keypoints=np.asarray(a["keypoints"], dtype=np.float64).reshape(n, NUM_JOINTS, 2),
+        visibility=np.asarray(a["visibility"], dtype=np.int8).reshape(n, NUM_JOINTS),
+        joint_scores=np.asarray(a["joint_scores"], dtype=np.float64).reshape(n, NUM_JOINTS),
+        person_scores=np.asarray(a["person_scores"], dtype=np.float64),
+        head_boxes=np.asarray(a["heads"], dtype=np.float64).reshape(n, 4),
+        boxes=np.asarray(a["boxes"], dtype=np.float64).reshape(n, 4),
+        format="posetrack17",
+        has_occlusion_flags=bool(is_gt and a["any_hidden"]),
+    )
 
 
 def _read(doc: Any, file: str, name: str, problems: FileProblems, role: str) -> Sequence | None:
@@ -150,29 +196,12 @@ def _read(doc: Any, file: str, name: str, problems: FileProblems, role: str) -> 
             joint_scores.append(sc)
     if problems.count:
         return None
-    n = len(person_frame)
-    ids = [posetrack18_image_id(fn, i) for i, fn in enumerate(file_names)]
-    if len(set(ids)) != len(ids):
-        ids = list(range(len(file_names)))
-    return Sequence(
-        name=name,
-        source=file,
-        image_ids=np.asarray(ids, dtype=np.int64),
-        frame_ids=np.asarray(ids, dtype=np.int64),
-        file_names=tuple(file_names),
-        is_labeled=np.asarray(labeled, dtype=bool),
-        ignore_regions=tuple(regions),
-        person_frame=np.asarray(person_frame, dtype=np.intp),
-        track_ids=np.asarray(track_ids, dtype=np.int64),
-        keypoints=np.asarray(keypoints, dtype=np.float64).reshape(n, NUM_JOINTS, 2),
-        visibility=np.asarray(visibility, dtype=np.int8).reshape(n, NUM_JOINTS),
-        joint_scores=np.asarray(joint_scores, dtype=np.float64).reshape(n, NUM_JOINTS),
-        person_scores=np.asarray(person_scores, dtype=np.float64),
-        head_boxes=np.asarray(heads, dtype=np.float64).reshape(n, 4),
-        boxes=np.asarray(boxes, dtype=np.float64).reshape(n, 4),
-        format="posetrack17",
-        has_occlusion_flags=bool(is_gt and any_hidden),
-    )
+    arrays = {
+        "file_names": file_names, "labeled": labeled, "person_frame": person_frame, "track_ids": track_ids,
+        "person_scores": person_scores, "heads": heads, "boxes": boxes, "keypoints": keypoints,
+        "visibility": visibility, "joint_scores": joint_scores, "any_hidden": any_hidden,
+    }
+    return _sequence(name, file, is_gt, arrays, regions)
 
 
 def _person_box(rect: dict, where: str, problems: FileProblems) -> list[float]:

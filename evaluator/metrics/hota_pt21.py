@@ -30,9 +30,9 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from scipy.optimize import linear_sum_assignment
 
 from ..joints import JOINT_NAMES, NUM_JOINTS, POSETRACK18_KEYPOINTS
+from .assignment import linear_sum_assignment  # SciPy's solver, without importing scipy.optimize
 from .hota import ALPHAS, NUM_ALPHAS
 from .mergeable import Additive
 
