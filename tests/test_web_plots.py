@@ -75,3 +75,24 @@ def test_plots_use_no_style_attributes():
             plots.curves([plots.Series("s", (0, 1), (1, 2), 1)], title="t", x_label="x", y_label="y"),
             plots.bars([plots.Bar("a", 1)], title="t", value_label="v")]
     assert not any(re.search(r"\bstyle=", svg) for svg in svgs)
+
+
+def test_scatter_numbers_its_points_and_names_them_in_a_legend_with_hover_titles():
+    points = [plots.Point(f"method-{i} (team)", 10.0 + i, 20.0 + i, baseline=i == 0) for i in range(3)]
+    root = parse(plots.scatter(points, title="t", x_label="mAP (%)", y_label="MOTA (%)"))
+    labels = [t.text for t in root.iter(f"{SVG}text") if t.get("class") == "point-label"]
+    assert labels == ["1", "2", "3"]
+    legend = [t.text for t in root.iter(f"{SVG}text") if t.get("class") == "legend-entry"]
+    assert legend == ["1. method-0 (team): 10.0, 20.0 – square (baseline)", "2. method-1 (team): 11.0, 21.0",
+                      "3. method-2 (team): 12.0, 22.0"]
+    titles = [e.find(f"{SVG}title").text for e in root.iter() if e.tag in (f"{SVG}circle", f"{SVG}rect")]
+    assert titles[1] == "method-1 (team): mAP (%) 11.0, MOTA (%) 21.0"
+    assert float(root.get("height")) >= plots.HEIGHT + 3 * 16  # the legend fits inside the SVG
+
+
+def test_scatter_legend_is_capped_and_says_how_many_points_it_leaves_out():
+    points = [plots.Point(f"m{i}", float(i), float(i)) for i in range(plots.LEGEND_POINTS + 5)]
+    root = parse(plots.scatter(points, title="t", x_label="x", y_label="y"))
+    legend = [t.text for t in root.iter(f"{SVG}text") if t.get("class") == "legend-entry"]
+    assert len(legend) == plots.LEGEND_POINTS + 1
+    assert legend[-1] == "5 more without a number; hover a point for its name"

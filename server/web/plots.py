@@ -118,22 +118,43 @@ def empty_plot(kind: str, title: str, reason: str) -> str:
                                       f'{escape(reason)}</text>'])
 
 
+LEGEND_POINTS = 20  # scatter points numbered and listed under the plot; the rest have hover titles only
+
+
 def scatter(points: list[Point], *, title: str, x_label: str, y_label: str) -> str:
-    """Submissions as dots at (x, y); baselines drawn as squares; each dot links to its page."""
+    """Submissions as dots at (x, y); baselines drawn as squares; each dot links to its page and
+    has a hover title. The first ``LEGEND_POINTS`` (in the given order: the board's) are numbered
+    on the plot and named in a legend below it."""
     shown = [p for p in points if finite(p.x) and finite(p.y)]
     if not shown:
         return empty_plot("scatter", title, "no submission has both numbers yet")
     frame = _Frame([p.x for p in shown], [p.y for p in shown])
     body = frame.axes(x_label, y_label)
     body.append('<g class="marks">')
-    for p in shown:
+    for index, p in enumerate(shown):
         x, y = frame.px(p.x), frame.py(p.y)
-        tip = f"<title>{escape(p.label)}: {x_label} {p.x:.1f}, {y_label} {p.y:.1f}</title>"
+        tip = f"<title>{escape(p.label)}: {escape(x_label)} {p.x:.1f}, {escape(y_label)} {p.y:.1f}</title>"
         mark = (f'<rect class="mark baseline" x="{x - 4:.1f}" y="{y - 4:.1f}" width="8" height="8">{tip}</rect>'
                 if p.baseline else f'<circle class="mark" cx="{x:.1f}" cy="{y:.1f}" r="4">{tip}</circle>')
+        if index < LEGEND_POINTS:
+            mark += f'<text class="point-label" x="{x + 6:.1f}" y="{y - 5:.1f}">{index + 1}</text>'
         body.append(f'<a href="{escape(p.href)}">{mark}</a>' if p.href else mark)
     body.append("</g>")
-    return _svg("scatter", title, f"{len(shown)} submissions; {x_label} on x, {y_label} on y; squares are baselines.", body)
+    listed = shown[:LEGEND_POINTS]
+    body.append('<g class="legend">')
+    for index, p in enumerate(listed):
+        ly = HEIGHT + 14 + 16 * index
+        shape = "square (baseline)" if p.baseline else ""
+        entry = f"{index + 1}. {p.label}: {p.x:.1f}, {p.y:.1f}" + (f" – {shape}" if shape else "")
+        body.append(f'<text class="legend-entry" x="{MARGIN_LEFT}" y="{ly}">{escape(entry)}</text>')
+    extra = len(shown) - len(listed)
+    if extra:
+        body.append(f'<text class="legend-entry" x="{MARGIN_LEFT}" y="{HEIGHT + 14 + 16 * len(listed)}">'
+                    f'{extra} more without a number; hover a point for its name</text>')
+    body.append("</g>")
+    height = HEIGHT + 16 * (len(listed) + (1 if extra else 0)) + 8
+    return _svg("scatter", title, f"{len(shown)} submissions; {x_label} on x, {y_label} on y; squares are baselines; "
+                f"numbered points are listed under the plot.", body, height=height)
 
 
 def curves(series: list[Series], *, title: str, x_label: str, y_label: str) -> str:
