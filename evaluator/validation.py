@@ -6,7 +6,7 @@ returned together in one :class:`Report`.
 
 from __future__ import annotations
 
-from typing import Iterable
+from collections.abc import Iterable
 
 import numpy as np
 
@@ -21,7 +21,7 @@ MAX_ABS_COORDINATE = 1e7  # pixels; anything larger is a unit or encoding mistak
 MAX_LISTED = 10  # frames listed by name in one problem
 
 
-def _listing(values: Iterable, total: int) -> str:
+def _listing(values: Iterable[object], total: int) -> str:
     values = list(values)[:MAX_LISTED]
     more = f" and {total - len(values)} more" if total > len(values) else ""
     return ", ".join(str(v) for v in values) + more
@@ -77,10 +77,19 @@ def validate_sequence_pair(gt: Sequence, pred: Sequence, protocol: Protocol, tas
                 file, "annotations[].track_id", f"{int((pred.track_ids < 0).sum())} person(s) without a track id",
                 "a non-negative integer track_id on every person (needed for pose tracking)",
             )
-        if "pose-estimation" in tasks and np.isnan(pred.joint_scores[~np.isnan(pred.keypoints[:, :, 0])]).all():
+        present = ~np.isnan(pred.keypoints[:, :, 0])
+        unscored = present & np.isnan(pred.joint_scores)
+        if "pose-estimation" in tasks and unscored[present].all():
             report.warning(
                 file, "annotations[].scores", "no keypoint scores",
                 "a confidence per keypoint; without them AP ranks all joints equally",
+            )
+        elif "pose-estimation" in tasks and unscored.any():
+            persons = int(unscored.any(axis=1).sum())
+            report.warning(
+                file, "annotations[].scores",
+                f"{int(unscored.sum())} keypoint(s) without a score, on {persons} of {pred.num_persons} person(s)",
+                "a confidence per keypoint; unscored keypoints rank below every scored one (poseval's fallback)",
             )
 
 

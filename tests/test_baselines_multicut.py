@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-
 import numpy as np
 import pytest
 
@@ -15,7 +14,7 @@ from baselines.multicut import (
     kernighan_lin,
     solve,
 )
-from baselines.multicut_ilp import solve_ilp
+from baselines.multicut.ilp import solve_ilp
 
 
 def _random_problem(seed: int, n: int = 14, density: float = 0.6) -> MulticutProblem:
@@ -117,7 +116,6 @@ def test_connected_relabel_splits_a_disconnected_label():
 
 
 def test_bioimage_solver_agrees_with_numpy_on_easy_graph():
-    pytest.importorskip("bioimage_cpp")
     problem = _random_problem(5)
     numpy_labels = solve(problem, solver="numpy")
     bio_labels = solve(problem, solver="bioimage")

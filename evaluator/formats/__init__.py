@@ -8,8 +8,9 @@ The format of each file is detected from its content.
 from __future__ import annotations
 
 import posixpath
+from collections.abc import Callable, Iterator
 from pathlib import Path
-from typing import Any, Callable, Iterator
+from typing import Any
 
 from ..errors import Report
 from ..model import Collection, Sequence
@@ -21,9 +22,9 @@ __all__ = [
     "detect_format",
     "load_collection",
     "read_sequence_document",
-    "write_sequence",
     "sequence_document",
     "sequence_files",
+    "write_sequence",
 ]
 
 
@@ -77,7 +78,7 @@ def _split_merged(doc: Any) -> dict[str, Any] | None:
         names = sorted(set(folder_of.values()))
         if len(names) <= 1 or not all(names):
             return None
-        parts = {n: {**doc, "images": [], "annotations": []} for n in names}
+        parts: dict[str, Any] = {n: {**doc, "images": [], "annotations": []} for n in names}
         for image in doc["images"]:
             parts[folder_of[image.get("id")]]["images"].append(image)
         for ann in doc.get("annotations") or []:
@@ -87,7 +88,7 @@ def _split_merged(doc: Any) -> dict[str, Any] | None:
             parts[key]["annotations"].append(ann)
         return parts
     if fmt == "posetrack17" and isinstance(doc.get("annolist"), list):
-        parts: dict[str, Any] = {}
+        parts = {}
         for frame in doc["annolist"]:
             try:
                 image = frame["image"][0] if isinstance(frame["image"], list) else frame["image"]
@@ -131,16 +132,16 @@ def load_collection(
     role: str = "pred",
     *,
     progress: Callable[[Iterator], Iterator] | None = None,
-    exact_types: bool = False,
+    exact_types: bool = True,
 ) -> tuple[Collection, Report]:
     """Read every sequence under ``path``; problems are collected in the returned report.
 
     ``role`` is "gt" (stricter: head boxes, track ids and categories required) or "pred".
     Sequences that fail to read are left out of the collection and explained in the report.
-    ``exact_types`` (upload validation, ``posetrack-eval validate``): a file whose text may hold
-    a JSON ``true``/``false`` as an array element also gets the precise per-item checks, so a
-    boolean keypoint is an error instead of the number 1 (a few memory-speed scans of the bytes
-    per file; off for evaluation, which reads validated input).
+    ``exact_types`` (on by default, evaluation included): a file whose text may hold a JSON
+    ``true``/``false`` as an array element also gets the precise per-item checks, so a boolean
+    keypoint is an error instead of the number 1 (a few memory-speed scans of the bytes per file;
+    ``bench/eval_speed.py`` measures the reader with them).
     """
     if role not in ("gt", "pred"):
         raise ValueError(f"role must be 'gt' or 'pred', not {role!r}")

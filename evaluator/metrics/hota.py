@@ -45,14 +45,16 @@ FP = #prediction entries - TP, exactly.
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from dataclasses import dataclass
-from typing import Iterable
+from typing import Any
 
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
 from ..joints import JOINT_NAMES, NUM_JOINTS
 from .inputs import TrackingInput
+from .mergeable import Additive
 
 GATE = 0.5
 # TrackEval's alpha grid, kept bit-identical (np.arange gives e.g. 0.15000000000000002).
@@ -63,7 +65,7 @@ _FIELDS = ("tp", "fn", "fp", "assa_sum", "assre_sum", "asspr_sum", "loca_sum")
 
 
 @dataclass(frozen=True, eq=False)
-class HotaStats:
+class HotaStats(Additive):
     """Per (joint, alpha) HOTA statistics, each (15, 19); sequences merge by addition."""
 
     tp: np.ndarray
@@ -74,7 +76,7 @@ class HotaStats:
     asspr_sum: np.ndarray
     loca_sum: np.ndarray
 
-    def __add__(self, other: "HotaStats") -> "HotaStats":
+    def __add__(self, other: HotaStats) -> HotaStats:
         return HotaStats(*(getattr(self, f) + getattr(other, f) for f in _FIELDS))
 
     def to_array(self) -> np.ndarray:
@@ -82,11 +84,11 @@ class HotaStats:
         return np.stack([getattr(self, f).astype(np.float64) for f in _FIELDS])
 
     @classmethod
-    def from_array(cls, values: np.ndarray) -> "HotaStats":
+    def from_array(cls, values: np.ndarray) -> HotaStats:
         return cls(*(np.array(values[i], dtype=np.float64) for i in range(len(_FIELDS))))
 
     @classmethod
-    def zeros(cls) -> "HotaStats":
+    def zeros(cls) -> HotaStats:
         return cls.from_array(np.zeros((len(_FIELDS), NUM_JOINTS, NUM_ALPHAS)))
 
 
@@ -186,7 +188,20 @@ def _match(inp: TrackingInput, gt: np.ndarray, pred: np.ndarray, score: np.ndarr
 
 
 def hota_stats(inp: TrackingInput) -> HotaStats:
-    """HOTA statistics of one sequence for the 15 joints and 19 alphas (see the module docstring)."""
+    """HOTA statistics of one sequence for the 15 joints and 19 alphas (see the module docstring):
+    per (joint, alpha) TP, FN, FP and the AssA, AssRe, AssPr, LocA sums.
+
+    >>> import numpy as np
+    >>> from evaluator.metrics.inputs import TrackingInput
+    >>> a = np.array  # one GT track (id 7) of joint 0 in two frames, predicted as id 1 then id 2
+    >>> inp = TrackingInput(num_frames=2, gt_joint=a([0, 0]), gt_frame=a([0, 1]), gt_id=a([7, 7]),
+    ...     gt_occluded=a([False, False]), pred_joint=a([0, 0]), pred_frame=a([0, 1]), pred_id=a([1, 2]),
+    ...     pred_score=a([0.9, 0.4]), pair_gt=a([0, 1]), pair_pred=a([0, 1]), pair_dist=a([0.1, 0.2]))
+    >>> stats = hota_stats(inp)
+    >>> # S = 1 - d / 0.5 is 0.8 and 0.6: TP at 16 and 12 of the 19 alphas, FN = FP = 38 - 28
+    >>> int(stats.tp[0].sum()), int(stats.fn[0].sum()), int(stats.fp[0].sum())
+    (28, 10, 10)
+    """
     num_gt = np.bincount(inp.gt_joint, minlength=NUM_JOINTS).astype(np.float64)
     num_pred = np.bincount(inp.pred_joint, minlength=NUM_JOINTS).astype(np.float64)
     shape = (NUM_JOINTS, NUM_ALPHAS)
@@ -266,6 +281,13 @@ def hota_values(counts: np.ndarray) -> dict[str, np.ndarray]:
     """HOTA, DetA, DetRe, DetPr, AssA, AssRe, AssPr, LocA per alpha from stacked stats (7, ..., 19).
 
     Fractions in [0, 1]; the leading axes beyond the first are kept (e.g. joints, resamples).
+    DetA = TP / max(1, TP + FN + FP), AssA = AssA_sum / max(1, TP), HOTA = sqrt(DetA AssA).
+
+    >>> import numpy as np  # one alpha: 3 TP, 1 FN, 0 FP, AssA_sum 1.5 (AssA 0.5)
+    >>> counts = np.array([3.0, 1.0, 0.0, 1.5, 1.5, 1.5, 2.7]).reshape(7, 1)
+    >>> values = hota_values(counts)
+    >>> float(values["deta"][0]), float(values["assa"][0]), round(float(values["hota"][0]), 6)
+    (0.75, 0.5, 0.612372)
     """
     tp, fn, fp, assa_sum, assre_sum, asspr_sum, loca_sum = counts
     det_a = tp / np.maximum(1.0, tp + fn + fp)
@@ -282,7 +304,7 @@ def hota_values(counts: np.ndarray) -> dict[str, np.ndarray]:
     }
 
 
-def hota_result(stats: HotaStats) -> dict:
+def hota_result(stats: HotaStats) -> dict[str, Any]:
     """Per-joint and Total HOTA, DetA, DetRe, DetPr, AssA, AssRe, AssPr, LocA in percent.
 
     Each value is the mean over the 19 alphas; ``per_alpha`` gives the Total curves and the pooled
@@ -290,12 +312,22 @@ def hota_result(stats: HotaStats) -> dict:
     the counts of the 15 joints (TP, FN, FP summed; AssA, AssRe, AssPr and LocA TP-weighted, i.e.
     their sums added), as the PoseTrack21 kit combines sequences. A joint with neither GT nor
     predictions is NaN (JSON null); Total ignores it (it has no counts).
+
+    >>> import numpy as np
+    >>> from evaluator.metrics.inputs import TrackingInput
+    >>> a = np.array  # one GT track (id 7) of joint 0 in two frames, predicted as id 1 then id 2
+    >>> inp = TrackingInput(num_frames=2, gt_joint=a([0, 0]), gt_frame=a([0, 1]), gt_id=a([7, 7]),
+    ...     gt_occluded=a([False, False]), pred_joint=a([0, 0]), pred_frame=a([0, 1]), pred_id=a([1, 2]),
+    ...     pred_score=a([0.9, 0.4]), pair_gt=a([0, 1]), pair_pred=a([0, 1]), pair_dist=a([0.1, 0.2]))
+    >>> result = hota_result(hota_stats(inp))
+    >>> round(result["hota"]["total"], 4), round(result["deta"]["total"], 4), round(result["assa"]["total"], 4)
+    (53.2541, 70.1754, 42.1053)
     """
     counts = stats.to_array()  # (7, 15, 19)
     per_joint = hota_values(counts)
     totals = hota_values(counts.sum(axis=1))
     empty = (counts[0] + counts[1] + counts[2]).sum(axis=1) == 0  # (15,) nothing to score
-    result: dict = {}
+    result: dict[str, Any] = {}
     for name, values in per_joint.items():
         means = 100.0 * values.mean(axis=1)
         means[empty] = np.nan

@@ -9,13 +9,14 @@ import logging
 from contextlib import asynccontextmanager
 from urllib.parse import parse_qsl
 
-from fastapi import FastAPI
+from fastapi import Depends, FastAPI
 
 import evaluator
 
+from .. import auth_limits
 from ..db import Database
 from ..settings import Settings, get_settings
-from . import admin, errors, routes
+from . import admin, errors, middleware, rescore, routes
 from .runtime import Runtime
 
 log = logging.getLogger(__name__)
@@ -136,7 +137,7 @@ def create_app(settings: Settings | None = None, *, runtime: Runtime | None = No
         if web_module is not None:
             try:  # build the leaderboard pages in the background so the first visitor does not wait
                 web_module.warm_boards(rt)
-            except Exception:  # noqa: BLE001 - a cold cache is slower, never fatal
+            except Exception:
                 log.exception("warming the leaderboard pages failed")
         try:
             yield
@@ -146,17 +147,22 @@ def create_app(settings: Settings | None = None, *, runtime: Runtime | None = No
                 rt.worker = None
 
     app = FastAPI(title="posetrack-bench evaluation server", version=evaluator.__version__, lifespan=lifespan,
-                  description="Submit pose estimation and tracking results, read evaluations and leaderboards.")
+                  description="Submit pose estimation and tracking results, read evaluations and leaderboards.",
+                  dependencies=[Depends(middleware.reject_in_body)])
     app.state.runtime = rt
     errors.install(app)
     app.include_router(routes.router)
     app.include_router(routes.api)
     app.include_router(admin.router)
+    app.include_router(importlib.import_module(".participant_routes", __package__).router)  # /me, split info: posetrack-submit
+    app.include_router(rescore.router)
     web = _web_router()
     if web is not None:
         app.include_router(web)
     app.add_middleware(BodySizeLimit, max_bytes=settings.max_upload_bytes + 64 * 1024)  # multipart overhead
     app.add_middleware(LeaderboardFastPath, runtime=rt)
+    app.add_middleware(middleware.ControlCharacters)  # before anything looks a name up
+    app.add_middleware(auth_limits.ClientAddress, limit=settings.failed_logins_per_minute)
     app.add_middleware(SecurityHeaders)
     return app
 

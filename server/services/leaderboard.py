@@ -12,13 +12,12 @@ refresh); changes committed by this process invalidate at once.
 
 from __future__ import annotations
 
-import logging
-from concurrent.futures import Future
-
 import csv
 import io
+import logging
 import threading
 import time
+from concurrent.futures import Future
 from dataclasses import dataclass
 
 import orjson
@@ -29,8 +28,8 @@ from evaluator.errors import Problem
 from evaluator.report import COLUMNS, column_values
 
 from ..db import Database
+from ..models import Challenge, Evaluation, GtVersion, ResultRow, Split, Submission, Task, Team, as_utc
 from ..tasks import MetricColumn, TaskSpec, spec
-from ..models import Challenge, Evaluation, ResultRow, Split, Submission, Task, Team, as_utc
 from . import tasks3d
 from .catalog import find_split
 from .errors import InvalidUpload
@@ -81,7 +80,7 @@ class SortKey:
     descending: bool
 
     @staticmethod
-    def parse(task: str, sort: str | None) -> "SortKey":
+    def parse(task: str, sort: str | None) -> SortKey:
         """``sort=mota`` (descending, the default direction), ``sort=mota:asc``, ``sort=submitted_at``."""
         found = spec(task)
         name, direction = split_sort(sort, found.headline if found else "submitted_at", sortable(task))
@@ -152,6 +151,11 @@ def build_rows(session: Session, split_id: int, task: str) -> list[dict]:
             elif metric == wanted:
                 per_joint[evaluation_id].setdefault(short, {})[joint] = value
     joints = _seen_joint_names(task, {j for by_metric in per_joint.values() for js in by_metric.values() for j in js})
+    # What produced each number shown: evaluator version and GT version (content hash prefix).
+    versions = {e: (v, h[:12]) for e, v, h in session.execute(
+        select(Evaluation.id, Evaluation.evaluator_version, GtVersion.content_hash)
+        .join(GtVersion, GtVersion.id == Evaluation.gt_version_id)
+        .where(Evaluation.id.in_(list(by_evaluation))))} if by_evaluation else {}
     rows = []
     for evaluation_id, (s, team) in by_evaluation.items():
         row_joints = {per_joint_key: {j: per_joint[evaluation_id].get(per_joint_key, {}).get(j) for j in joints}} \
@@ -165,6 +169,7 @@ def build_rows(session: Session, split_id: int, task: str) -> list[dict]:
             "submission_id": s.id, "method_name": s.method_name, "team": team, "is_baseline": s.is_baseline,
             "description": s.description, "paper_url": s.paper_url, "code_url": s.code_url,
             "extra_data": s.extra_data, "submitted_at": as_utc(s.created_at).isoformat(),
+            "evaluator_version": versions[evaluation_id][0], "gt_version": versions[evaluation_id][1],
             "metrics": row_metrics,
             "ci95": {m.key: (list(ci[m.ci]) if m.ci in ci else None) for m in with_ci},
             "per_joint": row_joints,

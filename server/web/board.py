@@ -11,7 +11,7 @@ import threading
 import time
 from concurrent.futures import Future, ThreadPoolExecutor
 from concurrent.futures import TimeoutError as FutureTimeout
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from urllib.parse import urlencode
 
 import orjson
@@ -21,10 +21,10 @@ from evaluator.joints import JOINT_NAMES
 
 from ..services.errors import InvalidUpload, NotFound
 from ..services.leaderboard import split_sort
-from ..tasks import TASKS, TaskSpec
-from . import plots
 from ..services.readmodel import split_versions
 from ..services.summaries import SUMMARIES, ResultSummary
+from ..tasks import TASKS, TaskSpec
+from . import plots
 
 DEFAULT_ROWS = 100
 
@@ -75,6 +75,7 @@ class BoardRow:
     paper_url: str
     code_url: str
     extra_data: str
+    scored_by: str = ""  # "evaluator 0.2.0, GT 1a2b3c4d5e6f": what produced the numbers shown
 
 
 @dataclass(frozen=True)
@@ -316,7 +317,8 @@ class BoardCache:
             values["_per_joint"] = r["per_joint"].get(task_spec.per_joint, {})
             intervals = {key: tuple(pair) for key, pair in r["ci95"].items() if pair is not None}
             built.append(BoardRow(r["submission_id"], values, intervals, r["is_baseline"], r["description"] or "",
-                                  r["paper_url"] or "", r["code_url"] or "", r["extra_data"] or ""))
+                                  r["paper_url"] or "", r["code_url"] or "", r["extra_data"] or "",
+                                  f"evaluator {r['evaluator_version']}, GT {r['gt_version']}"))
         ordered = _ordered(built, sort_key, descending)
         shown = ordered if limit is None else ordered[:limit]
         api = f"/api/v1/challenges/{challenge}/leaderboard?"
