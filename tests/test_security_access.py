@@ -22,7 +22,6 @@ from server.models import ApiToken
 TEST_GT, VAL_GT, PRED = "basic", "id_switches", "basic"
 PAGE_HEADERS = {"content-security-policy": "frame-ancestors 'none'", "x-content-type-options": "nosniff",
                 "x-frame-options": "DENY"}
-DOCS_PAGES = ("/docs", "/docs/oauth2-redirect", "/redoc")  # FastAPI's, loading Swagger/ReDoc from a CDN
 
 
 def app_routes(app) -> list[tuple[str, set[str]]]:
@@ -122,7 +121,7 @@ def submissions(env):
         response = submit(env.client, "", env.user_token, "s", task, "test", zip_folder(env.splits_3d[(task, "pred")]))
         assert response.status_code == 202, response.text
         ids[f"alice_{task}"] = response.json()["id"]
-    for key, submission_id in ids.items():
+    for submission_id in ids.values():
         assert wait_status(env.client, "", submission_id, token=env.admin_token)["status"] == "finished"
     return ids
 
@@ -262,7 +261,7 @@ def every_request(env, submissions):
         for values in itertools.product(*choices):
             url = path
             for name, value in zip(names, values):
-                url = re.sub(r"{%s(?::\w+)?}" % name, value, url)
+                url = re.sub(r"{" + name + r"(?::\w+)?}", value, url)
             for method in sorted(methods):
                 if method == "HEAD":
                     continue
@@ -349,8 +348,8 @@ def test_every_page_carries_the_security_headers(walk):
     for url, response in pages:
         for name, value in PAGE_HEADERS.items():
             assert value in response.headers.get(name, ""), (url, name, dict(response.headers))
-        if not url.startswith(DOCS_PAGES):  # the app's own pages: nothing but their own scripts
-            assert "default-src 'none'; script-src 'self';" in response.headers["content-security-policy"], url
+        # the app's own pages and the self-hosted API docs alike: nothing but their own scripts
+        assert "default-src 'none'; script-src 'self';" in response.headers["content-security-policy"], url
 
 
 def test_api_responses_are_not_sniffable_or_frameable(walk):

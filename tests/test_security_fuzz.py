@@ -1,6 +1,7 @@
 """Fuzzing: the evaluator's readers (hypothesis) never raise on arbitrary JSON, bytes or
 mutations of a valid document -- they return a sequence or report an error naming the file --
-and the API (schemathesis, against the app's own /openapi.json) never answers 5xx."""
+and the API (schemathesis, against the app's own /openapi.json) never answers 5xx nor anything its
+document does not declare (status, content type, body schema)."""
 
 from __future__ import annotations
 
@@ -133,9 +134,17 @@ schema = schemathesis.pytest.from_fixture("api_schema")
 
 @schema.parametrize()
 @settings(max_examples=12, deadline=None, suppress_health_check=list(HealthCheck))
-def test_no_api_operation_answers_5xx(case, api):
-    from schemathesis.checks import not_a_server_error
+def test_no_api_operation_answers_5xx_or_off_its_declared_responses(case, api):
+    """No 5xx, and every answer is one the operation declares: its status, its content type and a
+    body that validates against the declared schema (the response models of server/api/schemas.py)."""
+    from schemathesis.checks import (
+        content_type_conformance,
+        not_a_server_error,
+        response_schema_conformance,
+        status_code_conformance,
+    )
 
     # As an admin: every handler is reached past authentication.
     response = case.call(headers={"Authorization": f"Bearer {api.admin_token}"})
-    case.validate_response(response, checks=(not_a_server_error,))
+    case.validate_response(response, checks=(not_a_server_error, status_code_conformance, content_type_conformance,
+                                             response_schema_conformance))

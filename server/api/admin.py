@@ -13,11 +13,13 @@ from ..models import AuditEntry, Team, as_utc
 from ..services import catalog, quotas, submissions
 from ..services.accounts import Principal
 from ..services.errors import NotFound
+from . import schemas
 from .deps import admin, runtime
 from .errors import json_response
 from .runtime import Runtime
+from .schemas import ADMIN, COMMON
 
-router = APIRouter(prefix="/api/v1/admin", tags=["admin"])
+router = APIRouter(prefix="/api/v1/admin", tags=["admin"], responses={**COMMON, **ADMIN})
 
 
 class HideBody(BaseModel):
@@ -32,20 +34,20 @@ class QuotaBody(BaseModel):
     total: int = Field(ge=0)
 
 
-@router.post("/submissions/{submission_id}/reevaluate", status_code=202)
+@router.post("/submissions/{submission_id}/reevaluate", status_code=202, response_model=schemas.Reevaluation)
 def reevaluate(submission_id: int, rt: Annotated[Runtime, Depends(runtime)],
                caller: Annotated[Principal, Depends(admin)], force: bool = False):
     """Evaluate against the current GT and evaluator version (a no-op if done, unless ``force``)."""
     return json_response(submissions.reevaluate(rt.db, rt.dispatcher, submission_id, caller, force=force), 202)
 
 
-@router.post("/submissions/{submission_id}/hide")
+@router.post("/submissions/{submission_id}/hide", response_model=schemas.Hidden)
 def hide(submission_id: int, body: HideBody, rt: Annotated[Runtime, Depends(runtime)],
          caller: Annotated[Principal, Depends(admin)]):
     return json_response(submissions.set_hidden(rt.db, submission_id, body.hidden, caller))
 
 
-@router.put("/teams/{team}/quota")
+@router.put("/teams/{team}/quota", response_model=schemas.TeamQuota)
 def set_quota(team: str, body: QuotaBody, rt: Annotated[Runtime, Depends(runtime)],
               caller: Annotated[Principal, Depends(admin)]):
     with rt.db.session() as session:
@@ -58,7 +60,7 @@ def set_quota(team: str, body: QuotaBody, rt: Annotated[Runtime, Depends(runtime
     return json_response({"team": team, **state.as_dict()})
 
 
-@router.get("/audit")
+@router.get("/audit", response_model=list[schemas.AuditEntryBody])
 def audit_log(rt: Annotated[Runtime, Depends(runtime)], _caller: Annotated[Principal, Depends(admin)],
               limit: int = 100):
     with rt.db.read_session() as session:

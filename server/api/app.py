@@ -16,10 +16,20 @@ import evaluator
 from .. import auth_limits
 from ..db import Database
 from ..settings import Settings, get_settings
-from . import admin, errors, middleware, rescore, routes
+from . import admin, docs, errors, middleware, rescore, routes
 from .runtime import Runtime
 
 log = logging.getLogger(__name__)
+
+DESCRIPTION = (
+    "Submit pose estimation, tracking and 3D pose results; read evaluations and leaderboards.\n\n"
+    "Authenticate with an API token (**Authorize**, then `Bearer pt_...`). Every error body is "
+    "`{\"detail\": str, \"errors\": [{\"file\", \"path\", \"found\", \"expected\"}]}`. "
+    "The participant guide is docs/participants.md; `posetrack-submit` wraps these routes.")
+TAGS = [{"name": "public", "description": "Challenges, GT downloads, uploads, submissions, leaderboards"},
+        {"name": "participant", "description": "What `posetrack-submit` reads: who am I, quotas, own submissions, "
+                                               "what a split checks uploads against"},
+        {"name": "admin", "description": "Host actions (admin tokens only); every one is audited"}]
 
 
 class BodySizeLimit:
@@ -43,16 +53,11 @@ class BodySizeLimit:
 
 
 class SecurityHeaders:
-    """``nosniff``, no framing and a same-origin referrer on every response (API included), plus a
-    CSP on the interactive API docs, which FastAPI renders from a CDN with one inline script
-    (the app's own pages set their stricter CSP themselves)."""
+    """``nosniff``, no framing and a same-origin referrer on every response (API included). The
+    app's pages and the API docs (server/api/docs.py) set their Content-Security-Policy themselves."""
 
-    COMMON = [(b"x-content-type-options", b"nosniff"), (b"x-frame-options", b"DENY"),
-              (b"referrer-policy", b"same-origin")]
-    DOCS_CSP = (b"default-src 'none'; script-src 'self' 'unsafe-inline' https://cdn.jsdelivr.net; "
-                b"style-src 'self' https://cdn.jsdelivr.net; img-src 'self' data: https://fastapi.tiangolo.com; "
-                b"connect-src 'self'; worker-src blob:; base-uri 'none'; frame-ancestors 'none'")
-    DOCS = ("/docs", "/docs/oauth2-redirect", "/redoc")
+    COMMON = ((b"x-content-type-options", b"nosniff"), (b"x-frame-options", b"DENY"),
+              (b"referrer-policy", b"same-origin"))
 
     def __init__(self, app):
         self.app = app
@@ -61,15 +66,12 @@ class SecurityHeaders:
         if scope["type"] != "http":
             await self.app(scope, receive, send)
             return
-        docs = scope.get("path") in self.DOCS
 
         async def send_with_headers(message):
             if message["type"] == "http.response.start":
                 headers = list(message.get("headers", ()))
                 present = {name.lower() for name, _ in headers}
                 headers.extend(h for h in self.COMMON if h[0] not in present)
-                if docs and b"content-security-policy" not in present:
-                    headers.append((b"content-security-policy", self.DOCS_CSP))
                 message = {**message, "headers": headers}
             await send(message)
 
@@ -147,8 +149,8 @@ def create_app(settings: Settings | None = None, *, runtime: Runtime | None = No
                 rt.worker = None
 
     app = FastAPI(title="posetrack-bench evaluation server", version=evaluator.__version__, lifespan=lifespan,
-                  description="Submit pose estimation and tracking results, read evaluations and leaderboards.",
-                  dependencies=[Depends(middleware.reject_in_body)])
+                  description=DESCRIPTION, openapi_tags=TAGS, docs_url=None, redoc_url=None,
+                  swagger_ui_oauth2_redirect_url=None, dependencies=[Depends(middleware.reject_in_body)])
     app.state.runtime = rt
     errors.install(app)
     app.include_router(routes.router)
@@ -156,6 +158,7 @@ def create_app(settings: Settings | None = None, *, runtime: Runtime | None = No
     app.include_router(admin.router)
     app.include_router(importlib.import_module(".participant_routes", __package__).router)  # /me, split info: posetrack-submit
     app.include_router(rescore.router)
+    app.include_router(docs.router)  # /docs: Swagger UI from the swagger-ui-bundle package, no CDN
     web = _web_router()
     if web is not None:
         app.include_router(web)

@@ -1,33 +1,57 @@
-"""FastAPI dependencies: the process runtime and the authenticated principal."""
+"""FastAPI dependencies: the process runtime and the authenticated principal.
+
+The token is read by :data:`bearer`, an ``HTTPBearer`` security scheme, so the OpenAPI document
+declares it (``/docs`` has an Authorize button). It never answers on its own
+(``auto_error=False``): a missing or malformed header comes back as ``None`` and
+``auth_limits.authenticate`` words the 401 from the header as sent, exactly as before.
+"""
 
 from __future__ import annotations
 
-from fastapi import Header, Request
+from typing import Annotated
+
+from fastapi import Depends, Request
+from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
 
 from .. import auth_limits
 from ..services.accounts import Principal
 from ..services.errors import Forbidden
 from .runtime import Runtime
 
+bearer = HTTPBearer(auto_error=False, scheme_name="token", bearerFormat="pt_...",
+                    description="An API token issued by `posetrack-server create-user` (or `issue-token`), sent as "
+                                "`Authorization: Bearer pt_...`.")
+Credentials = Annotated[HTTPAuthorizationCredentials | None, Depends(bearer)]
+
 
 def runtime(request: Request) -> Runtime:
     return request.app.state.runtime
 
 
-def principal(request: Request, authorization: str | None = Header(default=None)) -> Principal:
-    rt = runtime(request)
-    with rt.db.read_session() as session:
+def _authorization(request: Request, credentials: HTTPAuthorizationCredentials | None) -> str | None:
+    """The header to check: the scheme's credentials, or the raw header when the scheme found
+    none (absent or malformed: its 401 names which)."""
+    if credentials is not None:
+        return f"Bearer {credentials.credentials}"
+    return request.headers.get("authorization")
+
+
+def _authenticate(request: Request, authorization: str | None) -> Principal:
+    with runtime(request).db.read_session() as session:
         return auth_limits.authenticate(session, authorization)
 
 
-def optional_principal(request: Request, authorization: str | None = Header(default=None)) -> Principal | None:
-    if not authorization:
-        return None
-    return principal(request, authorization)
+def principal(request: Request, credentials: Credentials) -> Principal:
+    return _authenticate(request, _authorization(request, credentials))
 
 
-def admin(request: Request, authorization: str | None = Header(default=None)) -> Principal:
-    caller = principal(request, authorization)
+def optional_principal(request: Request, credentials: Credentials) -> Principal | None:
+    authorization = _authorization(request, credentials)
+    return _authenticate(request, authorization) if authorization else None
+
+
+def admin(request: Request, credentials: Credentials) -> Principal:
+    caller = principal(request, credentials)
     if not caller.is_admin:
         raise Forbidden("admin privileges required")
     return caller

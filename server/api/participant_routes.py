@@ -8,7 +8,6 @@ from __future__ import annotations
 from typing import Annotated
 
 from fastapi import APIRouter, Depends
-from pydantic import BaseModel
 
 from ..services import catalog, quotas
 from ..services.accounts import Principal
@@ -17,45 +16,23 @@ from ..services.readmodel import team_submissions
 from .deps import principal, runtime
 from .errors import json_response
 from .runtime import Runtime
+from .schemas import AUTHENTICATED, COMMON, Body, Quota
 
-router = APIRouter(prefix="/api/v1", tags=["participant"])
+router = APIRouter(prefix="/api/v1", tags=["participant"], responses=COMMON)
 
-
-class ProblemBody(BaseModel):
-    file: str
-    path: str
-    found: str
-    expected: str
-
-
-class ErrorBody(BaseModel):
-    """The error format of every route (server/api/errors.py)."""
-
-    detail: str
-    errors: list[ProblemBody]
-
-
-AUTH_ERRORS = {401: {"model": ErrorBody, "description": "missing, malformed, unknown or revoked token"}}
-NOT_FOUND = {404: {"model": ErrorBody, "description": "no such challenge, task or split"}}
-
-
-class Me(BaseModel):
+class Me(Body):
     user: str
     team: str
     is_admin: bool
 
 
-class SplitQuota(BaseModel):
+class SplitQuota(Quota):
     challenge: str
     task: str
     split: str
-    daily_limit: int
-    total_limit: int
-    used_daily: int
-    used_total: int
 
 
-class OwnSubmission(BaseModel):
+class OwnSubmission(Body):
     id: int
     challenge: str
     task: str
@@ -66,20 +43,20 @@ class OwnSubmission(BaseModel):
     created_at: str
 
 
-class GtInfo(BaseModel):
+class GtInfo(Body):
     content_hash: str
     protocol: str
     num_sequences: int
 
 
-class UploadLimits(BaseModel):
+class UploadLimits(Body):
     max_upload_bytes: int
     max_zip_members: int
     max_uncompressed_bytes: int
     max_compression_ratio: float
 
 
-class SplitInfo(BaseModel):
+class SplitInfo(Body):
     challenge: str
     task: str
     split: str
@@ -88,12 +65,12 @@ class SplitInfo(BaseModel):
     upload_limits: UploadLimits
 
 
-@router.get("/me", response_model=Me, responses=AUTH_ERRORS, summary="The caller's user name, team and admin flag")
+@router.get("/me", response_model=Me, responses=AUTHENTICATED, summary="The caller's user name, team and admin flag")
 def me(caller: Annotated[Principal, Depends(principal)]):
     return json_response({"user": caller.user_name, "team": caller.team_name, "is_admin": caller.is_admin})
 
 
-@router.get("/me/quotas", response_model=list[SplitQuota], responses=AUTH_ERRORS, summary="The caller's team quota on every split")
+@router.get("/me/quotas", response_model=list[SplitQuota], responses=AUTHENTICATED, summary="The caller's team quota on every split")
 def my_quotas(rt: Annotated[Runtime, Depends(runtime)], caller: Annotated[Principal, Depends(principal)]):
     out = []
     with rt.db.read_session() as session:
@@ -106,7 +83,7 @@ def my_quotas(rt: Annotated[Runtime, Depends(runtime)], caller: Annotated[Princi
     return json_response(out)
 
 
-@router.get("/me/submissions", response_model=list[OwnSubmission], responses=AUTH_ERRORS,
+@router.get("/me/submissions", response_model=list[OwnSubmission], responses=AUTHENTICATED,
             summary="The caller's team's latest submissions (private and cancelled ones included)")
 def my_submissions(rt: Annotated[Runtime, Depends(runtime)], caller: Annotated[Principal, Depends(principal)]):
     return json_response([
@@ -115,7 +92,7 @@ def my_submissions(rt: Annotated[Runtime, Depends(runtime)], caller: Annotated[P
         for s in team_submissions(rt.db, caller.team_id)])
 
 
-@router.get("/challenges/{challenge}/tasks/{task}/splits/{split}", response_model=SplitInfo, responses=NOT_FOUND,
+@router.get("/challenges/{challenge}/tasks/{task}/splits/{split}", response_model=SplitInfo,
             summary="What an upload to this split is checked against (GT protocol and hash, upload limits)")
 def split_info(challenge: str, task: str, split: str, rt: Annotated[Runtime, Depends(runtime)]):
     settings = rt.settings

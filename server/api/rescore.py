@@ -10,33 +10,35 @@ from fastapi import APIRouter, Depends
 from ..services.accounts import Principal
 from ..services.errors import NotFound
 from ..services.evaluation import get_submission, rescore
+from . import schemas
 from .deps import admin, runtime
 from .errors import json_response
 from .runtime import Runtime
+from .schemas import ADMIN, COMMON
 
-router = APIRouter(prefix="/api/v1/admin", tags=["admin"])
+router = APIRouter(prefix="/api/v1/admin", tags=["admin"], responses={**COMMON, **ADMIN})
 
 
-@router.get("/rescore")
+@router.get("/rescore", response_model=schemas.RescoreProgress)
 def rescore_progress(rt: Annotated[Runtime, Depends(runtime)], _caller: Annotated[Principal, Depends(admin)]):
     """Counts of the current rescore's evaluations by status, per split and in total."""
     return json_response(rescore.progress(rt.db))
 
 
-@router.post("/rescore/pause")
+@router.post("/rescore/pause", response_model=schemas.RescoreProgress)
 def rescore_pause(rt: Annotated[Runtime, Depends(runtime)], caller: Annotated[Principal, Depends(admin)]):
     """No further rescore is queued (the ones already queued or running finish)."""
     return json_response(rescore.set_paused(rt.db, True, caller.user_name))
 
 
-@router.post("/rescore/resume")
+@router.post("/rescore/resume", response_model=schemas.RescoreProgress)
 def rescore_resume(rt: Annotated[Runtime, Depends(runtime)], caller: Annotated[Principal, Depends(admin)]):
     rescore.set_paused(rt.db, False, caller.user_name)
     rescore.feed(rt.db, rt.dispatcher)  # at once, not at the next sweep
     return json_response(rescore.progress(rt.db))
 
 
-@router.get("/submissions/{submission_id}/evaluations")
+@router.get("/submissions/{submission_id}/evaluations", response_model=list[schemas.EvaluationEntry])
 def evaluation_history(submission_id: int, rt: Annotated[Runtime, Depends(runtime)],
                        _caller: Annotated[Principal, Depends(admin)]):
     """Every evaluation of the submission, newest first; ``shown`` marks the one on the board."""

@@ -11,16 +11,34 @@ from fastapi.responses import Response
 from ..services import catalog, quotas, submissions
 from ..services.accounts import Principal
 from ..services.errors import NotFound
-from ..services.leaderboard import available_tasks
+from ..services.leaderboard import available_tasks, sortable
+from ..tasks import SPECS
+from . import schemas
 from .deps import optional_principal, principal, runtime
 from .errors import json_response
 from .runtime import Runtime
+from .schemas import AUTHENTICATED, COMMON, errors
 
-router = APIRouter()
-api = APIRouter(prefix="/api/v1")
+router = APIRouter(tags=["public"])
+api = APIRouter(prefix="/api/v1", tags=["public"], responses=COMMON)
+ZIP = {"content": {"application/zip": {"schema": {"type": "string", "format": "binary"}}},
+       "description": "The split's GT files as a zip"}
+CSV = {"content": {"text/csv": {"schema": {"type": "string"}, "example": "rank,submission_id,method_name,...\n"}},
+       "description": "The board: ?format=json as below, ?format=csv the same columns as CSV"}
 
 
-@router.get("/health", summary="Database and broker reachability")
+def _leaderboard_description() -> str:
+    keys = "; ".join(f"**{s.name}**: {', '.join(f'`{k}`' for k in sortable(s.name))} (default `{s.headline}`)"
+                     for s in SPECS)
+    return ("Public, evaluated submissions of one split, ranked by the task's headline metric; ties share a "
+            "rank, the earlier submission first. Every column the leaderboard page shows is in both formats: "
+            "the method card, every metric column, each column's 95% bootstrap interval (CSV: `KEY.ci95_low`, "
+            "`KEY.ci95_high`), the per-joint values (CSV: `METRIC.JOINT`), and the evaluator and GT version of "
+            f"the numbers. `sort=KEY`, `KEY:asc` or `KEY:desc` takes any of them: {keys}.")
+
+
+@router.get("/health", summary="Database and broker reachability", response_model=schemas.Health,
+            responses={503: {"model": schemas.Health, "description": "the database or the broker is down"}})
 def health(rt: Annotated[Runtime, Depends(runtime)]):
     from sqlalchemy import text
 
@@ -40,13 +58,14 @@ def health(rt: Annotated[Runtime, Depends(runtime)]):
     return json_response(body, 200 if healthy else 503)
 
 
-@api.get("/challenges", summary="Challenges with their tasks and splits")
+@api.get("/challenges", summary="Challenges with their tasks and splits", response_model=list[schemas.ChallengeInfo])
 def list_challenges(rt: Annotated[Runtime, Depends(runtime)]):
     with rt.db.read_session() as session:
         return json_response(catalog.list_challenges(session))
 
 
-@api.get("/challenges/{challenge}/tasks/{task}/splits/{split}/gt", summary="Download val GT (test GT is withheld)")
+@api.get("/challenges/{challenge}/tasks/{task}/splits/{split}/gt", summary="Download val GT (test GT is withheld)",
+         response_class=Response, responses={200: ZIP, **errors(403)})
 def download_gt(challenge: str, task: str, split: str, rt: Annotated[Runtime, Depends(runtime)]):
     with rt.db.read_session() as session:
         ref = catalog.find_split(session, challenge, task, split)
@@ -55,7 +74,8 @@ def download_gt(challenge: str, task: str, split: str, rt: Annotated[Runtime, De
                     headers={"Content-Disposition": f'attachment; filename="{challenge}-{task}-{split}-gt.zip"'})
 
 
-@api.get("/challenges/{challenge}/tasks/{task}/splits/{split}/quota", summary="The caller's team quota")
+@api.get("/challenges/{challenge}/tasks/{task}/splits/{split}/quota", summary="The caller's team quota",
+         response_model=schemas.Quota, responses=AUTHENTICATED)
 def quota(challenge: str, task: str, split: str, rt: Annotated[Runtime, Depends(runtime)],
           caller: Annotated[Principal, Depends(principal)]):
     with rt.db.read_session() as session:
@@ -64,14 +84,19 @@ def quota(challenge: str, task: str, split: str, rt: Annotated[Runtime, Depends(
 
 
 @api.post("/challenges/{challenge}/tasks/{task}/splits/{split}/submissions", status_code=202,
-          summary="Upload a submission (.zip of per-sequence JSON files, or one JSON file)")
+          summary="Upload a submission (.zip of per-sequence JSON files, or one JSON file)",
+          response_model=schemas.SubmissionAccepted,
+          responses={**AUTHENTICATED, **errors(403, 409), **errors(422, examples=schemas.UPLOAD_INVALID)})
 def submit(challenge: str, task: str, split: str, rt: Annotated[Runtime, Depends(runtime)],
            caller: Annotated[Principal, Depends(principal)],
            file: Annotated[UploadFile, File(description=".zip of per-sequence JSON files, or one .json")],
-           method_name: Annotated[str, Form()],
-           description: Annotated[str, Form()] = "", paper_url: Annotated[str, Form()] = "",
-           code_url: Annotated[str, Form()] = "", extra_data: Annotated[str, Form()] = "",
-           public: Annotated[bool, Form()] = True, is_baseline: Annotated[bool, Form()] = False,
+           method_name: Annotated[str, Form(examples=["My tracker"])],
+           description: Annotated[str, Form(examples=["top-down detector + greedy IoU tracking"])] = "",
+           paper_url: Annotated[str, Form(examples=["https://example.org/paper.pdf"])] = "",
+           code_url: Annotated[str, Form(examples=["https://example.org/code"])] = "",
+           extra_data: Annotated[str, Form(description="extra training data used", examples=["COCO"])] = "",
+           public: Annotated[bool, Form(description="false: only your team and the hosts see it")] = True,
+           is_baseline: Annotated[bool, Form(description="admins only: a reference submission")] = False,
            idempotency_key: Annotated[str | None, Header(description="Retries with the same key return the "
                                                           "submission the first upload created")] = None):
     rt.limiter.check(f"user:{caller.user_id}")
@@ -85,13 +110,16 @@ def submit(challenge: str, task: str, split: str, rt: Annotated[Runtime, Depends
                          headers={"Idempotent-Replayed": "true"} if accepted.replayed else None)
 
 
-@api.get("/submissions/{submission_id}", summary="Status and results of a submission")
+@api.get("/submissions/{submission_id}", summary="Status and results of a submission",
+         response_model=schemas.SubmissionView, responses=AUTHENTICATED,
+         openapi_extra={"security": [{}]})  # FastAPI appends it: token optional, anonymous callers see public ones
 def get_submission(submission_id: int, rt: Annotated[Runtime, Depends(runtime)],
                    caller: Annotated[Principal | None, Depends(optional_principal)]):
     return json_response(submissions.submission_view(rt.db, submission_id, caller))
 
 
-@api.delete("/submissions/{submission_id}", summary="Cancel a queued or running submission")
+@api.delete("/submissions/{submission_id}", summary="Cancel a queued or running submission",
+            response_model=schemas.Cancelled, responses={**AUTHENTICATED, **errors(403, 409)})
 def cancel_submission(submission_id: int, rt: Annotated[Runtime, Depends(runtime)],
                       caller: Annotated[Principal, Depends(principal)]):
     rt.limiter.check(f"user:{caller.user_id}")
@@ -106,9 +134,14 @@ def _task_kinds(rt: Runtime, challenge: str) -> list[str]:
         return sorted({kind for kind, _ in available_tasks(session, challenge)})
 
 
-@api.get("/challenges/{challenge}/leaderboard", summary="Ranked public results (JSON or CSV)")
+@api.get("/challenges/{challenge}/leaderboard", summary="Ranked public results (JSON or CSV)",
+         response_model=schemas.Leaderboard, responses={200: CSV}, description=_leaderboard_description())
 async def leaderboard(challenge: str, rt: Annotated[Runtime, Depends(runtime)],
-                      task: str | None = None, split: str = "test", sort: str | None = None,
+                      task: Annotated[str | None, Query(description="the task; default: the first of the "
+                                                                     "challenge's tasks by name")] = None,
+                      split: str = "test",
+                      sort: Annotated[str | None, Query(description="KEY, KEY:asc or KEY:desc (keys above)",
+                                                        examples=["mota", "mpjpe:asc"])] = None,
                       format: Annotated[str, Query(pattern="^(json|csv)$")] = "json"):
     # Fresh cache hits never get here (LeaderboardFastPath). Anything that needs the database
     # runs on the board pool, never on the event loop. A board whose TTL passed is re-checked
