@@ -96,3 +96,11 @@ def test_scatter_legend_is_capped_and_says_how_many_points_it_leaves_out():
     legend = [t.text for t in root.iter(f"{SVG}text") if t.get("class") == "legend-entry"]
     assert len(legend) == plots.LEGEND_POINTS + 1
     assert legend[-1] == "5 more without a number; hover a point for its name"
+
+
+def test_scatter_legend_cuts_long_labels_and_the_hover_title_keeps_them_whole():
+    name = "m" * 150 + " (team)"
+    root = parse(plots.scatter([plots.Point(name, 1.0, 2.0)], title="t", x_label="x", y_label="y"))
+    entry = next(t.text for t in root.iter(f"{SVG}text") if t.get("class") == "legend-entry")
+    assert entry == f"1. {'m' * (plots.LEGEND_CHARS - 1)}…: 1.0, 2.0"
+    assert root.find(f".//{SVG}circle/{SVG}title").text == f"{name}: x 1.0, y 2.0"

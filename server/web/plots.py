@@ -119,6 +119,11 @@ def empty_plot(kind: str, title: str, reason: str) -> str:
 
 
 LEGEND_POINTS = 20  # scatter points numbered and listed under the plot; the rest have hover titles only
+LEGEND_CHARS = 64  # a longer method (team) label is cut in the legend (the hover title keeps it whole)
+
+
+def _cut(label: str, limit: int = LEGEND_CHARS) -> str:
+    return label if len(label) <= limit else label[:limit - 1] + "…"
 
 
 def scatter(points: list[Point], *, title: str, x_label: str, y_label: str) -> str:
@@ -145,7 +150,7 @@ def scatter(points: list[Point], *, title: str, x_label: str, y_label: str) -> s
     for index, p in enumerate(listed):
         ly = HEIGHT + 14 + 16 * index
         shape = "square (baseline)" if p.baseline else ""
-        entry = f"{index + 1}. {p.label}: {p.x:.1f}, {p.y:.1f}" + (f" – {shape}" if shape else "")
+        entry = f"{index + 1}. {_cut(p.label)}: {p.x:.1f}, {p.y:.1f}" + (f" – {shape}" if shape else "")
         body.append(f'<text class="legend-entry" x="{MARGIN_LEFT}" y="{ly}">{escape(entry)}</text>')
     extra = len(shown) - len(listed)
     if extra:
