@@ -7,6 +7,7 @@ from __future__ import annotations
 import io
 import re
 import zipfile
+import zlib
 from collections import deque
 from html.parser import HTMLParser
 from urllib.parse import urljoin, urlparse
@@ -350,3 +351,26 @@ def test_submission_status_endpoint_answers_json(app):
     assert app.client.get(f"/submissions/{submission_id}/status").json() == {"id": submission_id, "status": "finished"}
     missing = app.client.get("/submissions/999999/status")
     assert missing.status_code == 404 and missing.json() == {"detail": "no submission 999999"}
+
+
+def test_the_favicon_is_served_as_ico_and_svg_and_linked_from_every_page(app):
+    import struct
+    import xml.etree.ElementTree as ET
+
+    ico = app.client.get("/favicon.ico")
+    assert ico.status_code == 200 and ico.headers["content-type"] == "image/vnd.microsoft.icon"
+    reserved, kind, count = struct.unpack("<HHH", ico.content[:6])
+    width, height, *_, size, offset = struct.unpack("<BBBBHHII", ico.content[6:22])
+    assert (reserved, kind, count, width, height) == (0, 1, 1, 32, 32)
+    image = ico.content[offset:offset + size]
+    assert image[:8] == b"\x89PNG\r\n\x1a\n" and struct.unpack(">II", image[16:24]) == (32, 32)
+    rows = zlib.decompress(image[image.index(b"IDAT") + 4:-16])  # one IDAT chunk, then its CRC and IEND
+    pixels = [rows[r * 129 + 1:(r + 1) * 129] for r in range(32)]  # filter byte + 32 RGBA pixels per row
+    colours = {bytes(row[i:i + 4]) for row in pixels for i in range(0, 128, 4)}
+    assert b"\xff\xff\xff\xff" in colours and len(colours) > 3  # the white figure on the coloured square
+    svg = app.client.get("/favicon.svg")
+    assert svg.headers["content-type"].startswith("image/svg+xml")
+    assert ET.fromstring(svg.text).tag == "{http://www.w3.org/2000/svg}svg"
+    for path in ("/", f"/challenges/{CHALLENGE}", "/token"):
+        page = app.client.get(path).text
+        assert '<link rel="icon" href="/favicon.svg"' in page and '<link rel="icon" href="/favicon.ico"' in page
