@@ -150,6 +150,11 @@ def test_exports_carry_every_column_the_page_shows(demo, task):
                      and not k.endswith(("ci95_low", "ci95_high"))]
     assert joint_columns == [f"{TASKS[task].per_joint}.{j}" for j in row["per_joint"][TASKS[task].per_joint]]
     assert set(sorted_ok.values()) == {200}
+    # what produced the numbers: the page's "Scored by" tooltip, in both exports
+    scored = re.findall(r'title="Scored by evaluator ([^,"]+), GT ([0-9a-f]+)"', html)
+    assert scored[0] == (row["evaluator_version"], row["gt_version"]) == \
+        (table[0]["evaluator_version"], table[0]["gt_version"])
+    assert len(scored) == len(body["rows"])
 
 
 @pytest.mark.parametrize("task,present,absent", [
