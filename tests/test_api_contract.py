@@ -92,7 +92,7 @@ def test_every_operation_declares_a_body_for_every_response(doc):
                     assert schema == {"$ref": "#/components/schemas/ErrorBody"}, (method, path, status)
                     assert validator(doc, schema).is_valid(body["example"]), (method, path, status)
         if path != "/health":
-            assert {"404", "413", "422", "503"} <= set(statuses), (method, path)
+            assert {"400", "404", "413", "422", "503"} <= set(statuses), (method, path)
 
 
 def test_response_bodies_forbid_undeclared_fields(doc):
@@ -244,6 +244,9 @@ def test_the_documented_examples_are_real_bodies(env, doc):
     assert env.client.get("/api/v1/admin/audit?limit=ten", headers=admin).json() == \
         example("get", "/api/v1/admin/audit", "422")
     assert env.client.get("/api/v1/admin/audit", headers=user).json() == example("get", "/api/v1/admin/audit", "403")
+    broken = env.client.put("/api/v1/admin/teams/team-a/quota", content=b"--x\r\n",
+                            headers={**admin, "Content-Type": "multipart/form-data"})
+    assert (broken.status_code, broken.json()) == (400, example("put", "/api/v1/admin/teams/{team}/quota", "400"))
     split = "/api/v1/challenges/{challenge}/tasks/{task}/splits/{split}"
     assert env.client.get("/api/v1/challenges/nope/tasks/pose-tracking/splits/test").json() == \
         example("get", split, "404")

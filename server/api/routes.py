@@ -86,7 +86,8 @@ def quota(challenge: str, task: str, split: str, rt: Annotated[Runtime, Depends(
 @api.post("/challenges/{challenge}/tasks/{task}/splits/{split}/submissions", status_code=202,
           summary="Upload a submission (.zip of per-sequence JSON files, or one JSON file)",
           response_model=schemas.SubmissionAccepted,
-          responses={**AUTHENTICATED, **errors(403, 409), **errors(422, examples=schemas.UPLOAD_INVALID)})
+          responses={202: {"headers": schemas.REPLAYED}, **AUTHENTICATED, **errors(403, 409),
+                     **errors(422, examples=schemas.UPLOAD_INVALID)})
 def submit(challenge: str, task: str, split: str, rt: Annotated[Runtime, Depends(runtime)],
            caller: Annotated[Principal, Depends(principal)],
            file: Annotated[UploadFile, File(description=".zip of per-sequence JSON files, or one .json")],

@@ -39,6 +39,8 @@ class ErrorBody(Body):
 
 # Real bodies of this server (docs/participants.md "Errors and exit codes" lists the same).
 _EXAMPLES: dict[int, tuple[str, dict]] = {
+    400: ("The body could not be parsed as the form it declares (e.g. multipart without its boundary)",
+          {"detail": "Missing boundary in multipart.", "errors": []}),
     401: ("No, a malformed, an unknown or a revoked token (header `WWW-Authenticate: Bearer`)",
           {"detail": "missing Authorization header; expected 'Bearer TOKEN'", "errors": []}),
     403: ("Not allowed: an admin route, another team's submission, or withheld test GT",
@@ -70,7 +72,23 @@ def errors(*codes: int, examples: dict[int, tuple[str, dict]] | None = None) -> 
     (``examples``: a route's own description and example of a status)."""
     chosen = {**_EXAMPLES, **(examples or {})}
     return {code: {"model": ErrorBody, "description": chosen[code][0],
-                   "content": {"application/json": {"example": chosen[code][1]}}} for code in codes}
+                   "content": {"application/json": {"example": chosen[code][1]}},
+                   **({"headers": _HEADERS[code]} if code in _HEADERS else {})} for code in codes}
+
+
+def _header(description: str, required: bool = False, example: str = "") -> dict:
+    return {"description": description, "required": required,
+            "schema": {"type": "string", **({"example": example} if example else {})}}
+
+
+_HEADERS = {
+    401: {"WWW-Authenticate": _header("always `Bearer`", required=True, example="Bearer")},
+    429: {"Retry-After": _header("seconds until a retry can succeed (failed-token limit)", example="42")},
+    503: {"Retry-After": _header("seconds to wait before retrying", required=True, example="5")},
+}
+# The upload's 202: a retry with the same Idempotency-Key returns the first upload's submission.
+REPLAYED = {"Idempotent-Replayed": _header("`true` when this answer replays an earlier upload with the same "
+                                           "Idempotency-Key (nothing new was stored or counted)", example="true")}
 
 
 # An upload that does not validate: every problem, in the evaluator's words.
@@ -83,10 +101,11 @@ UPLOAD_INVALID = {422: (
                  "expected": "a list of 51 numbers (17 x [x, y, v])"}]})}
 
 
-# What every API route can answer whatever it does: a query or form with control characters or
-# bad values (422), a path with control characters (404), an oversized body (413), the database
-# briefly down (503). Routes add their own statuses to these.
-COMMON = errors(404, 413, 422, 503)
+# What every API route can answer whatever it does: a body that is not the form it declares
+# (400), a query or form with control characters or bad values (422), a path with control
+# characters (404), an oversized body (413), the database briefly down (503). Routes add their
+# own statuses to these.
+COMMON = errors(400, 404, 413, 422, 503)
 AUTHENTICATED = errors(401, 429)  # a route with a token: a bad one, or too many bad ones
 ADMIN = {**AUTHENTICATED, **errors(403)}
 
