@@ -79,6 +79,7 @@ def test_docs_render_every_operation_offline(base, visit):
                    for i in range(summaries.count()))
     assert shown == expected
     assert page.locator(".info .title").inner_text().startswith(document["info"]["title"])
+    assert page.locator(".errors-wrapper").count() == 0  # Swagger UI's panel of schema / resolver errors
     assert refused == []  # nothing was even attempted off the server
     assert {url.split("?")[0].removeprefix(base) for url in made} >= {
         "/docs", "/docs/assets/swagger-ui.css", "/docs/assets/swagger-ui-bundle.js", "/docs/assets/start.js",
