@@ -35,20 +35,21 @@ import time
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
-REPO = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(REPO / "tests"))
+import httpx
 
-import httpx  # noqa: E402
-from server_helpers import (  # noqa: E402
+from server.devstack import (
     api_server,
     celery_worker,
     fresh_postgres_database,
     fresh_redis_db,
     postgres_reachable,
+    prepare_database,
     redis_reachable,
     server_env,
     zip_folder,
 )
+
+REPO = Path(__file__).resolve().parent.parent
 
 CHALLENGE, TASK, SPLIT = "load", "pose-tracking", "test"
 CONNECTIONS = 20
@@ -60,8 +61,6 @@ def percentile(values: list[float], q: float) -> float:
 
 
 def prepare(data_dir: Path, database_url: str, broker: str, gt: Path) -> str:
-    from server_helpers import prepare_database
-
     from server.settings import Settings
 
     settings = Settings(database_url=database_url, broker_url=broker, data_dir=data_dir, daily_quota=10_000,

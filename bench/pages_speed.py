@@ -44,7 +44,7 @@ def evaluations(gt: Path, work: Path) -> dict[str, list[dict]]:
     """Real evaluator results for a handful of prediction sets, per task."""
     from evaluator.evaluate import evaluate
     from evaluator.formats import load_collection
-    from tests.server_helpers import degraded_copy
+    from server.devstack import degraded_copy
 
     gt_collection, _ = load_collection(gt, role="gt")
     folders = [gt] + [degraded_copy(gt, work / f"keep{k}", keep_every=k) for k in (2, 3, 4, 5)]
@@ -112,8 +112,8 @@ def main() -> None:
 
     from baselines.synth import generate_benchmark
     from server.api.app import create_app
+    from server.devstack import make_settings, prepare_database
     from server.services import accounts, catalog
-    from tests.server_helpers import make_settings, prepare_database
 
     work = Path(tempfile.mkdtemp(prefix="pages-speed-"))
     started = time.perf_counter()

@@ -23,11 +23,9 @@ import sys
 import time
 from pathlib import Path
 
-REPO = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(REPO / "tests"))
+import httpx
 
-import httpx  # noqa: E402
-from server_helpers import (  # noqa: E402
+from server.devstack import (
     api_server,
     celery_worker,
     fresh_postgres_database,
@@ -38,6 +36,8 @@ from server_helpers import (  # noqa: E402
     server_env,
     zip_folder,
 )
+
+REPO = Path(__file__).resolve().parent.parent
 
 CHALLENGE, TASK, SPLIT = "bench", "pose-tracking", "val"
 
@@ -153,7 +153,7 @@ def leaderboard_latencies(base: str, clients: int, requests_each: int) -> list[f
 
 def percentile(values: list[float], q: float) -> float:
     ordered = sorted(values)
-    return ordered[min(len(ordered) - 1, int(round(q / 100 * (len(ordered) - 1))))]
+    return ordered[min(len(ordered) - 1, round(q / 100 * (len(ordered) - 1)))]
 
 
 def report_mode(name: str, pairs: list[tuple[float, float]], board: list[float]) -> None:

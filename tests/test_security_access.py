@@ -261,7 +261,7 @@ def every_request(env, submissions):
         for values in itertools.product(*choices):
             url = path
             for name, value in zip(names, values):
-                url = re.sub(r"{" + name + r"(?::\w+)?}", value, url)
+                url = re.sub(rf"{{{name}(?::\w+)?}}", value, url)
             for method in sorted(methods):
                 if method == "HEAD":
                     continue

@@ -58,7 +58,6 @@ POSETRACK_SIGMAS = np.array(
 OKS_THRESHOLDS = np.linspace(0.5, 0.95, int(np.round((0.95 - 0.5) / 0.05)) + 1, endpoint=True)
 RECALL_POINTS = np.linspace(0.0, 1.00, int(np.round((1.00 - 0.0) / 0.01)) + 1, endpoint=True)
 AREA_RANGES = np.array([[0**2, 1e5**2], [32**2, 96**2], [96**2, 1e5**2]])
-AREA_LABELS = ("all", "medium", "large")
 MAX_DETECTIONS = 20
 STAT_NAMES = ("AP", "AP50", "AP75", "APm", "APl", "AR", "AR50", "AR75", "ARm", "ARl")
 
@@ -134,7 +133,9 @@ def _stable_order(*keys: np.ndarray) -> np.ndarray:
     return order
 
 
-def _evaluate_category(gt: KeypointGroundTruth, det: KeypointDetections, sigmas: np.ndarray):
+def _evaluate_category(
+    gt: KeypointGroundTruth, det: KeypointDetections, sigmas: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Matching of one category: per area range and threshold, the pooled detections' flags."""
     images = gt.image_ids
     num_images = images.size
@@ -213,7 +214,7 @@ def _evaluate_category(gt: KeypointGroundTruth, det: KeypointDetections, sigmas:
     return matched_flat, ignored_flat, num_relevant_gt
 
 
-def _accumulate(matched: np.ndarray, ignored: np.ndarray, num_gt: np.ndarray):
+def _accumulate(matched: np.ndarray, ignored: np.ndarray, num_gt: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Per (threshold, area): precision at the recall points and final recall (-1 if no GT)."""
     num_areas, num_thr, num_det = matched.shape
     precision = -np.ones((num_thr, RECALL_POINTS.size, num_areas))

@@ -13,7 +13,7 @@ from fastapi import Depends, FastAPI
 
 import evaluator
 
-from .. import auth_limits
+from .. import auth_limits, headers
 from ..db import Database
 from ..settings import Settings, get_settings
 from . import admin, docs, errors, middleware, rescore, routes
@@ -56,8 +56,7 @@ class SecurityHeaders:
     """``nosniff``, no framing and a same-origin referrer on every response (API included). The
     app's pages and the API docs (server/api/docs.py) set their Content-Security-Policy themselves."""
 
-    COMMON = ((b"x-content-type-options", b"nosniff"), (b"x-frame-options", b"DENY"),
-              (b"referrer-policy", b"same-origin"))
+    COMMON = tuple((name.lower().encode(), value.encode()) for name, value in headers.COMMON.items())
 
     def __init__(self, app):
         self.app = app
