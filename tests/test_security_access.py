@@ -22,7 +22,6 @@ from server.models import ApiToken
 TEST_GT, VAL_GT, PRED = "basic", "id_switches", "basic"
 PAGE_HEADERS = {"content-security-policy": "frame-ancestors 'none'", "x-content-type-options": "nosniff",
                 "x-frame-options": "DENY"}
-DOCS_PAGES = ("/docs", "/docs/oauth2-redirect", "/redoc")  # FastAPI's, loading Swagger/ReDoc from a CDN
 
 
 def app_routes(app) -> list[tuple[str, set[str]]]:
@@ -349,8 +348,8 @@ def test_every_page_carries_the_security_headers(walk):
     for url, response in pages:
         for name, value in PAGE_HEADERS.items():
             assert value in response.headers.get(name, ""), (url, name, dict(response.headers))
-        if not url.startswith(DOCS_PAGES):  # the app's own pages: nothing but their own scripts
-            assert "default-src 'none'; script-src 'self';" in response.headers["content-security-policy"], url
+        # the app's own pages and the self-hosted API docs alike: nothing but their own scripts
+        assert "default-src 'none'; script-src 'self';" in response.headers["content-security-policy"], url
 
 
 def test_api_responses_are_not_sniffable_or_frameable(walk):
