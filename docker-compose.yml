@@ -7,9 +7,15 @@ x-posetrack-env: &posetrack-env
   POSETRACK_DATABASE_URL: postgresql+psycopg://posetrack:posetrack@postgres:5432/posetrack
   POSETRACK_BROKER_URL: redis://redis:6379/0
   POSETRACK_DATA_DIR: /data
-  # The API validates uploads in 2 spawned processes, off its GIL (docs/reliability.md, Load);
-  # workers ignore it.
-  POSETRACK_VALIDATION_PROCESSES: "2"
+  # Each API process takes uploads (store, unpack, validate, commit) in 1 spawned intake process
+  # at a lower CPU priority, so that its reads never wait behind an upload; rendered boards are
+  # shared through Redis (the broker's) and precomputed by the worker that finished an
+  # evaluation. The figures in docs/reliability.md ("Load") were measured with this shape
+  # (on loopback, not in Docker: no Docker engine was available). Workers ignore these.
+  POSETRACK_INTAKE_PROCESSES: "1"
+  POSETRACK_INTAKE_NICE: "10"
+  POSETRACK_LEADERBOARD_CACHE_SECONDS: "0.5"
+  POSETRACK_LEADERBOARD_STALE_SECONDS: "2"
 
 services:
   postgres:
@@ -39,7 +45,10 @@ services:
   api:
     build: .
     environment: *posetrack-env
-    command: ["sh", "-c", "posetrack-server migrate && posetrack-server serve --host 0.0.0.0 --port 8000"]
+    # 2 serving processes (uvicorn workers on one socket) share the leaderboards through
+    # PostgreSQL's versions and the Redis board store; a finished evaluation is on both within
+    # POSETRACK_LEADERBOARD_STALE_SECONDS.
+    command: ["sh", "-c", "posetrack-server migrate && posetrack-server serve --host 0.0.0.0 --port 8000 --processes 2"]
     ports:
       - "8000:8000"
     volumes:

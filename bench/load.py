@@ -1,9 +1,12 @@
 """Load on the Celery deployment, loopback only and bounded in time: N concurrent uploads while
 leaderboards are requested at a fixed rate, then every upload must be evaluated.
 
-Deployment: ``posetrack-server serve`` (uvicorn, one process) + one ``celery worker`` (2 processes,
-beat) + PostgreSQL and Redis on 127.0.0.1 (a fresh database and Redis db, dropped afterwards).
-GT: the poseval conformance case ``basic`` (3 sequences); each upload is its predictions.
+Deployment: ``posetrack-server serve --processes N`` (uvicorn, ``--api-processes``, default 1) +
+one ``celery worker`` (2 processes, beat) + PostgreSQL and Redis on 127.0.0.1 (a fresh database
+and Redis db, dropped afterwards). GT: the poseval conformance case ``basic`` (3 sequences);
+each upload is its predictions. The uploads (and the polling until they are evaluated) run in a
+separate client process, so that the 50 upload threads do not hold up the leaderboard client's
+event loop, which measures.
 
 Phases
 1. reference, measured in the same run on the idle server: 200 sequential leaderboard requests,
@@ -16,10 +19,12 @@ Phases
    the leaderboard load runs) until it is finished, bounded by ``--drain-timeout``.
 
 Prints p50/p99 of leaderboard and upload latency with their ratios to the idle reference, the
-achieved request rate, the time until all uploads were evaluated, and the evaluation throughput.
-Exit code 1 if an upload was not evaluated or any response was an error.
+achieved request rate, the time until all uploads were evaluated, the evaluation throughput, and
+whether the target holds (leaderboard p99 <= 50 ms and <= 5x the idle p99 of the same run).
+Exit code 1 if an upload was not evaluated or any response was an error (not for a missed target).
 
-Usage: python bench/load.py [--uploads 50] [--rate 200] [--duration 60] [--short] [--json out.json]
+Usage: python bench/load.py [--uploads 50] [--rate 200] [--duration 60] [--short] [--api-processes N]
+                            [--validation-processes N] [--json out.json]
 ``--short`` (CI): 20 s at the same rate with the same 50 uploads.
 """
 
@@ -28,11 +33,12 @@ from __future__ import annotations
 import argparse
 import asyncio
 import json
+import multiprocessing
+import os
 import sys
 import tempfile
-import threading
 import time
-from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import ProcessPoolExecutor, ThreadPoolExecutor
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parent.parent
@@ -161,6 +167,51 @@ def wait_finished(base: str, token: str, ids: list[int], timeout: float) -> dict
     return done
 
 
+def _processes() -> dict[int, tuple[int, str, float]]:
+    """{pid: (parent pid, command line, CPU seconds used)} of every process (Linux /proc)."""
+    tick = os.sysconf("SC_CLK_TCK")
+    found = {}
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            stat = (entry / "stat").read_text()
+            cmdline = (entry / "cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace")
+        except OSError:
+            continue
+        fields = stat[stat.rindex(")") + 2:].split()
+        found[int(entry.name)] = (int(fields[1]), cmdline, (int(fields[11]) + int(fields[12])) / tick)
+    return found
+
+
+def api_cpu(port: int, api_processes: int) -> tuple[float, float]:
+    """CPU seconds so far of the serving process(es) of ``serve --port PORT`` and of the
+    processes they spawned (intake / validation): (serving, spawned). With ``--processes N``
+    the serving processes are the supervisor's spawned children and the helpers theirs."""
+    table = _processes()
+    root = {pid for pid, (_, cmd, _) in table.items() if "server.cli serve" in cmd and f"--port {port}" in cmd}
+
+    def spawned(parents: set[int]) -> set[int]:
+        return {pid for pid, (parent, cmd, _) in table.items() if parent in parents and "spawn_main" in cmd}
+
+    serving = root if api_processes == 1 else spawned(root)
+    return sum(table[p][2] for p in serving), sum(table[p][2] for p in spawned(serving))
+
+
+def upload_burst(base: str, token: str, payload: bytes, count: int, drain_timeout: float) -> tuple[list, dict]:
+    """In the client process: ``count`` uploads at once (a thread and a connection each), then
+    poll them until evaluated. Returns (upload results, {id: (status, time seen terminal)})."""
+    with ThreadPoolExecutor(max_workers=count) as pool:
+        futures = [pool.submit(upload, base, token, payload, f"load {i}") for i in range(count)]
+        results = [f.result() for f in futures]
+    done = wait_finished(base, token, [r[2] for r in results if r[2] is not None], drain_timeout)
+    return results, done
+
+
+def ready() -> bool:
+    return True
+
+
 def run(args) -> dict:
     gt = REPO / "tests" / "data" / "poseval" / "basic"
     if not gt.exists():
@@ -169,9 +220,11 @@ def run(args) -> dict:
     work = Path(tempfile.mkdtemp(prefix="posetrack-load-"))
     with fresh_postgres_database() as database_url, fresh_redis_db() as broker:
         token = prepare(work, database_url, broker, gt / "gt")
-        env = server_env(work, database_url, broker, write_rate_per_minute=0, sweep_interval_seconds=2,
-                         validation_processes=args.validation_processes)
-        with api_server(env, work / "api.log", embedded=False) as base, \
+        extra = {} if args.validation_processes is None else {"validation_processes": args.validation_processes}
+        extra.update(item.split("=", 1) for item in args.set)
+        env = server_env(work, database_url, broker, write_rate_per_minute=0, sweep_interval_seconds=2, **extra)
+        serve_args = ["--processes", str(args.api_processes)] if args.api_processes != 1 else []
+        with api_server(env, work / "api.log", embedded=False, extra_args=serve_args) as base, \
                 celery_worker(env, work / "worker.log", concurrency=2):
             board = Board(base)
             # 1. reference on the idle server
@@ -180,25 +233,18 @@ def run(args) -> dict:
             ref_done = wait_finished(base, token, [ref_id], 120)
             ref_finish = ref_done[ref_id][1] - ref_start if ref_id in ref_done else float("nan")
             idle = asyncio.run(idle_board(board, 200))
-            # 2. load
-            results: list = []
-            done: dict = {}
-            pool = ThreadPoolExecutor(max_workers=args.uploads)
-            t0 = time.perf_counter()
-
-            def start_uploads():
-                # Then poll while the leaderboard load goes on: finish times are not postponed.
-                futures = [pool.submit(upload, base, token, payload, f"load {i}") for i in range(args.uploads)]
-                results.extend(f.result() for f in futures)
-                done.update(wait_finished(base, token, [r[2] for r in results if r[2] is not None],
-                                          args.drain_timeout))
-
-            uploader = threading.Thread(target=start_uploads)
-            uploader.start()
-            latencies, statuses, elapsed = asyncio.run(paced_board(board, args.rate, args.duration))
-            uploader.join()  # returns once every upload is evaluated (or the drain timed out)
-            pool.shutdown()
-            ids = [r[2] for r in results if r[2] is not None]  # 3. drained in the uploader thread
+            # 2. load; the client process is started (and its imports done) before the clock runs.
+            # perf_counter is CLOCK_MONOTONIC, comparable across the two processes.
+            with ProcessPoolExecutor(max_workers=1, mp_context=multiprocessing.get_context("spawn")) as client:
+                client.submit(ready).result()
+                port = int(base.rsplit(":", 1)[1])
+                cpu_before = api_cpu(port, args.api_processes)
+                t0 = time.perf_counter()
+                burst = client.submit(upload_burst, base, token, payload, args.uploads, args.drain_timeout)
+                latencies, statuses, elapsed = asyncio.run(paced_board(board, args.rate, args.duration))
+                results, done = burst.result()  # once every upload is evaluated (or the drain timed out)
+                cpu = [b - a for a, b in zip(cpu_before, api_cpu(port, args.api_processes))]
+            ids = [r[2] for r in results if r[2] is not None]  # 3. drained in the client process
             drained = (max(t for _, t in done.values()) - t0) if done else float("nan")
     finished = sum(1 for s, _ in done.values() if s == "finished")
     upload_times = [r[0] for r in results]
@@ -215,6 +261,7 @@ def run(args) -> dict:
         "finished_p50_s": percentile(to_finished, 0.5), "finished_p99_s": percentile(to_finished, 0.99),
         "all_evaluated_after_s": drained, "evaluations_per_s": finished / drained if drained == drained else 0.0,
         "reference_upload_to_finished_s": ref_finish,
+        "api_serving_cpu_s": cpu[0], "api_spawned_cpu_s": cpu[1],
     }
     return summary
 
@@ -226,8 +273,11 @@ def main() -> None:
     parser.add_argument("--duration", type=float, default=60.0)
     parser.add_argument("--drain-timeout", type=float, default=300.0)
     parser.add_argument("--short", action="store_true", help="CI variant: 20 s of load")
-    parser.add_argument("--validation-processes", type=int, default=0,
-                        help="POSETRACK_VALIDATION_PROCESSES of the API (0: validate in the request thread)")
+    parser.add_argument("--validation-processes", type=int, default=None,
+                        help="POSETRACK_VALIDATION_PROCESSES of the API (default: the server's own default)")
+    parser.add_argument("--api-processes", type=int, default=1, help="serve --processes (uvicorn worker processes)")
+    parser.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
+                        help="another server setting, e.g. --set intake_processes=0 --set board_cache_url=off")
     parser.add_argument("--json", type=Path, default=None, help="also write the figures here")
     args = parser.parse_args()
     if args.short:
@@ -248,6 +298,13 @@ def main() -> None:
           f"p50 / p99 {s['board_p50_ms']:.1f} / {s['board_p99_ms']:.1f} ms = "
           f"{s['board_p50_ms'] / s['board_idle_p50_ms']:.1f}x / {s['board_p99_ms'] / s['board_idle_p99_ms']:.1f}x "
           f"idle ({s['board_idle_p50_ms']:.1f} / {s['board_idle_p99_ms']:.1f} ms)")
+    print(f"CPU used during the load: serving process(es) {s['api_serving_cpu_s']:.1f} s, "
+          f"their intake/validation processes {s['api_spawned_cpu_s']:.1f} s")
+    met = s["board_p99_ms"] <= 50 and s["board_p99_ms"] <= 5 * s["board_idle_p99_ms"]
+    print(f"target (leaderboard p99 <= 50 ms and <= 5x idle p99) {'met' if met else 'NOT met'}: "
+          f"p99 {s['board_p99_ms']:.1f} ms beside upload p99 {s['upload_p99_s']:.2f} s "
+          f"({args.api_processes} API process(es){''.join(', ' + item for item in args.set)}"
+          f"{'' if args.validation_processes is None else f', validation processes {args.validation_processes}'})")
     if args.json:
         args.json.write_text(json.dumps(s, indent=2))
     ok = s["uploads_finished"] == s["uploads"] and s["board_errors"] == 0 and s["upload_statuses"] == [202]

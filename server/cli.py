@@ -198,17 +198,32 @@ def rescore(settings: Settings, action: str, as_json: bool) -> None:
 @click.option("--host", default="127.0.0.1", show_default=True)
 @click.option("--port", default=8000, show_default=True, type=int)
 @click.option("--workers", "worker_threads", default=1, show_default=True, help="Embedded worker threads.")
+@click.option("--processes", default=1, show_default=True, type=click.IntRange(min=1), envvar="POSETRACK_API_PROCESSES",
+              help="API worker processes (uvicorn workers on one socket; not with --embedded). They share "
+                   "leaderboards through the database and the board store; uploads are validated outside them.")
 @common
-def serve(settings: Settings, host: str, port: int, worker_threads: int) -> None:
+def serve(settings: Settings, host: str, port: int, worker_threads: int, processes: int) -> None:
     """Serve the API (and, with --embedded, run the worker in-process; migrations applied)."""
     import uvicorn
 
     from .api.app import create_app
 
+    if processes > 1 and settings.embedded:
+        raise click.UsageError("--processes > 1 needs the Celery deployment: the embedded worker and its SQLite "
+                               "file belong to one process")
     _require_schema(settings)
     click.echo(f"posetrack-server on http://{host}:{port}/ (API docs at /docs)"
-               f"{' [embedded: SQLite + in-process worker]' if settings.embedded else ''}")
-    uvicorn.run(create_app(settings, worker_threads=worker_threads), host=host, port=port, log_level="warning")
+               f"{' [embedded: SQLite + in-process worker]' if settings.embedded else ''}"
+               f"{f' [{processes} processes]' if processes > 1 else ''}")
+    if processes == 1:
+        uvicorn.run(create_app(settings, worker_threads=worker_threads), host=host, port=port, log_level="warning")
+        return
+    # Spawned workers read their settings from the environment: carry the command line's over.
+    import os
+
+    os.environ["POSETRACK_DATA_DIR"] = str(settings.data_dir)
+    uvicorn.run("server.api.app:app_from_environment", factory=True, workers=processes, host=host, port=port,
+                log_level="warning")
 
 
 @cli.command()

@@ -61,13 +61,28 @@ class Settings(BaseSettings):
     # Duplicates are harmless (claims are idempotent); keep it above the usual queue wait.
     queued_republish_seconds: float = 3600.0
 
-    # Upload validation in this many spawned processes per API process (0: in the request's
-    # thread). Parsing holds the GIL, so in-thread validation makes concurrent reads of the same
-    # process wait; a pool removes that stall at the cost of the embedded worker re-parsing.
-    validation_processes: int = 0
+    # Uploads are stored, unpacked, validated and committed in this many spawned processes per
+    # API process (server/api/intake.py): the serving process only receives them, so its reads
+    # never wait behind an upload's GIL-holding work. 0: in the request's thread. The embedded
+    # deployment always takes them in-thread (its in-process worker reuses the request's parse).
+    intake_processes: int = Field(default=1, ge=0)
+    # CPU priority of the intake processes below the serving one (os.nice increment; 0 = same).
+    intake_nice: int = Field(default=10, ge=0, le=19)
+    # With in-thread intake only: validation in this many spawned processes per API process
+    # (0: in the request's thread, which holds the GIL while it parses).
+    validation_processes: int = Field(default=0, ge=0)
 
-    # Leaderboards changed by other processes show up within this many seconds.
-    leaderboard_cache_seconds: float = 0.5
+    # A cached leaderboard is served without a look at the database for this many seconds; then
+    # its version is re-checked in the background, and the previous body is served meanwhile
+    # (readers wait at most 50 ms for the re-check) -- but never a body whose version was read
+    # more than leaderboard_stale_seconds ago: a change committed by any process (a worker
+    # finishing, another API process) shows on every API process's board within that bound.
+    leaderboard_cache_seconds: float = Field(default=0.5, ge=0)
+    leaderboard_stale_seconds: float = 2.0
+    # Rendered boards shared by the processes of a deployment (Redis): the worker that finishes
+    # an evaluation renders the board once and every API process fetches the body instead of
+    # rendering it. Unset: the broker's Redis (Celery deployment), none embedded; "off": none.
+    board_cache_url: str | None = None
 
     # Simple per-token request rate limit on write routes (requests per minute; 0 = off).
     write_rate_per_minute: int = 60
@@ -94,6 +109,10 @@ class Settings(BaseSettings):
             problems.append(f"POSETRACK_TASK_HARD_TIME_LIMIT ({hard:g} s) is not below POSETRACK_BROKER_VISIBILITY_TIMEOUT "
                             f"({visible} s); expected hard < visibility timeout (Redis would hand a running task "
                             "to a second worker)")
+        if self.leaderboard_stale_seconds < self.leaderboard_cache_seconds:
+            problems.append(f"POSETRACK_LEADERBOARD_STALE_SECONDS ({self.leaderboard_stale_seconds:g} s) is below "
+                            f"POSETRACK_LEADERBOARD_CACHE_SECONDS ({self.leaderboard_cache_seconds:g} s); expected "
+                            "cache <= stale (the bound includes the time a body is served unchecked)")
         if self.broker_connect_timeout <= 0 or self.broker_socket_timeout <= 0:
             problems.append("POSETRACK_BROKER_CONNECT_TIMEOUT and POSETRACK_BROKER_SOCKET_TIMEOUT must be positive")
         if problems:
@@ -105,6 +124,18 @@ class Settings(BaseSettings):
         if self.database_url and not self.embedded:
             return self.database_url
         return f"sqlite:///{(self.data_dir / 'posetrack.sqlite3').resolve()}"
+
+    @property
+    def resolved_intake_processes(self) -> int:
+        return 0 if self.embedded else self.intake_processes
+
+    @property
+    def resolved_board_cache_url(self) -> str | None:
+        """The Redis URL of the shared board bodies, or None (each process renders its own)."""
+        if self.embedded or self.board_cache_url == "off":
+            return None
+        url = self.board_cache_url or self.broker_url
+        return url if url.startswith(("redis://", "rediss://", "unix://")) else None
 
     @property
     def resolved_result_backend(self) -> str:

@@ -122,7 +122,7 @@ class Process:
 
     def __init__(self, args: list[str], env: dict, log_path: Path):
         self.log_path = log_path
-        self._log = open(log_path, "wb")
+        self._log = open(log_path, "wb")  # noqa: SIM115 - closed in stop()
         self.popen = subprocess.Popen(args, env=env, cwd=REPO_ROOT, stdout=self._log, stderr=subprocess.STDOUT,
                                       start_new_session=True)
 
@@ -198,10 +198,11 @@ def task_outcome(env: dict, submission_id: int, timeout: float = 60):
 
 
 @contextmanager
-def api_server(env: dict, log_path: Path, *, embedded: bool):
-    """``posetrack-server serve`` on a free loopback port; yields its base URL."""
+def api_server(env: dict, log_path: Path, *, embedded: bool, extra_args: list[str] = ()):
+    """``posetrack-server serve`` on a free loopback port (``extra_args`` appended, e.g.
+    ``["--processes", "2"]``); yields its base URL."""
     port = free_port()
-    args = [sys.executable, "-m", "server.cli", "serve", "--host", "127.0.0.1", "--port", str(port)]
+    args = [sys.executable, "-m", "server.cli", "serve", "--host", "127.0.0.1", "--port", str(port), *extra_args]
     if embedded:
         args.append("--embedded")
     server = Process(args, env, log_path)

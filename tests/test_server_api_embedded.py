@@ -261,13 +261,13 @@ def test_a_slow_leaderboard_recheck_serves_the_previous_body_and_refreshes_in_th
     assert first.status_code == 200
     cache = env.client.app.state.runtime.leaderboards
     release = threading.Event()
-    original = leaderboard.LeaderboardCache.render
+    original = leaderboard.LeaderboardCache.checked_render
 
     def slow_render(self, *args, **kwargs):
         release.wait(10)
         return original(self, *args, **kwargs)
 
-    monkeypatch.setattr(leaderboard.LeaderboardCache, "render", slow_render)
+    monkeypatch.setattr(leaderboard.LeaderboardCache, "checked_render", slow_render)
     monkeypatch.setattr(cache, "ttl", 0.0)  # every request is past the TTL
     start = time.monotonic()
     stale = env.client.get(url)
@@ -279,3 +279,36 @@ def test_a_slow_leaderboard_recheck_serves_the_previous_body_and_refreshes_in_th
     while cache._refreshing and time.monotonic() < deadline:  # the background refresh completes
         time.sleep(0.01)
     assert not cache._refreshing
+
+
+def test_a_body_older_than_the_staleness_bound_is_never_served(env, monkeypatch):
+    """Past LEADERBOARD_STALE_SECONDS a reader waits for the re-check instead of getting the
+    previous body: the bound that makes another process's change visible everywhere."""
+    import threading
+
+    from server.services import leaderboard
+
+    url = "/api/v1/challenges/synth/leaderboard?task=pose-tracking&split=val"
+    first = env.client.get(url)
+    assert first.status_code == 200
+    cache = env.client.app.state.runtime.leaderboards
+    release, entered = threading.Event(), threading.Event()
+    original = leaderboard.LeaderboardCache.checked_render
+
+    def held_render(self, *args, **kwargs):
+        entered.set()
+        release.wait(10)
+        return original(self, *args, **kwargs)
+
+    monkeypatch.setattr(leaderboard.LeaderboardCache, "checked_render", held_render)
+    monkeypatch.setattr(cache, "ttl", 0.0)
+    monkeypatch.setattr(cache, "stale", 0.0)  # every cached body is past the bound
+    answers = []
+    reader = threading.Thread(target=lambda: answers.append(env.client.get(url)))
+    reader.start()
+    assert entered.wait(10)
+    reader.join(0.5)
+    assert reader.is_alive() and not answers  # still waiting for the re-check: no stale body
+    release.set()
+    reader.join(10)
+    assert answers[0].status_code == 200 and answers[0].content == first.content

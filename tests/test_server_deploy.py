@@ -43,3 +43,26 @@ def test_service_commands_parse_as_posetrack_server_commands(compose, service, e
         with click.Context(cli) as ctx:
             sub = cli.get_command(ctx, args[0])
             sub.make_context(args[0], args[1:], parent=ctx)  # raises on an unknown option
+
+
+def test_the_api_runs_the_measured_production_shape(compose):
+    """docs/reliability.md ("Load") measured 2 serving processes with 1 intake process each:
+    the compose file runs that, and its environment is valid settings for it."""
+    from server.settings import Settings
+
+    serve = next(args for args in posetrack_commands(compose["services"]["api"]["command"]) if args[0] == "serve")
+    with click.Context(cli) as ctx:
+        params = cli.get_command(ctx, "serve").make_context("serve", serve[1:], parent=ctx).params
+    assert params["processes"] == 2 and not params["embedded"]
+    environment = compose["services"]["api"]["environment"]
+    settings = Settings(**{k.removeprefix("POSETRACK_").lower(): v for k, v in environment.items()})
+    assert settings.resolved_intake_processes == 1 and settings.intake_nice == 10
+    assert settings.resolved_board_cache_url == environment["POSETRACK_BROKER_URL"]
+    assert settings.leaderboard_cache_seconds <= settings.leaderboard_stale_seconds
+
+
+def test_serve_refuses_several_processes_with_the_embedded_worker(tmp_path):
+    from click.testing import CliRunner
+
+    result = CliRunner().invoke(cli, ["serve", "--embedded", "--data-dir", str(tmp_path), "--processes", "2"])
+    assert result.exit_code == 2 and "--processes > 1 needs the Celery deployment" in result.output

@@ -7,6 +7,7 @@ import importlib
 import importlib.util
 import logging
 from contextlib import asynccontextmanager
+from typing import ClassVar
 from urllib.parse import parse_qsl
 
 from fastapi import Depends, FastAPI
@@ -47,8 +48,8 @@ class SecurityHeaders:
     CSP on the interactive API docs, which FastAPI renders from a CDN with one inline script
     (the app's own pages set their stricter CSP themselves)."""
 
-    COMMON = [(b"x-content-type-options", b"nosniff"), (b"x-frame-options", b"DENY"),
-              (b"referrer-policy", b"same-origin")]
+    COMMON: ClassVar[list[tuple[bytes, bytes]]] = [
+        (b"x-content-type-options", b"nosniff"), (b"x-frame-options", b"DENY"), (b"referrer-policy", b"same-origin")]
     DOCS_CSP = (b"default-src 'none'; script-src 'self' 'unsafe-inline' https://cdn.jsdelivr.net; "
                 b"style-src 'self' https://cdn.jsdelivr.net; img-src 'self' data: https://fastapi.tiangolo.com; "
                 b"connect-src 'self'; worker-src blob:; base-uri 'none'; frame-ancestors 'none'")
@@ -133,6 +134,10 @@ def create_app(settings: Settings | None = None, *, runtime: Runtime | None = No
             from ..worker.embedded import EmbeddedWorker
 
             rt.worker = EmbeddedWorker(rt.db, settings, rt.dispatcher, threads=worker_threads).start()
+        if settings.resolved_intake_processes > 0:
+            from . import intake
+
+            intake.warm(settings)
         web_module = _web_module()
         if web_module is not None:
             try:  # build the leaderboard pages in the background so the first visitor does not wait
@@ -142,6 +147,9 @@ def create_app(settings: Settings | None = None, *, runtime: Runtime | None = No
         try:
             yield
         finally:
+            from . import intake
+
+            intake.shutdown()
             if rt.worker is not None:
                 rt.worker.stop()
                 rt.worker = None
@@ -165,6 +173,11 @@ def create_app(settings: Settings | None = None, *, runtime: Runtime | None = No
     app.add_middleware(auth_limits.ClientAddress, limit=settings.failed_logins_per_minute)
     app.add_middleware(SecurityHeaders)
     return app
+
+
+def app_from_environment() -> FastAPI:
+    """The app of one process of ``serve --processes N`` (uvicorn's factory), from ``POSETRACK_*``."""
+    return create_app(get_settings())
 
 
 def _web_module():

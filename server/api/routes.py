@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import asyncio
+import time
 from typing import Annotated
 
 from fastapi import APIRouter, Depends, File, Form, Header, Query, UploadFile
@@ -12,6 +13,7 @@ from ..services import catalog, quotas, submissions
 from ..services.accounts import Principal
 from ..services.errors import NotFound
 from ..services.leaderboard import available_tasks
+from . import intake
 from .deps import optional_principal, principal, runtime
 from .errors import json_response
 from .runtime import Runtime
@@ -75,12 +77,16 @@ def submit(challenge: str, task: str, split: str, rt: Annotated[Runtime, Depends
            idempotency_key: Annotated[str | None, Header(description="Retries with the same key return the "
                                                           "submission the first upload created")] = None):
     rt.limiter.check(f"user:{caller.user_id}")
-    with rt.db.read_session() as session:
-        ref = catalog.find_split(session, challenge, task, split)
     card = submissions.MethodCard(method_name, description, paper_url, code_url, extra_data, public)
-    accepted = submissions.accept_upload(rt.db, rt.settings, rt.dispatcher, caller, ref, file.file,
-                                         file.filename or "upload", card, is_baseline=is_baseline,
-                                         idempotency_key=idempotency_key)
+    if rt.settings.resolved_intake_processes > 0:  # everything but receiving it, in an intake process
+        accepted = intake.accept(rt.settings, caller, (challenge, task, split), file.file, file.filename or "upload",
+                                 card, is_baseline=is_baseline, idempotency_key=idempotency_key)
+    else:
+        with rt.db.read_session() as session:
+            ref = catalog.find_split(session, challenge, task, split)
+        accepted = submissions.accept_upload(rt.db, rt.settings, rt.dispatcher, caller, ref, file.file,
+                                             file.filename or "upload", card, is_baseline=is_baseline,
+                                             idempotency_key=idempotency_key)
     return json_response({"id": accepted.id, "status": accepted.status}, 202,
                          headers={"Idempotent-Replayed": "true"} if accepted.replayed else None)
 
@@ -113,21 +119,27 @@ async def leaderboard(challenge: str, rt: Annotated[Runtime, Depends(runtime)],
     # Fresh cache hits never get here (LeaderboardFastPath). Anything that needs the database
     # runs on the board pool, never on the event loop. A board whose TTL passed is re-checked
     # there; if that takes longer than STALE_AFTER (a database busy with uploads), the previous
-    # body is served and the refresh finishes in the background.
+    # body is served and the refresh finishes in the background -- unless that body's version
+    # was read more than the staleness bound ago: then the reader waits for the re-check.
+    started = time.monotonic()
     loop = asyncio.get_running_loop()
     if task is None:
         kinds = await loop.run_in_executor(rt.board_pool, _task_kinds, rt, challenge)
         if not kinds:
             raise NotFound(f"no challenge {challenge!r} with tasks")
         task = kinds[0]
-    stale = rt.leaderboards.peek(challenge, task, split, sort, format, stale_ok=True)
-    refresh = asyncio.wrap_future(rt.leaderboards.refresh(rt.board_pool, rt.db, challenge, task, split, sort, format))
+    boards = rt.leaderboards
+    stale = boards.peek(challenge, task, split, sort, format, stale_ok=True)
+    refresh = asyncio.wrap_future(boards.refresh(rt.board_pool, rt.db, challenge, task, split, sort, format))
     if stale is None:
-        body = await refresh
+        body, checked = await refresh
+        if checked < started - boards.stale:  # a refresh that began too long before this request
+            body, _ = await asyncio.wrap_future(boards.refresh(rt.board_pool, rt.db, challenge, task, split, sort,
+                                                               format))
     else:
         try:
             # shield: a time-out must not cancel the shared refresh
-            body = await asyncio.wait_for(asyncio.shield(refresh), STALE_AFTER)
+            body, _ = await asyncio.wait_for(asyncio.shield(refresh), STALE_AFTER)
         except TimeoutError:
             body = stale
     if format == "csv":

@@ -9,6 +9,7 @@ from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 from ..db import Database
+from ..services import board_store
 from ..services.errors import RateLimited
 from ..services.leaderboard import LeaderboardCache
 from ..settings import Settings
@@ -51,6 +52,8 @@ class Runtime:
         if self.board_pool is None:
             self.board_pool = ThreadPoolExecutor(max_workers=2, thread_name_prefix="leaderboard")
         if self.leaderboards is None:
-            self.leaderboards = LeaderboardCache(self.settings.leaderboard_cache_seconds)
+            self.leaderboards = LeaderboardCache(self.settings.leaderboard_cache_seconds,
+                                                 self.settings.leaderboard_stale_seconds,
+                                                 board_store.from_settings(self.settings))
         if self.limiter is None:
             self.limiter = RateLimiter(self.settings.write_rate_per_minute)

@@ -249,10 +249,19 @@ def local_change_committed(_session=None) -> None:
 
 
 class LeaderboardCache:
-    """Per-process cache of rendered leaderboards, valid while the split's version is unchanged."""
+    """Per-process cache of rendered leaderboards, valid while the split's version is unchanged.
 
-    def __init__(self, ttl: float = 0.5):
+    Each body remembers when its version was read (``checked``, taken before the query). It is
+    served unchecked for ``ttl`` seconds, served while a re-check runs until ``stale`` seconds,
+    and never after that: a change any process committed at time t is in every body served
+    from t + ``stale`` on. ``shared`` (a :class:`board_store.SharedBoards`) supplies bodies
+    other processes rendered at the version the database shows, and receives the ones rendered
+    here."""
+
+    def __init__(self, ttl: float = 0.5, stale: float | None = None, shared=None):
         self.ttl = ttl
+        self.stale = max(ttl, stale if stale is not None else 4 * ttl)
+        self.shared = shared
         self._splits: dict[tuple[str, str, str], int] = {}  # splits are never deleted
         self._bodies: dict[tuple, tuple[int, bytes, float, int]] = {}  # version, body, checked, generation
         self._lock = threading.Lock()
@@ -270,29 +279,30 @@ class LeaderboardCache:
     def peek(self, challenge: str, task: str, split: str, sort: str | None, fmt: str, *,
              stale_ok: bool = False) -> bytes | None:
         """A cached body, without touching the database: within its TTL (the fast path), or with
-        ``stale_ok`` also after it, as long as this process committed no change since (a local
-        change always re-renders, so a writer reads its own writes)."""
+        ``stale_ok`` also after it, up to the staleness bound, as long as this process committed
+        no change since (a local change always re-renders, so a writer reads its own writes)."""
         key = self._key(challenge, task, split, sort, fmt)
         cached = self._bodies.get(key) if key is not None else None
         if cached is None or cached[3] != _local_generation[0]:
             return None
-        if not stale_ok and time.monotonic() - cached[2] > self.ttl:
+        if time.monotonic() - cached[2] > (self.stale if stale_ok else self.ttl):
             return None
         return cached[1]
 
     def refresh(self, executor, db: Database, challenge: str, task: str, split: str, sort: str | None,
                 fmt: str) -> Future:
-        """Re-render a board on ``executor``; the future's result is the body. At most one refresh
-        per board runs at a time: a second caller gets the same future."""
+        """Re-check (and if need be re-render) a board on ``executor``; the future's result is
+        ``(body, checked)``, ``checked`` the monotonic time before its version was read. At most
+        one refresh per board runs at a time: a second caller gets the same future."""
         key = self._key(challenge, task, split, sort, fmt)
         with self._lock:
             running = self._refreshing.get(key)
             if running is not None:
                 return running
 
-            def refresh() -> bytes:
+            def refresh() -> tuple[bytes, float]:
                 try:
-                    return self.render(db, challenge, task, split, sort, fmt)
+                    return self.checked_render(db, challenge, task, split, sort, fmt)
                 finally:
                     with self._lock:
                         self._refreshing.pop(key, None)
@@ -302,10 +312,16 @@ class LeaderboardCache:
             return future
 
     def render(self, db: Database, challenge: str, task: str, split: str, sort: str | None, fmt: str) -> bytes:
+        return self.checked_render(db, challenge, task, split, sort, fmt)[0]
+
+    def checked_render(self, db: Database, challenge: str, task: str, split: str, sort: str | None,
+                       fmt: str) -> tuple[bytes, float]:
+        """(body at the split's current version, monotonic time before that version was read)."""
         if fmt not in ("json", "csv"):
             raise InvalidUpload("invalid format", [Problem("query", "format", repr(fmt), "'json' or 'csv'")])
         key_sort = SortKey.parse(task, sort)
         generation = _local_generation[0]
+        checked = time.monotonic()  # before the version is read: the body is at least this fresh
         with db.read_session() as session:
             split_id = self._splits.get((challenge, task, split))
             if split_id is None:
@@ -315,8 +331,12 @@ class LeaderboardCache:
             key = (split_id, key_sort, fmt)
             cached = self._bodies.get(key)
             if cached is not None and cached[0] == version:
-                self._bodies[key] = (version, cached[1], time.monotonic(), generation)
-                return cached[1]
+                self._store(key, version, cached[1], checked, generation)
+                return cached[1], checked
+            body = self.shared.get(key, version) if self.shared is not None else None
+            if body is not None:
+                self._store(key, version, body, checked, generation)
+                return body, checked
             rows = sort_rows(build_rows(session, split_id, task), key_sort)
         if fmt == "csv":
             body = to_csv(rows, task).encode()
@@ -326,9 +346,16 @@ class LeaderboardCache:
                                  "headline": [m.key for m in _metrics(task) if m.stored],
                                  "lower_is_better": sorted(m.key for m in _metrics(task) if m.lower_is_better),
                                  "columns": column_descriptions(task), "rows": rows})
+        if self.shared is not None:
+            self.shared.put(key, version, body)
+        self._store(key, version, body, checked, generation)
+        return body, checked
+
+    def _store(self, key: tuple, version: int, body: bytes, checked: float, generation: int) -> None:
         with self._lock:
-            self._bodies[key] = (version, body, time.monotonic(), generation)
-        return body
+            current = self._bodies.get(key)
+            if current is None or current[2] <= checked:  # a slower, older refresh never wins
+                self._bodies[key] = (version, body, checked, generation)
 
 
 def leaderboard_rows(db: Database, challenge: str, task: str, split: str, sort: str | None = None) -> list[dict]:

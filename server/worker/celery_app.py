@@ -24,7 +24,7 @@ from celery.worker.request import Request
 from sqlalchemy.exc import OperationalError
 
 from ..db import Database
-from ..services import evaluation, outbox
+from ..services import board_store, evaluation, outbox
 from ..services.evaluation import liveness, rescore
 from ..settings import Settings, get_settings
 from .broker_probe import BrokerProbe
@@ -68,13 +68,30 @@ def make_celery(settings: Settings) -> Celery:
 settings = get_settings()
 app = make_celery(settings)
 _db: Database | None = None
+_boards = None  # this process's LeaderboardCache writing to the shared store (None: no store)
 
 
 @worker_process_init.connect
 def _fresh_connections(**_kwargs) -> None:
     # Connections must not be shared across fork.
-    global _db
-    _db = None
+    global _db, _boards
+    _db = _boards = None
+
+
+def _precompute_boards(submission_id: int) -> None:
+    """Render the split's boards into the shared store right after a result was recorded."""
+    global _boards
+    try:
+        if _boards is None:
+            from ..services.leaderboard import LeaderboardCache
+
+            shared = board_store.from_settings(settings)
+            if shared is None:
+                return
+            _boards = LeaderboardCache(settings.leaderboard_cache_seconds, settings.leaderboard_stale_seconds, shared)
+        board_store.precompute(_boards, database(), submission_id)
+    except Exception:
+        log.exception("precomputing the boards of submission %s failed", submission_id)
 
 
 # What evaluation tasks import lazily (the evaluator's entry points and their deferred imports).
@@ -209,6 +226,8 @@ def evaluate_task(self, evaluation_id: int) -> str:
             _feed_rescore()
             return "failed"
         outcome = "finished" if evaluation.record_success(database(), plan, results) else "discarded"
+    if outcome == "finished":
+        _precompute_boards(plan.submission_id)
     _feed_rescore()
     return outcome
 
@@ -272,6 +291,8 @@ def merge_chunks_task(self, chunks: list[dict], args: dict) -> str:
             _feed_rescore()
             return "failed"
         outcome = "finished" if evaluation.record_success(database(), plan, results) else "discarded"
+    if outcome == "finished":
+        _precompute_boards(plan.submission_id)
     _feed_rescore()
     return outcome
 
