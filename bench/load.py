@@ -222,6 +222,8 @@ def run(args) -> dict:
         token = prepare(work, database_url, broker, gt / "gt")
         extra = {} if args.validation_processes is None else {"validation_processes": args.validation_processes}
         extra.update(item.split("=", 1) for item in args.set)
+        if args.worker_nice:
+            extra["worker_nice"] = args.worker_nice
         env = server_env(work, database_url, broker, write_rate_per_minute=0, sweep_interval_seconds=2, **extra)
         serve_args = ["--processes", str(args.api_processes)] if args.api_processes != 1 else []
         with api_server(env, work / "api.log", embedded=False, extra_args=serve_args) as base, \
@@ -276,6 +278,8 @@ def main() -> None:
     parser.add_argument("--validation-processes", type=int, default=None,
                         help="POSETRACK_VALIDATION_PROCESSES of the API (default: the server's own default)")
     parser.add_argument("--api-processes", type=int, default=1, help="serve --processes (uvicorn worker processes)")
+    parser.add_argument("--worker-nice", type=int, default=0,
+                        help="POSETRACK_WORKER_NICE of the Celery worker (its processes yield the cores to the API)")
     parser.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
                         help="another server setting, e.g. --set intake_processes=0 --set board_cache_url=off")
     parser.add_argument("--json", type=Path, default=None, help="also write the figures here")
@@ -304,6 +308,7 @@ def main() -> None:
     print(f"target (leaderboard p99 <= 50 ms and <= 5x idle p99) {'met' if met else 'NOT met'}: "
           f"p99 {s['board_p99_ms']:.1f} ms beside upload p99 {s['upload_p99_s']:.2f} s "
           f"({args.api_processes} API process(es){''.join(', ' + item for item in args.set)}"
+          f"{f', worker nice {args.worker_nice}' if args.worker_nice else ''}"
           f"{'' if args.validation_processes is None else f', validation processes {args.validation_processes}'})")
     if args.json:
         args.json.write_text(json.dumps(s, indent=2))

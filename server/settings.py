@@ -68,6 +68,9 @@ class Settings(BaseSettings):
     intake_processes: int = Field(default=1, ge=0)
     # CPU priority of the intake processes below the serving one (os.nice increment; 0 = same).
     intake_nice: int = Field(default=10, ge=0, le=19)
+    # CPU priority of Celery worker processes (os.nice increment at worker start; 0 = unchanged):
+    # on a machine shared with the API, evaluations then yield the cores to reads.
+    worker_nice: int = Field(default=0, ge=0, le=19)
     # With in-thread intake only: validation in this many spawned processes per API process
     # (0: in the request's thread, which holds the GIL while it parses).
     validation_processes: int = Field(default=0, ge=0)

@@ -47,10 +47,10 @@ def servers(tmp_path_factory):
         db, _admin, token, _ = prepare_database(settings, [(CHALLENGE, TASK, SPLIT, basic / "gt", "posetrack")])
         db.dispose()
         env = server_env(work, database_url, broker, write_rate_per_minute=0, sweep_interval_seconds=2)
-        with celery_worker(env, work / "worker.log", concurrency=1), \
+        with celery_worker({**env, "POSETRACK_WORKER_NICE": "3"}, work / "worker.log", concurrency=1) as worker, \
                 api_server(env, work / "intake.log", embedded=False) as pooled, \
                 api_server({**env, "POSETRACK_INTAKE_PROCESSES": "0"}, work / "thread.log", embedded=False) as threaded:
-            yield {"pooled": pooled, "threaded": threaded, "token": token, "basic": basic}
+            yield {"pooled": pooled, "threaded": threaded, "token": token, "basic": basic, "worker": worker}
 
 
 def _broken_upload(basic) -> bytes:
@@ -65,8 +65,13 @@ def _broken_upload(basic) -> bytes:
     return buffer.getvalue()
 
 
-def _spawned_children(port: str) -> list[int]:
-    """The processes the ``serve --port PORT`` process spawned (its intake processes)."""
+def _nice(pid: int) -> int:
+    with open(f"/proc/{pid}/stat") as fh:
+        stat = fh.read()
+    return int(stat[stat.rindex(")") + 2:].split()[16])
+
+
+def _process_table() -> dict[int, tuple[int, str]]:
     table = {}
     for entry in os.listdir("/proc"):
         if entry.isdigit():
@@ -78,9 +83,19 @@ def _spawned_children(port: str) -> list[int]:
             except OSError:
                 continue
             table[int(entry)] = (int(stat[stat.rindex(")") + 2:].split()[1]), cmd)
-    root = [pid for pid, (_, cmd) in table.items() if "server.cli serve" in cmd and f"--port {port}" in cmd]
+    return table
+
+
+def _serve_root(port: str) -> int:
+    root = [pid for pid, (_, cmd) in _process_table().items() if "server.cli serve" in cmd and f"--port {port}" in cmd]
     assert len(root) == 1
-    return [pid for pid, (parent, cmd) in table.items() if parent == root[0] and "spawn_main" in cmd]
+    return root[0]
+
+
+def _spawned_children(port: str) -> list[int]:
+    """The processes the ``serve --port PORT`` process spawned (its intake processes)."""
+    root = _serve_root(port)
+    return [pid for pid, (parent, cmd) in _process_table().items() if parent == root and "spawn_main" in cmd]
 
 
 def test_an_accepted_upload_evaluates_like_the_offline_evaluator(servers, tmp_path):
@@ -143,3 +158,13 @@ def test_an_intake_process_that_dies_is_replaced_without_a_duplicate(servers):
     assert sum(1 for s in mine if s.get("method_name") == "after a kill") == 1
     replaced = _spawned_children(port)
     assert len(replaced) == 1 and replaced[0] != children[0]
+
+
+def test_intake_and_worker_processes_run_below_the_serving_process(servers):
+    """POSETRACK_INTAKE_NICE (default 10) and POSETRACK_WORKER_NICE (3 here): when the cores are
+    busy, the serving process is scheduled first."""
+    port = servers["pooled"].rsplit(":", 1)[1]
+    (child,) = _spawned_children(port)
+    assert _nice(child) == min(19, _nice(_serve_root(port)) + 10)
+    worker = servers["worker"].popen.pid
+    assert _nice(worker) == min(19, os.nice(0) + 3)

@@ -19,7 +19,7 @@ import logging
 
 from celery import Celery, chord
 from celery.exceptions import SoftTimeLimitExceeded
-from celery.signals import worker_process_init, worker_ready
+from celery.signals import worker_init, worker_process_init, worker_ready
 from celery.worker.request import Request
 from sqlalchemy.exc import OperationalError
 
@@ -69,6 +69,15 @@ settings = get_settings()
 app = make_celery(settings)
 _db: Database | None = None
 _boards = None  # this process's LeaderboardCache writing to the shared store (None: no store)
+
+
+@worker_init.connect
+def _lower_priority(**_kwargs) -> None:
+    # In the main process, before the pool forks: every worker process inherits it.
+    if settings.worker_nice:
+        import os
+
+        os.nice(settings.worker_nice)
 
 
 @worker_process_init.connect
