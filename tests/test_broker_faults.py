@@ -74,7 +74,7 @@ def reads(stack, submission_id: int) -> list[tuple[int, float]]:
     headers = {"Authorization": f"Bearer {stack['token']}"}
     out = []
     for url in ("/health", f"/api/v1/submissions/{submission_id}", "/health"):
-        response, seconds = timed(lambda: httpx.get(stack["base"] + url, headers=headers, timeout=120))
+        response, seconds = timed(lambda url=url: httpx.get(stack["base"] + url, headers=headers, timeout=120))
         out.append((response.status_code, seconds))
     return out
 
@@ -89,11 +89,19 @@ def check_fast(stack, label: str, uploads: int = 3) -> list[int]:
             slow.append(f"upload {seconds:.1f} s")
         times.append(round(seconds, 2))
     measured = reads(stack, ids[0])
-    health, submission, health_again = measured
+    _health, submission, health_again = measured
     slow += [f"read {seconds:.1f} s" for _, seconds in measured if seconds > READ_BOUND]
     assert slow == [], f"{label}: {slow} (uploads {times})"
     assert submission[0] == 200
-    assert health_again[0] == 503  # the broker is reported in error, without waiting on it
+    # The broker is reported in error, without waiting on it: /health gives the last background
+    # ping's outcome (every 2 s, 1 s timeouts), so within 3 s of the fault every call says so.
+    deadline = time.monotonic() + 3.5
+    while health_again[0] != 503 and time.monotonic() < deadline:
+        time.sleep(0.2)
+        response, seconds = timed(lambda: httpx.get(stack["base"] + "/health", timeout=120))
+        assert seconds <= READ_BOUND, f"{label}: /health took {seconds:.1f} s"
+        health_again = (response.status_code, seconds)
+    assert health_again[0] == 503
     print(f"{label}: uploads 202 in {times} s, reads {[f'{s:.2f} s' for _, s in measured]}")
     return ids
 

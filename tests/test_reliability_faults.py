@@ -83,13 +83,20 @@ def _submit(stack, payload=None, **form) -> int:
     payload = payload or zip_folder(stack["basic"] / "pred")
     response = submit(stack["client"], "", stack["token"], "r", "pose-tracking", "test", payload, **form)
     assert response.status_code == 202, response.text
-    # Uploads publish from the outbox in the background: wait until this one was attempted, so
-    # that the broker's queue says what the test expects.
-    from server.services import publisher
-
-    runtime = stack["client"].app.state.runtime
-    assert publisher.publisher_for(runtime.db, runtime.dispatcher).wait_idle(30)
-    return response.json()["id"]
+    # Uploads publish from the outbox in the background (of the intake process that committed
+    # them): wait until this one's publish was attempted -- its outbox row records the attempt
+    # once the publish returned or failed -- so that the broker's queue says what the test expects.
+    submission_id = response.json()["id"]
+    deadline = time.monotonic() + 30
+    while True:
+        with stack["db"].read_session() as session:
+            attempts = session.scalar(select(func.max(OutboxMessage.attempts)).join(Evaluation)
+                                      .where(Evaluation.submission_id == submission_id))
+        if attempts or time.monotonic() > deadline:
+            break
+        time.sleep(0.05)
+    assert attempts, f"the outbox row of submission {submission_id} was never published"
+    return submission_id
 
 
 def test_redis_restart_with_queued_submissions_loses_none(redis_stack):
