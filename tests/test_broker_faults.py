@@ -93,14 +93,13 @@ def check_fast(stack, label: str, uploads: int = 3) -> list[int]:
     slow += [f"read {seconds:.1f} s" for _, seconds in measured if seconds > READ_BOUND]
     assert slow == [], f"{label}: {slow} (uploads {times})"
     assert submission[0] == 200
-    # The broker is reported in error, without waiting on it: /health gives the last background
-    # ping's outcome (every 2 s, 1 s timeouts), so within 3 s of the fault every call says so.
-    deadline = time.monotonic() + 3.5
+    # The broker is reported in error without any request waiting on it: /health reads the
+    # background probe, whose outcome is at most interval + 2 timeouts + 1 s (5 s) old.
+    deadline = time.monotonic() + 10
     while health_again[0] != 503 and time.monotonic() < deadline:
-        time.sleep(0.2)
-        response, seconds = timed(lambda: httpx.get(stack["base"] + "/health", timeout=120))
-        assert seconds <= READ_BOUND, f"{label}: /health took {seconds:.1f} s"
-        health_again = (response.status_code, seconds)
+        time.sleep(0.5)
+        health_again = reads(stack, ids[0])[2]
+        assert health_again[1] <= READ_BOUND, f"{label}: /health took {health_again[1]:.1f} s"
     assert health_again[0] == 503
     print(f"{label}: uploads 202 in {times} s, reads {[f'{s:.2f} s' for _, s in measured]}")
     return ids

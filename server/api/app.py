@@ -6,8 +6,8 @@ from __future__ import annotations
 import importlib
 import importlib.util
 import logging
+import typing
 from contextlib import asynccontextmanager
-from typing import ClassVar
 from urllib.parse import parse_qsl
 
 from fastapi import Depends, FastAPI
@@ -48,8 +48,8 @@ class SecurityHeaders:
     CSP on the interactive API docs, which FastAPI renders from a CDN with one inline script
     (the app's own pages set their stricter CSP themselves)."""
 
-    COMMON: ClassVar[list[tuple[bytes, bytes]]] = [
-        (b"x-content-type-options", b"nosniff"), (b"x-frame-options", b"DENY"), (b"referrer-policy", b"same-origin")]
+    COMMON: typing.ClassVar = [(b"x-content-type-options", b"nosniff"), (b"x-frame-options", b"DENY"),
+              (b"referrer-policy", b"same-origin")]
     DOCS_CSP = (b"default-src 'none'; script-src 'self' 'unsafe-inline' https://cdn.jsdelivr.net; "
                 b"style-src 'self' https://cdn.jsdelivr.net; img-src 'self' data: https://fastapi.tiangolo.com; "
                 b"connect-src 'self'; worker-src blob:; base-uri 'none'; frame-ancestors 'none'")
