@@ -134,6 +134,10 @@ def create_app(settings: Settings | None = None, *, runtime: Runtime | None = No
             from ..worker.embedded import EmbeddedWorker
 
             rt.worker = EmbeddedWorker(rt.db, settings, rt.dispatcher, threads=worker_threads).start()
+        if settings.resolved_intake_processes > 0:
+            from . import intake
+
+            intake.warm(settings)
         web_module = _web_module()
         if web_module is not None:
             try:  # build the leaderboard pages in the background so the first visitor does not wait
@@ -143,6 +147,9 @@ def create_app(settings: Settings | None = None, *, runtime: Runtime | None = No
         try:
             yield
         finally:
+            from . import intake
+
+            intake.shutdown()
             if rt.worker is not None:
                 rt.worker.stop()
                 rt.worker = None
@@ -167,6 +174,11 @@ def create_app(settings: Settings | None = None, *, runtime: Runtime | None = No
     app.add_middleware(auth_limits.ClientAddress, limit=settings.failed_logins_per_minute)
     app.add_middleware(SecurityHeaders)
     return app
+
+
+def app_from_environment() -> FastAPI:
+    """The app of one process of ``serve --processes N`` (uvicorn's factory), from ``POSETRACK_*``."""
+    return create_app(get_settings())
 
 
 def _web_module():
