@@ -44,11 +44,13 @@ CASES_18 = [
 ]
 
 
-@pytest.mark.parametrize("role", ["gt", "pred"])
-@pytest.mark.parametrize("path,value,where", CASES_18, ids=[c[2] for c in CASES_18])
+# GT keypoint scores are not read, so that one combination is not a case.
+ROLE_CASES_18 = [(role, *case) for role in ("gt", "pred") for case in CASES_18
+                 if not (role == "gt" and "scores" in case[0])]
+
+
+@pytest.mark.parametrize("role,path,value,where", ROLE_CASES_18, ids=[f"{c[0]}-{c[3]}" for c in ROLE_CASES_18])
 def test_posetrack18_boolean_is_an_error(tmp_path, role, path, value, where):
-    if role == "gt" and "scores" in path:
-        pytest.skip("GT scores are not read")
     doc = set_path(doc18(), path, value)
     if path[:2] == ("images", 0) and path[2] == "id":
         doc["annotations"] = [a for a in doc["annotations"] if a["image_id"] != doc["images"][1]["id"]]

@@ -14,53 +14,22 @@ import zipfile
 
 import orjson
 import pytest
+from server3d import CHALLENGE, EVALUATE, TASKS, auth, data_3d, members_of, rejected, zip_members  # noqa: F401  (data_3d: the data fixture)
 from server_helpers import (
-    api_server,
-    baseline_3d,
-    celery_worker,
     embedded_env,
-    evaluation_shape,
-    fresh_postgres_database,
-    fresh_redis_db,
     normalised,
     run_cli,
     server_env,
-    shifted_3d,
     submit,
-    synth3d_split,
     wait_status,
     zip_folder,
 )
 from sqlalchemy import func, select
 
-from evaluator.pose3d.evaluate import evaluate_body3d, evaluate_hand3d
+from evaluator.pose3d.evaluate import evaluate_body3d
 from evaluator.pose3d.skeletons import HAND_KEYPOINT_NAMES, SKELETONS
-from server.models import Evaluation, OutboxMessage, ResultRow, Submission
+from server.models import ResultRow, Submission
 from server.services import evaluation
-
-CHALLENGE = "synth3d"
-TASKS = ("body-3d", "hand-3d")
-EVALUATE = {"body-3d": evaluate_body3d, "hand-3d": evaluate_hand3d}
-SEEDS = {("body-3d", "test"): 1, ("body-3d", "val"): 2, ("hand-3d", "test"): 0, ("hand-3d", "val"): 1}
-
-
-def auth(token: str) -> dict:
-    return {"Authorization": f"Bearer {token}"}
-
-
-@pytest.fixture(scope="module")
-def data(tmp_path_factory):
-    """Small synthetic val and test splits of both tasks; the baselines' test predictions and a
-    copy of them 50 mm worse."""
-    root = tmp_path_factory.mktemp("data3d")
-    out = {}
-    for (task, split), seed in SEEDS.items():
-        out[(task, split)] = synth3d_split(task, root / task / split, seed=seed)
-    for task in TASKS:
-        pred = baseline_3d(task, out[(task, "test")] / "evidence", root / task / "pred")
-        out[(task, "pred")] = pred
-        out[(task, "worse")] = shifted_3d(task, pred, root / task / "worse", 50.0)
-    return out
 
 
 @pytest.fixture(scope="module")
@@ -68,12 +37,6 @@ def env(tmp_path_factory, data):
     gts = [(CHALLENGE, task, split, data[(task, split)] / "gt", "posetrack") for task in TASKS for split in ("val", "test")]
     with embedded_env(tmp_path_factory.mktemp("embedded3d"), gts) as environment:
         yield environment
-
-
-def counts(env) -> tuple[int, int, int]:
-    with env.db.read_session() as session:
-        return tuple(session.scalar(select(func.count()).select_from(model))
-                     for model in (Submission, Evaluation, OutboxMessage))
 
 
 def result_rows(env, submission_id: int) -> dict[tuple[str, str], float | None]:
@@ -149,33 +112,6 @@ def test_extra_prediction_sequences_are_warnings_naming_the_member_only(env, dat
 
 
 # --- validation ---------------------------------------------------------------------------------
-
-def zip_members(members: dict[str, bytes]) -> bytes:
-    buffer = io.BytesIO()
-    with zipfile.ZipFile(buffer, "w") as bundle:
-        for name, blob in members.items():
-            bundle.writestr(name, blob)
-    return buffer.getvalue()
-
-
-def members_of(folder) -> dict[str, bytes]:
-    return {path.name: path.read_bytes() for path in sorted(folder.glob("*.json"))}
-
-
-def rejected(env, task: str, payload: bytes, filename: str = "pred.zip") -> list[dict]:
-    before = counts(env)
-    quota = env.client.get(f"/api/v1/challenges/{CHALLENGE}/tasks/{task}/splits/test/quota",
-                           headers=auth(env.other_token)).json()
-    response = submit(env.client, "", env.other_token, CHALLENGE, task, "test", payload, filename)
-    assert response.status_code == 422, response.text
-    assert counts(env) == before  # nothing stored, nothing queued
-    assert env.client.get(f"/api/v1/challenges/{CHALLENGE}/tasks/{task}/splits/test/quota",
-                          headers=auth(env.other_token)).json() == quota
-    errors = response.json()["errors"]
-    assert errors and all(set(e) == {"file", "path", "found", "expected"} for e in errors)
-    assert not any(str(env.settings.data_dir) in e["file"] for e in errors)
-    return errors
-
 
 def test_body_upload_with_bad_fields_gets_every_problem_by_file_and_path(env, data):
     members = members_of(data[("body-3d", "pred")])
@@ -461,77 +397,3 @@ def test_rescore_against_a_new_gt_version_uses_the_evaluator_on_it(env, data, tm
     finally:
         with env.db.session() as session:  # the other tests' GT again
             catalog.load_gt(session, env.settings, CHALLENGE, task, "test", data[(task, "test")] / "gt")
-
-
-# --- the Celery worker ---------------------------------------------------------------------------
-
-@pytest.fixture(scope="module")
-def stack(tmp_path_factory, data):
-    """PostgreSQL, Redis, a real ``celery worker`` and ``posetrack-server serve``; GT loaded with
-    the CLI; chords would start at 1 sequence (the 3D tasks must still run as one task)."""
-    data_dir = tmp_path_factory.mktemp("celery3d")
-    with fresh_postgres_database() as database_url, fresh_redis_db() as broker:
-        env = server_env(data_dir, database_url, broker, chord_min_sequences=1, chord_chunk_sequences=1,
-                         daily_quota=100, write_rate_per_minute=0)
-        assert run_cli(["migrate"], env).returncode == 0
-        tokens = {}
-        for name, extra in (("carol", []), ("root", ["--admin"])):
-            created = run_cli(["create-user", name, "--team", f"team-{name}", *extra], env)
-            assert created.returncode == 0, created.stderr
-            tokens[name] = created.stdout.strip().splitlines()[-1]
-        for task in TASKS:
-            loaded = run_cli(["load-gt", "--challenge", CHALLENGE, "--task", task, "--split", "test",
-                              str(data[(task, "test")] / "gt")], env)
-            assert loaded.returncode == 0, loaded.stderr
-        with celery_worker(env, data_dir / "worker.log") as worker, \
-                api_server(env, data_dir / "api.log", embedded=False) as base:
-            import httpx
-
-            with httpx.Client(timeout=30) as client:
-                yield {"base": base, "tokens": tokens, "client": client, "worker": worker, "env": env}
-
-
-@pytest.mark.services
-@pytest.mark.parametrize("task", TASKS)
-def test_celery_result_equals_the_evaluator_as_one_task(stack, data, task):
-    token = stack["tokens"]["carol"]
-    response = submit(stack["client"], stack["base"], token, CHALLENGE, task, "test", zip_folder(data[(task, "pred")]))
-    assert response.status_code == 202, response.text
-    body = wait_status(stack["client"], stack["base"], response.json()["id"], token=token)
-    assert (body["status"], body["error"]) == ("finished", None)
-    assert body["results"] == normalised(EVALUATE[task](data[(task, "test")] / "gt", data[(task, "pred")]))
-    assert evaluation_shape(stack["env"], response.json()["id"]) == ("finished", None, 0)  # one task, no chord
-
-
-@pytest.mark.services
-def test_celery_invalid_3d_upload_is_422_and_never_reaches_the_worker(stack, data):
-    token = stack["tokens"]["carol"]
-    members = members_of(data[("hand-3d", "pred")])
-    name = sorted(members)[1]
-    doc = orjson.loads(members[name])
-    doc["frames"][1]["camera"]["fx"] = -1
-    members[name] = orjson.dumps(doc)
-    response = submit(stack["client"], stack["base"], token, CHALLENGE, "hand-3d", "test", zip_members(members))
-    assert response.status_code == 422
-    assert {"file": name, "path": "frames[1].camera.fx", "found": "-1", "expected": "a finite number > 0"} \
-        in response.json()["errors"]
-
-
-@pytest.mark.services
-def test_celery_leaderboard_and_forced_rescore(stack, data):
-    carol, root = stack["tokens"]["carol"], stack["tokens"]["root"]
-    client, base = stack["client"], stack["base"]
-    worse = submit(client, base, carol, CHALLENGE, "body-3d", "test", zip_folder(data[("body-3d", "worse")]),
-                   method_name="worse").json()["id"]
-    better = submit(client, base, carol, CHALLENGE, "body-3d", "test", zip_folder(data[("body-3d", "pred")]),
-                    method_name="baseline").json()["id"]
-    finished = wait_status(client, base, worse, token=carol)
-    assert finished["status"] == "finished"
-    assert wait_status(client, base, better, token=carol)["status"] == "finished"
-    rows = client.get(f"{base}/api/v1/challenges/{CHALLENGE}/leaderboard", params={"task": "body-3d"}).json()["rows"]
-    values = [r["metrics"]["mpjpe"] for r in rows]
-    assert len(rows) >= 2 and values == sorted(values) and rows[-1]["submission_id"] == worse
-    response = client.post(f"{base}/api/v1/admin/submissions/{worse}/reevaluate?force=true", headers=auth(root))
-    assert response.status_code == 202 and response.json()["queued"] is True
-    again = wait_status(client, base, worse, token=carol)
-    assert again["status"] == "finished" and again["results"] == finished["results"]

@@ -8,13 +8,9 @@ from __future__ import annotations
 import csv
 import io
 import json
-import os
 import re
 import shutil
 import stat
-import subprocess
-import sys
-import time
 import zipfile
 from pathlib import Path
 
@@ -23,13 +19,7 @@ import pytest
 from click.testing import CliRunner
 from conftest import data_path
 from server_helpers import (
-    REPO_ROOT,
-    Process,
     api_server,
-    celery_worker,
-    free_port,
-    fresh_postgres_database,
-    fresh_redis_db,
     normalised,
     offline_results,
     run_cli,
@@ -39,48 +29,10 @@ from server_helpers import (
     synth3d_split,
     zip_folder,
 )
+from submit_cli_helpers import Participant, ok, setup_server
 
 from evaluator.errors import Problem
 from server.client.cli import cli as submit_cli
-
-
-class Participant:
-    """Runs ``posetrack-submit`` with its own config and cache folders (no POSETRACK_* from the
-    test environment leaks in)."""
-
-    def __init__(self, home: Path, url: str | None = None):
-        self.home = home
-        self.url = url
-        self.env = {k: v for k, v in os.environ.items() if not k.startswith(("POSETRACK_", "XDG_"))}
-        self.env.update(XDG_CONFIG_HOME=str(home / "config"), XDG_CACHE_HOME=str(home / "cache"),
-                        HOME=str(home), PYTHONUNBUFFERED="1")
-
-    @property
-    def credentials(self) -> Path:
-        return self.home / "config" / "posetrack-bench" / "credentials.json"
-
-    def run(self, *args: str, stdin: str | None = None, env: dict | None = None,
-            timeout: float = 180) -> subprocess.CompletedProcess:
-        return subprocess.run([sys.executable, "-m", "server.client.cli", *args], cwd=REPO_ROOT,
-                              env={**self.env, **(env or {})}, input=stdin, capture_output=True, text=True,
-                              timeout=timeout)
-
-
-def _ok(done: subprocess.CompletedProcess) -> subprocess.CompletedProcess:
-    assert done.returncode == 0, f"exit {done.returncode}\nstdout:\n{done.stdout}\nstderr:\n{done.stderr}"
-    return done
-
-
-def _setup_server(env: dict, basic: Path) -> str:
-    """A user and the conformance GT as val (downloadable) and test of challenge ``conf``,
-    protocol poseval (so ``validate`` has to learn the protocol from the server). The token."""
-    created = run_cli(["create-user", "alice", "--team", "team-a"], env)
-    assert created.returncode == 0, created.stderr
-    for split in ("val", "test"):
-        loaded = run_cli(["load-gt", "--challenge", "conf", "--task", "pose-tracking", "--split", split,
-                          "--protocol", "poseval", str(basic / "gt")], env)
-        assert loaded.returncode == 0, loaded.stderr
-    return created.stdout.strip().splitlines()[-1]
 
 
 def _invalid_predictions(basic: Path, target: Path) -> Path:
@@ -121,7 +73,7 @@ def basic():
 def embedded(tmp_path_factory, basic):
     data_dir = tmp_path_factory.mktemp("submit-embedded")
     env = server_env(data_dir, embedded="true", write_rate_per_minute=0, daily_quota=20)
-    token = _setup_server(env, basic)
+    token = setup_server(env, basic)
     admin = run_cli(["create-user", "host", "--team", "hosts", "--admin"], env)
     assert admin.returncode == 0, admin.stderr
     body = synth3d_split("body-3d", data_dir / "body3d", seed=2, sequences=2, frames=10)
@@ -137,7 +89,7 @@ def embedded(tmp_path_factory, basic):
 @pytest.fixture()
 def participant(tmp_path, embedded):
     person = Participant(tmp_path / "home", embedded["base"])
-    _ok(person.run("login", embedded["base"], "--token-stdin", stdin=embedded["token"] + "\n"))
+    ok(person.run("login", embedded["base"], "--token-stdin", stdin=embedded["token"] + "\n"))
     return person
 
 
@@ -146,12 +98,12 @@ def test_login_stores_the_token_in_a_0600_file_and_checks_it(tmp_path, embedded)
     person.credentials.parent.mkdir(parents=True)
     person.credentials.write_text("{}")
     person.credentials.chmod(0o644)  # an older, too open file is replaced by a private one
-    done = _ok(person.run("login", embedded["base"], "--token-stdin", stdin=embedded["token"] + "\n"))
+    done = ok(person.run("login", embedded["base"], "--token-stdin", stdin=embedded["token"] + "\n"))
     assert "as alice (team team-a)" in done.stdout
     assert stat.S_IMODE(person.credentials.stat().st_mode) == 0o600
     stored = json.loads(person.credentials.read_text())
     assert stored == {"tokens": {embedded["base"]: embedded["token"]}, "default_url": embedded["base"]}
-    assert "alice (team team-a)" in _ok(person.run("whoami")).stdout
+    assert "alice (team team-a)" in ok(person.run("whoami")).stdout
 
     wrong = person.run("login", embedded["base"], "--token-stdin", stdin="pt_not-a-token\n")
     assert wrong.returncode == 4 and "HTTP 401" in wrong.stderr and "invalid or revoked token" in wrong.stderr
@@ -161,19 +113,19 @@ def test_login_stores_the_token_in_a_0600_file_and_checks_it(tmp_path, embedded)
     for value in ("", "relative/dir"):
         fallback = person.run("login", embedded["base"], "--token-stdin", stdin=embedded["token"] + "\n",
                               env={"XDG_CONFIG_HOME": value})
-        _ok(fallback)
+        ok(fallback)
         home_file = person.home / ".config" / "posetrack-bench" / "credentials.json"
         assert str(home_file) in fallback.stdout and stat.S_IMODE(home_file.stat().st_mode) == 0o600
         assert stat.S_IMODE(home_file.parent.stat().st_mode) == 0o700
 
-    _ok(person.run("logout"))
+    ok(person.run("logout"))
     assert json.loads(person.credentials.read_text()) == {"tokens": {}}
     assert person.run("quota").returncode == 4
 
 
 def test_env_token_and_url_need_no_config_file(tmp_path, embedded):
     person = Participant(tmp_path / "home")
-    done = _ok(person.run("quota", env={"POSETRACK_URL": embedded["base"], "POSETRACK_TOKEN": embedded["token"]}))
+    done = ok(person.run("quota", env={"POSETRACK_URL": embedded["base"], "POSETRACK_TOKEN": embedded["token"]}))
     assert "conf" in done.stdout and "pose-tracking" in done.stdout
     assert not person.credentials.exists()
     refused = person.run("quota", env={"POSETRACK_URL": embedded["base"], "POSETRACK_TOKEN": "pt_revoked"})
@@ -181,18 +133,18 @@ def test_env_token_and_url_need_no_config_file(tmp_path, embedded):
 
 
 def test_login_validate_submit_wait_results_leaderboard(participant, basic, tmp_path):
-    listing = _ok(participant.run("challenges")).stdout
+    listing = ok(participant.run("challenges")).stdout
     assert re.search(r"conf\s+pose-tracking\s+test, val", listing)
 
-    valid = _ok(participant.run("validate", str(basic / "pred"), "--task", "pose-tracking", "--challenge", "conf"))
+    valid = ok(participant.run("validate", str(basic / "pred"), "--task", "pose-tracking", "--challenge", "conf"))
     assert "valid: 3 sequence(s) of pose-tracking" in valid.stdout and "protocol poseval" in valid.stdout
     cached = list((participant.home / "cache" / "posetrack-bench" / "gt").iterdir())
     assert len(cached) == 1 and sorted(p.name for p in cached[0].iterdir()) == \
         sorted(p.name for p in (basic / "gt").glob("*.json"))
 
-    before = json.loads(_ok(participant.run("quota", "--challenge", "conf", "--task", "pose-tracking",
+    before = json.loads(ok(participant.run("quota", "--challenge", "conf", "--task", "pose-tracking",
                                             "--split", "test", "--json")).stdout)[0]["used_total"]
-    done = _ok(participant.run("submit", str(basic / "pred"), "--challenge", "conf", "--task", "pose-tracking",
+    done = ok(participant.run("submit", str(basic / "pred"), "--challenge", "conf", "--task", "pose-tracking",
                                "--split", "test", "--method", "cli method", "--progress"))
     submission_id = _submission_id(done.stderr)
     assert re.search(r"upload pred\.zip: 100%", done.stderr), done.stderr  # the progress bar reached the end
@@ -200,43 +152,43 @@ def test_login_validate_submit_wait_results_leaderboard(participant, basic, tmp_
     assert "Pose tracking (poseval protocol)" in done.stdout and "MOTA" in done.stdout and "HOTA" in done.stdout
     assert "/challenges/conf?task=pose-tracking&split=test" in done.stdout
 
-    results = json.loads(_ok(participant.run("results", str(submission_id), "--json")).stdout)
+    results = json.loads(ok(participant.run("results", str(submission_id), "--json")).stdout)
     assert results == offline_results(basic / "gt", basic / "pred", "poseval", "pose-tracking", tmp_path / "r.json")
-    tables = _ok(participant.run("results", str(submission_id))).stdout
+    tables = ok(participant.run("results", str(submission_id))).stdout
     assert tables.strip() in done.stdout  # the same tables as at the end of submit
-    assert "finished" in _ok(participant.run("status", str(submission_id))).stdout
+    assert "finished" in ok(participant.run("status", str(submission_id))).stdout
 
-    board = _ok(participant.run("leaderboard", "conf", "--task", "pose-tracking", "--split", "test")).stdout
+    board = ok(participant.run("leaderboard", "conf", "--task", "pose-tracking", "--split", "test")).stdout
     row = next(line for line in board.splitlines() if line.rstrip().endswith(f" {submission_id}"))
     mota = results["pose_tracking"]["mota"]["total"]
     assert "cli method" in row and "team-a" in row and "*" in row and f"{mota:.1f}" in row
-    exported = list(csv.DictReader(io.StringIO(_ok(participant.run(
+    exported = list(csv.DictReader(io.StringIO(ok(participant.run(
         "leaderboard", "conf", "--task", "pose-tracking", "--split", "test", "--csv")).stdout)))
     mine = next(r for r in exported if r["submission_id"] == str(submission_id))
     assert mine["method_name"] == "cli method" and float(mine["mota"]) == pytest.approx(mota)
 
-    after = json.loads(_ok(participant.run("quota", "--json")).stdout)
+    after = json.loads(ok(participant.run("quota", "--json")).stdout)
     test_quota = next(q for q in after if (q["challenge"], q["task"], q["split"]) == ("conf", "pose-tracking", "test"))
     assert test_quota["used_total"] == before + 1
-    own = json.loads(_ok(participant.run("submissions", "--json")).stdout)
+    own = json.loads(ok(participant.run("submissions", "--json")).stdout)
     assert own[0]["id"] == submission_id and own[0]["status"] == "finished"
 
 
 def test_no_wait_prints_the_id_and_wait_picks_it_up(participant, basic):
-    queued = _ok(participant.run("submit", str(basic / "pred"), "--challenge", "conf", "--task", "pose-tracking",
+    queued = ok(participant.run("submit", str(basic / "pred"), "--challenge", "conf", "--task", "pose-tracking",
                                  "--split", "val", "--method", "later", "--private", "--no-wait"))
     submission_id = int(queued.stdout.strip())
-    waited = _ok(participant.run("wait", str(submission_id)))
+    waited = ok(participant.run("wait", str(submission_id)))
     assert "Pose tracking (poseval protocol)" in waited.stdout
     assert "leaderboard:" not in waited.stdout  # private: not on the board
-    board = json.loads(_ok(participant.run("leaderboard", "conf", "--task", "pose-tracking", "--split", "val",
+    board = json.loads(ok(participant.run("leaderboard", "conf", "--task", "pose-tracking", "--split", "val",
                                            "--json")).stdout)
     assert submission_id not in [r["submission_id"] for r in board["rows"]]
 
 
 def test_invalid_submission_exits_2_with_every_problem_as_the_server_sends_it(participant, embedded, basic, tmp_path):
     bad = _invalid_predictions(basic, tmp_path / "bad")
-    quota_before = _ok(participant.run("quota", "--json")).stdout
+    quota_before = ok(participant.run("quota", "--json")).stdout
 
     offline = participant.run("validate", str(bad), "--task", "pose-tracking", "--challenge", "conf")
     uploaded = participant.run("submit", str(bad), "--challenge", "conf", "--task", "pose-tracking",
@@ -251,7 +203,7 @@ def test_invalid_submission_exits_2_with_every_problem_as_the_server_sends_it(pa
         assert _problem_lines(done.stderr) == expected
         assert "note: left out 1 file(s) that are not .json: README.txt" in done.stderr
     assert "HTTP 422: 3 validation error(s) in the submission" in uploaded.stderr
-    assert _ok(participant.run("quota", "--json")).stdout == quota_before  # an invalid upload uses no quota
+    assert ok(participant.run("quota", "--json")).stdout == quota_before  # an invalid upload uses no quota
 
 
 def test_archive_rules_are_the_servers(participant, embedded, basic, tmp_path):
@@ -284,7 +236,7 @@ def test_used_up_quota_is_refused_before_uploading(participant, embedded, basic)
     assert done.returncode == 4
     assert f"error: tight/pose-tracking/test: {server.json()['detail']}; nothing was uploaded" in done.stderr
     assert "uploading" not in done.stderr
-    shown = _ok(participant.run("quota", "--challenge", "tight")).stdout
+    shown = ok(participant.run("quota", "--challenge", "tight")).stdout
     assert re.search(r"tight\s+pose-tracking\s+test\s+0/0\s+0/10\s+0", shown), shown
 
 
@@ -294,7 +246,7 @@ def test_body_3d_validate_submit_results(participant, embedded, tmp_path):
 
     gt = embedded["body_gt"]
     pred = shifted_3d("body-3d", gt, tmp_path / "pred", 10.0)
-    _ok(participant.run("validate", str(pred), "--task", "body-3d", "--challenge", "three"))
+    ok(participant.run("validate", str(pred), "--task", "body-3d", "--challenge", "three"))
     broken = tmp_path / "broken"
     shutil.copytree(pred, broken)
     first, second = sorted(broken.glob("*.json"))
@@ -309,22 +261,22 @@ def test_body_3d_validate_submit_results(participant, embedded, tmp_path):
     assert offline.returncode == 2 and _problem_lines(offline.stderr) == _as_lines(server.json()["errors"])
     assert len(_problem_lines(offline.stderr)) >= 2  # the missing person and the missing sequence
 
-    done = _ok(participant.run("submit", str(pred), "--challenge", "three", "--task", "body-3d", "--split", "val",
+    done = ok(participant.run("submit", str(pred), "--challenge", "three", "--task", "body-3d", "--split", "val",
                                "--method", "shifted"))
     assert "body-3d, skeleton h36m17" in done.stdout and "MPJPE mm" in done.stdout
     submission_id = _submission_id(done.stderr)
-    results = json.loads(_ok(participant.run("results", str(submission_id), "--json")).stdout)
+    results = json.loads(ok(participant.run("results", str(submission_id), "--json")).stdout)
     assert results == normalised(evaluate_body3d(gt, pred, per_sequence=True))
-    board = _ok(participant.run("leaderboard", "three", "--task", "body-3d", "--split", "val")).stdout
+    board = ok(participant.run("leaderboard", "three", "--task", "body-3d", "--split", "val")).stdout
     assert "sorted by mpjpe:asc" in board and f"{results['mpjpe']['total']:.1f}" in board
 
 
 def test_validate_against_a_local_gt_folder(participant, basic, tmp_path):
     """No server needed: the GT folder and protocol given on the command line."""
     offline = Participant(tmp_path / "offline")
-    ok = _ok(offline.run("validate", str(basic / "pred"), "--task", "pose-tracking", "--gt", str(basic / "gt"),
-                         "--protocol", "poseval"))
-    assert "valid: 3 sequence(s)" in ok.stdout
+    valid = ok(offline.run("validate", str(basic / "pred"), "--task", "pose-tracking", "--gt", str(basic / "gt"),
+                            "--protocol", "poseval"))
+    assert "valid: 3 sequence(s)" in valid.stdout
     bad = offline.run("validate", str(_invalid_predictions(basic, tmp_path / "bad")), "--task", "pose-tracking",
                       "--gt", str(basic / "gt"))
     assert bad.returncode == 2 and len(_problem_lines(bad.stderr)) == 3
@@ -345,69 +297,6 @@ def test_withheld_gt_unknown_split_and_unknown_submission_are_refused(participan
     assert bad_sort.returncode == 2 and "error: query: sort: found 'nonsense'" in bad_sort.stderr
 
 
-def test_server_down_exits_3_with_retry_advice(tmp_path, basic):
-    down = f"http://127.0.0.1:{free_port()}"  # nothing listens there
-    person = Participant(tmp_path / "home")
-    for args in (["challenges"], ["leaderboard", "conf", "--task", "pose-tracking"],
-                 ["validate", str(basic / "pred"), "--task", "pose-tracking", "--challenge", "conf"]):
-        done = person.run("--url", down, *args)
-        assert done.returncode == 3, done.stderr
-        assert f"cannot reach {down}" in done.stderr and "retry" in done.stderr
-    upload = person.run("--url", down, "submit", str(basic / "pred"), "--challenge", "conf", "--task",
-                        "pose-tracking", "--split", "test", "--method", "m", env={"POSETRACK_TOKEN": "pt_x"})
-    assert upload.returncode == 3 and f"cannot reach {down}" in upload.stderr
-
-
-def test_wait_rides_out_a_server_restart(tmp_path, basic):
-    """``wait`` started while the server is down finishes once it is back (same port), and gives
-    up with exit 3 when the trouble outlasts --patience."""
-    data_dir = tmp_path / "data"
-    env = server_env(data_dir, embedded="true", write_rate_per_minute=0)
-    token = _setup_server(env, basic)
-    port = free_port()
-    base = f"http://127.0.0.1:{port}"
-    person = Participant(tmp_path / "home", base)
-
-    def serve(log: str) -> Process:
-        server = Process([sys.executable, "-m", "server.cli", "serve", "--embedded", "--port", str(port)], env,
-                         tmp_path / log)
-        server.wait_for_log("posetrack-server on", timeout=60)
-        deadline = time.monotonic() + 60
-        while True:
-            try:
-                if httpx.get(f"{base}/health", timeout=1).status_code == 200:
-                    return server
-            except httpx.TransportError:
-                pass
-            assert time.monotonic() < deadline, server.log()
-            time.sleep(0.1)
-
-    server = serve("first.log")
-    try:
-        _ok(person.run("login", base, "--token-stdin", stdin=token + "\n"))
-        submission_id = int(_ok(person.run("submit", str(basic / "pred"), "--challenge", "conf", "--task",
-                                           "pose-tracking", "--split", "test", "--method", "m", "--no-wait")).stdout)
-    finally:
-        server.stop()
-    gave_up = person.run("wait", str(submission_id), "--patience", "1")
-    assert gave_up.returncode == 3 and f"submission {submission_id} is safe on the server" in gave_up.stderr
-    waiting = subprocess.Popen([sys.executable, "-m", "server.client.cli", "wait", str(submission_id)], cwd=REPO_ROOT,
-                               env=person.env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    try:
-        time.sleep(3)  # the wait meets a closed port first
-        server = serve("second.log")
-        try:
-            out, err = waiting.communicate(timeout=120)
-        finally:
-            server.stop()
-    finally:
-        if waiting.poll() is None:
-            waiting.kill()
-    assert waiting.returncode == 0, err
-    assert "server unreachable or failing" in err and f"submission {submission_id}: finished" in err
-    assert "Pose tracking (poseval protocol)" in out
-
-
 def test_every_command_has_help():
     runner = CliRunner()
     assert runner.invoke(submit_cli, ["--help"]).exit_code == 0
@@ -415,30 +304,3 @@ def test_every_command_has_help():
         result = runner.invoke(submit_cli, [name, "--help"])
         assert result.exit_code == 0 and "Usage:" in result.output, (name, result.output)
         assert submit_cli.commands[name].help, name
-
-
-# --- PostgreSQL + Redis + Celery worker -----------------------------------------------------------
-
-@pytest.mark.services
-def test_celery_stack_submit_to_leaderboard(tmp_path_factory, basic, tmp_path):
-    data_dir = tmp_path_factory.mktemp("submit-celery")
-    with fresh_postgres_database() as database_url, fresh_redis_db() as broker:
-        env = server_env(data_dir, database_url, broker, write_rate_per_minute=0)
-        assert run_cli(["migrate"], env).returncode == 0
-        token = _setup_server(env, basic)
-        with celery_worker(env, data_dir / "worker.log"), api_server(env, data_dir / "api.log", embedded=False) as base:
-            person = Participant(tmp_path / "home")
-            _ok(person.run("login", base, "--token-stdin", stdin=token + "\n"))
-            assert stat.S_IMODE(person.credentials.stat().st_mode) == 0o600
-            _ok(person.run("validate", str(basic / "pred"), "--task", "pose-tracking", "--challenge", "conf"))
-            done = _ok(person.run("submit", str(basic / "pred"), "--challenge", "conf", "--task", "pose-tracking",
-                                  "--split", "test", "--method", "celery cli"))
-            submission_id = _submission_id(done.stderr)
-            assert f"submission {submission_id}: finished" in done.stderr
-            results = json.loads(_ok(person.run("results", str(submission_id), "--json")).stdout)
-            assert results == offline_results(basic / "gt", basic / "pred", "poseval", "pose-tracking",
-                                              tmp_path / "r.json")
-            board = json.loads(_ok(person.run("leaderboard", "conf", "--task", "pose-tracking", "--json")).stdout)
-            row = next(r for r in board["rows"] if r["submission_id"] == submission_id)
-            assert (row["method_name"], row["team"], row["rank"]) == ("celery cli", "team-a", 1)
-            assert row["metrics"]["mota"] == pytest.approx(results["pose_tracking"]["mota"]["total"])

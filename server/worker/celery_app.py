@@ -231,14 +231,23 @@ def evaluate_task(self, evaluation_id: int) -> str:
             raise
         except (Exception, SoftTimeLimitExceeded) as exc:
             log.exception("evaluation %s failed", evaluation_id)
-            evaluation.record_failure(database(), plan, evaluation.failure_message(exc))
-            _feed_rescore()
-            return "failed"
-        outcome = "finished" if evaluation.record_success(database(), plan, results) else "discarded"
-    if outcome == "finished":
+            return _failed(plan, evaluation.failure_message(exc))
+        finished = evaluation.record_success(database(), plan, results)
+    return _recorded(plan, finished)
+
+
+def _failed(plan: evaluation.Plan, message: str) -> str:
+    evaluation.record_failure(database(), plan, message)
+    _feed_rescore()
+    return "failed"
+
+
+def _recorded(plan: evaluation.Plan, finished: bool) -> str:
+    """After ``record_success``: the board bodies of a finished result, then the next rescore."""
+    if finished:
         _precompute_boards(plan.submission_id)
     _feed_rescore()
-    return outcome
+    return "finished" if finished else "discarded"
 
 
 class ChunkRequest(Request):
@@ -291,19 +300,13 @@ def merge_chunks_task(self, chunks: list[dict], args: dict) -> str:
     with liveness.heartbeat(database(), plan):
         errors = [c["error"] for c in chunks if "error" in c]
         if errors:
-            evaluation.record_failure(database(), plan, errors[0])
-            return "failed"
+            return _failed(plan, errors[0])
         try:
             results = evaluation.finish_chunks(plan, [base64.b64decode(c["stats"]) for c in chunks])
         except (Exception, SoftTimeLimitExceeded) as exc:  # noqa: BLE001
-            evaluation.record_failure(database(), plan, evaluation.failure_message(exc))
-            _feed_rescore()
-            return "failed"
-        outcome = "finished" if evaluation.record_success(database(), plan, results) else "discarded"
-    if outcome == "finished":
-        _precompute_boards(plan.submission_id)
-    _feed_rescore()
-    return outcome
+            return _failed(plan, evaluation.failure_message(exc))
+        finished = evaluation.record_success(database(), plan, results)
+    return _recorded(plan, finished)
 
 
 @app.task(name="server.sweep")
