@@ -20,6 +20,11 @@ class Settings(BaseSettings):
     result_backend_url: str | None = None  # chord bookkeeping; default: broker_url
     data_dir: Path = Path("data")
     embedded: bool = False
+    # Where uploads and GT live for every machine (server.filestore): "" = data_dir itself (one
+    # machine or a shared volume); "s3://bucket/prefix" = an S3-compatible object store, data_dir
+    # then being this machine's local copy. Endpoint of a non-AWS server (MinIO, Ceph, moto):
+    store: str = ""
+    s3_endpoint_url: str | None = None
 
     # Upload limits (413 / 422).
     max_upload_bytes: int = 200 * 1024 * 1024
@@ -96,6 +101,8 @@ class Settings(BaseSettings):
                             "to a second worker)")
         if self.broker_connect_timeout <= 0 or self.broker_socket_timeout <= 0:
             problems.append("POSETRACK_BROKER_CONNECT_TIMEOUT and POSETRACK_BROKER_SOCKET_TIMEOUT must be positive")
+        if self.store and not (self.store.startswith("s3://") and self.store[5:].strip("/")):
+            problems.append(f"POSETRACK_STORE is {self.store!r}; expected empty (the data directory) or s3://bucket[/prefix]")
         if problems:
             raise ValueError("; ".join(problems))
         return self

@@ -8,6 +8,7 @@ Test-split GT is never served (``gt_public`` is only set on ``val``).
 from __future__ import annotations
 
 import io
+import logging
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path
@@ -17,11 +18,13 @@ from sqlalchemy.orm import Session
 
 from evaluator.errors import Problem
 
-from .. import storage
+from .. import filestore, storage
 from ..models import PROTOCOLS, SPLIT_NAMES, TASK_KINDS, Challenge, GtVersion, Split, Task
 from ..settings import Settings
 from . import audit, tasks3d
-from .errors import Forbidden, InvalidUpload, NotFound
+from .errors import Forbidden, InvalidUpload, NotFound, Unavailable
+
+log = logging.getLogger(__name__)
 
 
 @dataclass(frozen=True)
@@ -123,6 +126,10 @@ def load_gt(session: Session, settings: Settings, challenge: str, task: str, spl
     existing = session.scalar(select(GtVersion).where(
         GtVersion.split_id == split_row.id, GtVersion.content_hash == content_hash, GtVersion.protocol == protocol))
     relative = storage.copy_gt(gt_dir, settings.data_dir, content_hash, protocol)
+    try:
+        filestore.store_for(settings).publish_folder(relative.as_posix())  # before the row naming it commits
+    except filestore.StoreError as exc:
+        raise Unavailable(f"the file store is unreachable; the GT was not loaded ({exc})") from exc
     session.execute(update(GtVersion).where(GtVersion.split_id == split_row.id).values(is_current=False))
     if existing is None:
         existing = GtVersion(split_id=split_row.id, content_hash=content_hash, protocol=protocol,
@@ -146,6 +153,17 @@ def current_gt(session: Session, split_id: int) -> GtVersion:
     return gt
 
 
+def gt_folder(settings: Settings, storage_dir: str) -> Path:
+    """The local folder of a GT version (fetched from the file store on first use)."""
+    try:
+        return filestore.store_for(settings).local_folder(storage_dir)
+    except filestore.StoreError as exc:
+        log.error("fetching GT %s from the file store failed: %s", storage_dir, exc)
+        raise Unavailable("the file store is unreachable (GT not available here yet); retry later",
+                          retry_after=30) from exc
+
+
+
 def gt_archive(session: Session, settings: Settings, ref: SplitRef) -> bytes:
     """The current GT of a public (val) split as a zip; test-split GT is never served."""
     if not ref.gt_public:
@@ -153,6 +171,6 @@ def gt_archive(session: Session, settings: Settings, ref: SplitRef) -> bytes:
     gt = current_gt(session, ref.split_id)
     buffer = io.BytesIO()
     with zipfile.ZipFile(buffer, "w", zipfile.ZIP_DEFLATED) as bundle:
-        for path in storage.sequence_files(settings.data_dir / gt.storage_dir):
+        for path in storage.sequence_files(gt_folder(settings, gt.storage_dir)):
             bundle.write(path, path.name)
     return buffer.getvalue()

@@ -28,13 +28,13 @@ from sqlalchemy.exc import IntegrityError, InterfaceError, OperationalError
 
 from evaluator.errors import InvalidInput, Problem
 
-from .. import storage
+from .. import filestore, storage
 from ..db import Database, is_sqlite
 from ..models import ACTIVE_STATUSES, Evaluation, Submission, Team, as_utc, utcnow
 from ..settings import Settings
 from . import audit, evaluation, publisher, quotas, validation_pool
 from .accounts import Principal
-from .catalog import SplitRef, current_gt, split_ref
+from .catalog import SplitRef, current_gt, gt_folder, split_ref
 from .errors import Conflict, Forbidden, InvalidUpload, NotFound, Unavailable
 
 log = logging.getLogger(__name__)
@@ -132,6 +132,29 @@ def _limits(settings: Settings) -> storage.UploadLimits:
                                 settings.max_uncompressed_bytes, settings.max_compression_ratio)
 
 
+def _discard(settings: Settings, stored: storage.StoredUpload) -> None:
+    """Remove an upload that was not committed, here and (if published) from the file store."""
+    storage.discard(stored.upload_path, stored.files_dir)
+    store = filestore.store_for(settings)
+    if store.name != "local":
+        try:
+            for path in (stored.files_dir, stored.upload_path):
+                store.discard(path.relative_to(settings.data_dir).as_posix())
+        except filestore.StoreError as exc:  # an orphan in the bucket is harmless
+            log.warning("removing the uncommitted upload %s from the store failed: %s", stored.files_dir.name, exc)
+
+
+def _publish(settings: Settings, stored: storage.StoredUpload) -> None:
+    """Put the validated upload where every worker reads it, before the row naming it commits."""
+    store = filestore.store_for(settings)
+    try:
+        store.publish_folder(stored.files_dir.relative_to(settings.data_dir).as_posix())
+        store.publish_file(stored.upload_path.relative_to(settings.data_dir).as_posix())
+    except filestore.StoreError as exc:
+        log.error("publishing upload %s to the file store failed: %s", stored.files_dir.name, exc)
+        raise Unavailable("the file store is unreachable; the upload was not stored (retry later)", retry_after=30) from exc
+
+
 def _relative_problems(problems: list[Problem], folder: Path) -> list[Problem]:
     """Problems name the uploaded member (``000100.json``), not where the server stored it."""
     prefix = str(folder.resolve())
@@ -207,7 +230,7 @@ def accept_upload(db: Database, settings: Settings, dispatcher, principal: Princ
     stored = storage.store_upload(upload, filename, settings.data_dir, _limits(settings))
     committing = False
     try:
-        gt_dir = settings.data_dir / gt.storage_dir
+        gt_dir = gt_folder(settings, gt.storage_dir)
         if settings.validation_processes > 0:
             num_sequences = validation_pool.check(settings.validation_processes, ref.task, gt_dir,
                                                   stored.files_dir, gt.protocol)
@@ -216,6 +239,7 @@ def accept_upload(db: Database, settings: Settings, dispatcher, principal: Princ
             if pred is not None and getattr(dispatcher, "name", "") == "embedded":
                 # Hand the parsed predictions to the in-process worker, which then skips re-parsing.
                 evaluation.COLLECTIONS.put(stored.files_dir, "pred", pred)
+        _publish(settings, stored)
         lock = _SQLITE_QUOTA_LOCK if is_sqlite(db.engine) else None
         if lock:
             lock.acquire()
@@ -241,13 +265,13 @@ def accept_upload(db: Database, settings: Settings, dispatcher, principal: Princ
             if lock:
                 lock.release()
     except IntegrityError:
-        storage.discard(stored.upload_path, stored.files_dir)
+        _discard(settings, stored)
         if key is not None and (earlier := _replay(db, principal, ref, key, stored.sha256)) is not None:
             return earlier  # a concurrent upload with the same key committed first
         raise
     except (OperationalError, InterfaceError) as exc:
         if not committing:
-            storage.discard(stored.upload_path, stored.files_dir)
+            _discard(settings, stored)
             raise
         # The connection broke during the COMMIT: it may have been applied. Keep the files (an
         # orphan is harmless, a submission without its files is not) and say what a retry does.
@@ -256,7 +280,7 @@ def accept_upload(db: Database, settings: Settings, dispatcher, principal: Princ
                           "been stored. Retry with the same Idempotency-Key to get its id without a duplicate",
                           retry_after=5) from exc
     except BaseException:
-        storage.discard(stored.upload_path, stored.files_dir)
+        _discard(settings, stored)
         raise
     # Committed: from here on the answer is 202 (the outbox row guarantees the publish).
     publisher.after_commit(db, dispatcher, [message_id])

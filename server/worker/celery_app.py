@@ -160,13 +160,24 @@ class CeleryDispatcher:
 def _plan_args(plan: evaluation.Plan) -> dict:
     return {"evaluation_id": plan.evaluation_id, "submission_id": plan.submission_id,
             "delivery_id": plan.delivery_id, "gt_dir": str(plan.gt_dir), "pred_dir": str(plan.pred_dir),
-            "protocol": plan.protocol, "task": plan.task, "num_sequences": plan.num_sequences}
+            "protocol": plan.protocol, "task": plan.task, "num_sequences": plan.num_sequences,
+            "gt_key": plan.gt_key, "pred_key": plan.pred_key}
 
 
-def _plan(args: dict) -> evaluation.Plan:
+def _plan(args: dict, *, fetch: bool = True) -> evaluation.Plan:
+    """The plan of a chord step, with this machine's local copies of its folders (the claiming
+    worker may have run elsewhere; ``gt_key`` / ``pred_key`` are absent in messages of older
+    workers, whose paths are then used as they are). The merge step reads no files: no fetch."""
     from pathlib import Path
 
-    return evaluation.Plan(**{**args, "gt_dir": Path(args["gt_dir"]), "pred_dir": Path(args["pred_dir"])})
+    from .. import filestore
+
+    plan = {**args, "gt_dir": Path(args["gt_dir"]), "pred_dir": Path(args["pred_dir"])}
+    store = filestore.store_for(settings)
+    for key, folder in (("gt_key", "gt_dir"), ("pred_key", "pred_dir")):
+        if fetch and args.get(key):
+            plan[folder] = store.local_folder(args[key])
+    return evaluation.Plan(**plan)
 
 
 class EvaluateRequest(Request):
@@ -255,7 +266,7 @@ def evaluate_chunk_task(args: dict, names: list[str]) -> dict:
 @app.task(name="server.merge_chunks", bind=True, autoretry_for=(OperationalError,), retry_backoff=True,
           max_retries=5)
 def merge_chunks_task(self, chunks: list[dict], args: dict) -> str:
-    plan = _plan(args)
+    plan = _plan(args, fetch=False)
     # From here the chord has nothing outstanding: if this step's outcome is never recorded
     # (PostgreSQL down beyond the retries, worker lost), the silent claim is re-queued promptly.
     if not liveness.chunk_finished(database(), plan.evaluation_id, plan.delivery_id, all_done=True):

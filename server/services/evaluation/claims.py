@@ -20,6 +20,7 @@ import orjson
 from sqlalchemy import or_, select, update
 from sqlalchemy.orm import Session
 
+from ... import filestore
 from ...db import Database
 from ...models import Evaluation, GtVersion, ResultRow, Split, Submission, Task, utcnow
 from ...settings import Settings
@@ -42,6 +43,8 @@ class Plan:
     protocol: str
     task: str
     num_sequences: int
+    gt_key: str = ""  # the folders' file-store keys: a chord chunk on another machine fetches them
+    pred_key: str = ""
 
 
 def claim(db: Database, settings: Settings, evaluation_id: int, delivery: str) -> Plan | None:
@@ -78,8 +81,11 @@ def claim(db: Database, settings: Settings, evaluation_id: int, delivery: str) -
         ).one()
         session.execute(update(Submission).where(Submission.id == row[0], Submission.status == "queued")
                         .values(status="running", updated_at=now))
-    return Plan(evaluation_id, row[0], delivery, settings.data_dir / row[1], settings.data_dir / row[4],
-                row[2], row[3], row[5])
+    # Fetched from the file store when this machine has no copy yet. Should the store be down,
+    # the error leaves the claim without heartbeats: the sweeper re-queues it (liveness).
+    store = filestore.store_for(settings)
+    return Plan(evaluation_id, row[0], delivery, store.local_folder(row[1]), store.local_folder(row[4]),
+                row[2], row[3], row[5], gt_key=row[1], pred_key=row[4])
 
 
 def _give_up_if_exhausted(session: Session, evaluation_id: int, now) -> None:
