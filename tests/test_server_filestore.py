@@ -177,3 +177,21 @@ def test_an_upload_the_store_cannot_take_is_503_and_not_committed(s3, s3_env, mo
     with s3_env.db.read_session() as session:
         assert session.scalar(select(func.count()).select_from(Submission)) == 0
     assert list((s3_env.settings.data_dir / "submissions").iterdir()) == []
+
+
+def test_a_chord_step_on_another_machine_fetches_its_folders_by_key(s3, tmp_path, monkeypatch):
+    from server.worker import celery_app
+
+    for key in ("gt/h", "submissions/p"):
+        folder_with(tmp_path / "claimer" / key)
+        s3_store(s3, tmp_path / "claimer").publish_folder(key)
+    worker = get_settings(data_dir=tmp_path / "chunk-worker", store=s3.url(), s3_endpoint_url=s3.endpoint_url)
+    monkeypatch.setattr(celery_app, "settings", worker)
+    args = {"evaluation_id": 1, "submission_id": 1, "delivery_id": "d", "protocol": "posetrack",
+            "task": "pose-tracking", "num_sequences": 2, "gt_key": "gt/h", "pred_key": "submissions/p",
+            "gt_dir": str(tmp_path / "claimer" / "gt" / "h"), "pred_dir": str(tmp_path / "claimer" / "submissions" / "p")}
+    plan = celery_app._plan(args)
+    assert (plan.gt_dir, plan.pred_dir) == (tmp_path / "chunk-worker" / "gt" / "h", tmp_path / "chunk-worker" / "submissions" / "p")
+    assert sorted(p.name for p in plan.pred_dir.iterdir()) == ["a.json", "b.json"]
+    merge = celery_app._plan({**args, "gt_key": "gt/other"}, fetch=False)  # the merge step reads no files
+    assert merge.gt_dir == tmp_path / "claimer" / "gt" / "h"
