@@ -142,7 +142,7 @@ def as_posetrack17(cache: Path, gt_dir: Path, pred_dir: Path) -> tuple[Path, Pat
     marker = out / f"complete-{len(list(gt_dir.glob('*.json')))}"
     if not marker.exists():
         for role, folder in (("gt", gt_dir), ("pred", pred_dir)):
-            collection, report = load_collection(folder, role)
+            collection, _report = load_collection(folder, role)
             for name, seq in collection.items():
                 write_sequence(seq, out / role / f"{name}.json", format="posetrack17")
         marker.write_text("ok")
@@ -170,7 +170,12 @@ def main() -> None:
     parser.add_argument("--sequences", type=int, default=170)
     parser.add_argument("--repeat", type=int, default=3)
     parser.add_argument("--protocol", default="posetrack")
+    parser.add_argument("--scale", type=int, default=0, help="instead: N x the data against 1 x (bench/scale.py)")
     args = parser.parse_args()
+    if args.scale:
+        from scale import run as run_scale
+
+        return run_scale(args.scale, args.cache / "scale")
     gt_dir, pred_dir = generate(args.cache, args.sequences)
     core = ["--protocol", args.protocol, "--basic"]
     full = ["--protocol", args.protocol, "--bootstrap", "1000"]
