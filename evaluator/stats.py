@@ -124,15 +124,30 @@ class SequenceStats:
         return first is not None and (first.hota is not None or first.oks is not None)
 
     def to_bytes(self) -> bytes:
-        """An ``.npz`` archive: every record's arrays as ``i/field.array``, the rest as JSON."""
-        arrays = {f"{i}/{key}": value for i, rec in enumerate(self.records) for key, value in _record_arrays(rec).items()}
+        """An ``.npz`` archive: the records' arrays grouped by field (``g<j>.data``, every record's
+        array of field j flattened and concatenated; ``g<j>.shape`` and ``g<j>.record``, each
+        one's shape and record index), the rest as JSON. Grouping keeps the archive a few dozen
+        members whatever the number of sequences (one member per array made 1,700 sequences
+        about 85,000 members: slow to write and read, and large)."""
+        groups: dict[tuple[str, str, int], list[tuple[int, np.ndarray]]] = {}
+        for i, rec in enumerate(self.records):
+            for key, value in _record_arrays(rec).items():
+                array = np.asarray(value)
+                groups.setdefault((key, array.dtype.str, array.ndim), []).append((i, array))
+        arrays: dict[str, np.ndarray] = {}
+        layout = []
+        for j, ((key, dtype, ndim), members) in enumerate(groups.items()):
+            arrays[f"g{j}.data"] = np.concatenate([a.ravel() for _, a in members]).astype(dtype, copy=False)
+            arrays[f"g{j}.shape"] = np.array([a.shape for _, a in members], dtype=np.int64).reshape(len(members), ndim)
+            arrays[f"g{j}.record"] = np.array([i for i, _ in members], dtype=np.int64)
+            layout.append(key)
         meta = {
             "protocol": self.protocol, "tasks": list(self.tasks), "names": list(self.names), "version": __version__,
-            "threshold": self.threshold,
+            "threshold": self.threshold, "groups": layout,
         }
         arrays["__meta__"] = np.frombuffer(json.dumps(meta).encode(), dtype=np.uint8)
         buffer = io.BytesIO()
-        np.savez(buffer, **arrays)
+        np.savez_compressed(buffer, **arrays)  # mostly small counts in float64: deflate shrinks them ~10x
         return buffer.getvalue()
 
     @classmethod
@@ -140,10 +155,16 @@ class SequenceStats:
         with np.load(io.BytesIO(data), allow_pickle=False) as npz:
             meta = json.loads(npz["__meta__"].tobytes().decode())
             per_record: list[dict[str, np.ndarray]] = [{} for _ in meta["names"]]
-            for key in npz.files:
-                if key != "__meta__":
-                    i, name = key.split("/", 1)
-                    per_record[int(i)][name] = npz[key]
+            for j, key in enumerate(meta.get("groups", [])):
+                flat, shapes, owners = npz[f"g{j}.data"], npz[f"g{j}.shape"], npz[f"g{j}.record"]
+                ends = np.cumsum(np.prod(shapes, axis=1, dtype=np.int64))
+                for k, owner in enumerate(owners.tolist()):
+                    start = int(ends[k - 1]) if k else 0
+                    per_record[owner][key] = flat[start:int(ends[k])].reshape(tuple(shapes[k].tolist()))
+            for member in npz.files:
+                if "/" in member:  # one member per array: the layout of earlier versions
+                    i, name = member.split("/", 1)
+                    per_record[int(i)][name] = npz[member]
         records = [_record_of(arrays) for arrays in per_record]
         return cls(meta["protocol"], tuple(meta["tasks"]), meta["names"], records, float(meta["threshold"]))
 
