@@ -28,8 +28,9 @@ from sqlalchemy import select
 
 from server.settings import Settings
 
-# About 2.5 min on the shared 2-core machine (load ~10): the set is written in 4 s, the rest is
-# loading the GT, validating the upload, the chord and the single-task reference evaluation.
+# 76 s on the shared 2-core machine (155 s before the chunk statistics were packed, at load ~10):
+# the set is written in 4 s, the rest is loading the GT, validating the upload, the chord and the
+# single-task reference evaluation.
 pytestmark = [pytest.mark.services, pytest.mark.slow]
 
 SEQUENCES = 1700  # PoseTrack val has 170
