@@ -33,7 +33,6 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "bench"))
-sys.path.insert(0, str(ROOT / "tests"))
 
 VAL_SEQUENCES = 170
 CHALLENGE, TASK, SPLIT = "scale", "pose-tracking", "val"
@@ -151,7 +150,8 @@ def _chunks(database_url: str, submission_id: int) -> int | None:
 
 def online(gt: Path, pred: Path, work: Path, payload: bytes) -> Online:
     import httpx
-    from server_helpers import api_server, celery_worker, fresh_postgres_database, fresh_redis_db, run_cli, server_env
+
+    from server.devstack import api_server, celery_worker, fresh_postgres_database, fresh_redis_db, run_cli, server_env
 
     with fresh_postgres_database() as database_url, fresh_redis_db() as broker:
         env = server_env(work / f"run-{time.time_ns()}", database_url, broker, daily_quota=100, write_rate_per_minute=0,
@@ -195,7 +195,8 @@ def _api_pid(base: str) -> int:
 
 def run(scale: int, cache: Path, skip_server: bool = False) -> None:
     from eval_speed import generate
-    from server_helpers import postgres_reachable, redis_reachable, zip_folder
+
+    from server.devstack import postgres_reachable, redis_reachable, zip_folder
 
     sets = {}
     for factor in (1, scale):

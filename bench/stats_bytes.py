@@ -1,6 +1,7 @@
 """Size and read time of chord chunk statistics (``SequenceStats.to_bytes`` / ``from_bytes``):
 the grouped, deflated layout against one npz member per array and sequence (the layout before,
-which ``from_bytes`` still reads), on 1,700 sequences of ``tests/scale_builders.py``.
+which ``from_bytes`` still reads), on 1,700 small sequences (6 frames, 3 labeled) made in memory
+by ``bench/eval_speed.py``'s generator.
 
     python bench/stats_bytes.py [--sequences 1700] [--chunk 64]
 """
@@ -11,7 +12,6 @@ import argparse
 import io
 import json
 import sys
-import tempfile
 import time
 from pathlib import Path
 
@@ -19,7 +19,7 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
-sys.path.insert(0, str(ROOT / "tests"))
+sys.path.insert(0, str(ROOT / "bench"))
 
 
 def per_array_layout(stats) -> bytes:
@@ -37,20 +37,22 @@ def per_array_layout(stats) -> bytes:
 
 
 def main() -> None:
-    from scale_builders import write_scaled_set
+    from eval_speed import make_sequence
 
     from evaluator.evaluate import batch_stats
-    from evaluator.formats import load_collection
     from evaluator.stats import SequenceStats
 
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--sequences", type=int, default=1700)
     parser.add_argument("--chunk", type=int, default=64)
     args = parser.parse_args()
-    with tempfile.TemporaryDirectory() as tmp:
-        gt_dir, pred_dir = write_scaled_set(Path(tmp), args.sequences)
-        gt, _ = load_collection(gt_dir, "gt")
-        pred, _ = load_collection(pred_dir, "pred")
+    rng = np.random.default_rng(0)
+    gt, pred = {}, {}
+    for vid in range(1, args.sequences + 1):
+        people = int(rng.integers(2, 5))
+        state = (rng.uniform(100, 1100, (people, 2)), rng.normal(0, 2, (people, 2)), rng.uniform(0.6, 1.6, people))
+        gt[f"{vid:06d}"] = make_sequence(rng, vid, 6, 3, False, people, state)
+        pred[f"{vid:06d}"] = make_sequence(rng, vid, 6, 3, True, people, state)
     names = sorted(gt)
     chunks = [batch_stats([(gt[n], pred.get(n)) for n in names[i:i + args.chunk]], protocol="posetrack",
                           tasks=("pose-tracking",)) for i in range(0, len(names), args.chunk)]

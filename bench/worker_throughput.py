@@ -23,7 +23,6 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "bench"))
-sys.path.insert(0, str(ROOT / "tests"))
 
 from scale import CHALLENGE, SPLIT, TASK, _api_pid, cpu_seconds, descendants  # noqa: E402
 
@@ -66,7 +65,8 @@ def _span(database_url: str, ids: list[int]) -> float:
 def main() -> None:
     import httpx
     from eval_speed import generate
-    from server_helpers import (
+
+    from server.devstack import (
         api_server,
         celery_worker,
         fresh_postgres_database,

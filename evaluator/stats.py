@@ -25,6 +25,7 @@ from . import __version__
 from .matching import THRESHOLD
 from .metrics.clear_mot import MotCounts
 from .metrics.hota import HotaStats
+from .metrics.hota_pt21 import Pt21HotaStats
 from .metrics.idf1 import IdStats
 from .metrics.inputs import DetectionInput
 from .metrics.oks_stats import OksStats
@@ -53,9 +54,10 @@ class SequenceRecord:
     trajectories: TrajectoryCounts | None = None  # MT / PT / ML / FM
     hota: HotaStats | None = None
     idf1: IdStats | None = None
+    posetrack21_hota: Pt21HotaStats | None = None  # the PoseTrack21 kit's HOTA (PoseTrack21 GT only)
 
 
-def _statistics_types() -> dict[str, type]:
+def _statistics_types() -> dict[str, typing.Any]:
     """Field name -> statistics type of every ``SequenceRecord`` field but ``occlusion``."""
     hints = typing.get_type_hints(SequenceRecord)
     out = {}
@@ -134,7 +136,7 @@ class SequenceStats:
             for key, value in _record_arrays(rec).items():
                 array = np.asarray(value)
                 groups.setdefault((key, array.dtype.str, array.ndim), []).append((i, array))
-        arrays: dict[str, np.ndarray] = {}
+        arrays: dict[str, typing.Any] = {}  # savez's keyword arguments
         layout = []
         for j, ((key, dtype, ndim), members) in enumerate(groups.items()):
             arrays[f"g{j}.data"] = np.concatenate([a.ravel() for _, a in members]).astype(dtype, copy=False)
@@ -166,7 +168,7 @@ class SequenceStats:
                     i, name = member.split("/", 1)
                     per_record[int(i)][name] = npz[member]
         records = [_record_of(arrays) for arrays in per_record]
-        return cls(meta["protocol"], tuple(meta["tasks"]), meta["names"], records, float(meta["threshold"]))
+        return cls(meta["protocol"], tuple(meta["tasks"]), tuple(meta["names"]), tuple(records), float(meta["threshold"]))
 
 
 def merge_stats(parts: Iterable[SequenceStats]) -> SequenceStats:
@@ -182,7 +184,7 @@ def merge_stats(parts: Iterable[SequenceStats]) -> SequenceStats:
     names = [n for n, _ in items]
     if len(set(names)) != len(names):
         raise ValueError("a sequence appears in more than one part")
-    return SequenceStats(protocol, tasks, names, [r for _, r in items], threshold)
+    return SequenceStats(protocol, tasks, tuple(names), tuple(r for _, r in items), threshold)
 
 
 def sequence_rows(records: Seq[SequenceRecord], name: str) -> MotCounts:
