@@ -28,7 +28,7 @@ from sqlalchemy import select
 
 from server.settings import Settings
 
-# 76 s on the shared 2-core machine (155 s before the chunk statistics were packed, at load ~10):
+# 54-80 s on the shared 2-core machine (155 s before the chunk statistics were packed, at load ~10):
 # the set is written in 4 s, the rest is loading the GT, validating the upload, the chord and the
 # single-task reference evaluation.
 pytestmark = [pytest.mark.services, pytest.mark.slow]
