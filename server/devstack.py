@@ -184,10 +184,11 @@ def celery_worker(env: dict, log_path: Path, concurrency: int = 1):
 
 
 @contextmanager
-def api_server(env: dict, log_path: Path, *, embedded: bool):
-    """``posetrack-server serve`` on a free loopback port; yields its base URL."""
+def api_server(env: dict, log_path: Path, *, embedded: bool, extra_args: list[str] = ()):
+    """``posetrack-server serve`` on a free loopback port (``extra_args`` appended, e.g.
+    ``["--processes", "2"]``); yields its base URL."""
     port = free_port()
-    args = [sys.executable, "-m", "server.cli", "serve", "--host", "127.0.0.1", "--port", str(port)]
+    args = [sys.executable, "-m", "server.cli", "serve", "--host", "127.0.0.1", "--port", str(port), *extra_args]
     if embedded:
         args.append("--embedded")
     server = Process(args, env, log_path)

@@ -236,3 +236,9 @@ def store_for(settings) -> FileStore:
             else:
                 _STORES[key] = S3Store(url, data_dir, endpoint_url=settings.s3_endpoint_url)
         return _STORES[key]
+
+
+def forget_stores() -> None:
+    """Drop this process's stores (after a fork: boto3 clients must not be shared across it)."""
+    with _STORES_LOCK:
+        _STORES.clear()
