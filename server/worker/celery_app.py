@@ -82,9 +82,12 @@ def _lower_priority(**_kwargs) -> None:
 
 @worker_process_init.connect
 def _fresh_connections(**_kwargs) -> None:
-    # Connections must not be shared across fork.
+    # Connections must not be shared across fork (nor the file store's boto3 clients).
     global _db, _boards
     _db = _boards = None
+    from .. import filestore
+
+    filestore.forget_stores()
 
 
 def _precompute_boards(submission_id: int) -> None:
