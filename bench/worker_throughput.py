@@ -10,7 +10,7 @@ upload warms the GT caches; then ``--uploads`` uploads are sent back to back and
 Printed: CPU seconds of the worker's pool process per submission (3600 / that = submissions per
 hour per core when the core is the worker's alone), the same from the wall time between the
 first claim and the last finish (lower on a shared machine), and the API process' CPU seconds
-per upload (receiving, unpacking, validating).
+per upload (receiving, unpacking, validating; with its intake processes).
 """
 
 from __future__ import annotations
@@ -96,7 +96,8 @@ def main() -> None:
         with celery_worker(env, work / "worker.log", concurrency=1) as worker, \
                 api_server(env, work / "api.log", embedded=False) as base, httpx.Client(timeout=600) as client:
             _wait(client, base, token, [_upload(client, base, token, payload)])  # warm: GT parsed by API and worker
-            api, pool = [_api_pid(base)], [worker.popen.pid, *descendants(worker.popen.pid)]
+            serving = _api_pid(base)  # and its intake processes (started by the warm-up upload)
+            api, pool = [serving, *descendants(serving)], [worker.popen.pid, *descendants(worker.popen.pid)]
             api_before, pool_before = cpu_seconds(api), cpu_seconds(pool)
             started = time.perf_counter()
             ids = [_upload(client, base, token, payload) for _ in range(args.uploads)]
@@ -106,7 +107,7 @@ def main() -> None:
             worker_cpu = (cpu_seconds(pool) - pool_before) / args.uploads
             span = _span(database_url, ids)
     per_wall = span / args.uploads
-    print(f"{args.uploads} uploads sent in {uploaded:.1f} s; API process {api_cpu:.2f} s CPU per upload "
+    print(f"{args.uploads} uploads sent in {uploaded:.1f} s; API processes {api_cpu:.2f} s CPU per upload "
           f"(receive, unpack, validate) = {3600 / api_cpu:.0f} uploads per hour per API core")
     print(f"worker (1 pool process): {worker_cpu:.2f} s CPU per submission = {3600 / worker_cpu:.0f} submissions per hour "
           f"per core; wall, first claim to last finish: {span:.1f} s = {per_wall:.2f} s per submission = "
