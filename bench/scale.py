@@ -12,7 +12,8 @@ labeled, 5-10 people, noisy tracked predictions on every frame). For each set:
             PostgreSQL, Redis and a ``celery worker --concurrency 2`` on fresh data (default
             chord thresholds: 1x runs as one task, 10x as a chord); a cold upload (neither API nor
             worker has parsed the GT yet) and a warm one; peak memory of the API process and of
-            the largest worker process against the JSON size
+            the largest worker process against the JSON size (the API's: its serving process or
+            an intake process, whichever peaked higher)
 
 Printed ratios (targets of issue 19): time at N x over time at 1 x (<= N), peak memory over the
 JSON size (<= 3x). Needs PostgreSQL and Redis on 127.0.0.1 for the server part (skipped with a
@@ -164,13 +165,17 @@ def online(gt: Path, pred: Path, work: Path, payload: bytes) -> Online:
         token = created.stdout.strip().splitlines()[-1]
         with celery_worker(env, work / "worker.log", concurrency=2) as worker, \
                 api_server(env, work / "api.log", embedded=False) as base, httpx.Client(timeout=3600) as client:
-            processes = [_api_pid(base), worker.popen.pid, *descendants(worker.popen.pid)]
-            before = cpu_seconds(processes)
+            serving = _api_pid(base)
+
+            def processes() -> list[int]:  # the API with its intake processes (spawned on first use), the worker's
+                return [serving, *descendants(serving), worker.popen.pid, *descendants(worker.popen.pid)]
+
+            before = cpu_seconds(processes())  # processes that appear later start from 0
             cold, submission_id = _upload(client, base, token, payload)
-            middle = cpu_seconds(processes)
+            middle = cpu_seconds(processes())
             warm, _ = _upload(client, base, token, payload)
-            after = cpu_seconds(processes)
-            api_peak = peak_rss(_api_pid(base))
+            after = cpu_seconds(processes())
+            api_peak = max(peak_rss(pid) for pid in [serving, *descendants(serving)])
             worker_peak = max(peak_rss(pid) for pid in [worker.popen.pid, *descendants(worker.popen.pid)])
         return Online(cold, warm, middle - before, after - middle, api_peak, worker_peak, _chunks(database_url, submission_id))
 
