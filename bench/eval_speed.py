@@ -205,7 +205,12 @@ def main() -> None:
     parser.add_argument("--sequences", type=int, default=170)
     parser.add_argument("--repeat", type=int, default=3)
     parser.add_argument("--protocol", default="posetrack")
+    parser.add_argument("--scale", type=int, default=0, help="instead: N x the data against 1 x (bench/scale.py)")
     args = parser.parse_args()
+    if args.scale:
+        from scale import run as run_scale
+
+        return run_scale(args.scale, args.cache / "scale")
     gt_dir, pred_dir = generate(args.cache, args.sequences)
     core = ["--protocol", args.protocol, "--basic"]
     full = ["--protocol", args.protocol, "--bootstrap", "1000"]
