@@ -185,11 +185,15 @@ def test_redelivery_after_three_claims_fails_the_submission_instead_of_looping(e
 def test_unpublished_outbox_message_is_sent_by_the_next_sweep(env, basic):
     runtime = env.client.app.state.runtime
     real = runtime.dispatcher
-    runtime.dispatcher = Recorder(fail=True)
+    failing = runtime.dispatcher = Recorder(fail=True)
     try:
         submission_id = new_submission(env, basic)
     finally:
         runtime.dispatcher = real
+    # The publish runs after the commit in a background thread: wait for its attempt.
+    from server.services import publisher
+
+    assert publisher.wait_idle(failing, 30)
     with env.db.session() as session:
         message = session.scalars(select(OutboxMessage).join(Evaluation).where(Evaluation.submission_id == submission_id)).one()
         assert (message.published_at, message.last_error) == (None, "ConnectionError: broker down")

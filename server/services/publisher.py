@@ -97,3 +97,10 @@ def after_commit(db: Database, dispatcher, message_ids: list[int]) -> None:
         _publish_quietly(db, dispatcher, message_ids)
     else:
         publisher_for(db, dispatcher).submit(message_ids)
+
+
+def wait_idle(dispatcher, timeout: float) -> bool:
+    """For tests: True once everything handed to ``dispatcher``'s background publisher was attempted."""
+    with _PUBLISHERS_LOCK:
+        found = _PUBLISHERS.get(dispatcher)
+    return found is None or found.wait_idle(timeout)
