@@ -7,9 +7,12 @@ Tests needing them skip with the reason when the service is unreachable.
 
 from __future__ import annotations
 
+import io
+import json
 import subprocess
 import sys
 import time
+import zipfile
 from contextlib import ExitStack, contextmanager
 from pathlib import Path
 
@@ -199,3 +202,17 @@ def shifted_3d(task: str, source: Path, target: Path, millimetres: float) -> Pat
                 entry[key] = [entry[key][0]] + [[x + millimetres, y, z] for x, y, z in entry[key][1:]]
         (target / path.name).write_bytes(orjson.dumps(doc))
     return target
+
+
+def broken_upload(basic: Path) -> bytes:
+    """The ``basic`` case's predictions zipped, the first file with a boolean coordinate and a
+    string for its scores: an upload every intake path must refuse with the same problems."""
+    buffer = io.BytesIO()
+    with zipfile.ZipFile(buffer, "w") as bundle:
+        for k, path in enumerate(sorted((basic / "pred").glob("*.json"))):
+            doc = json.loads(path.read_text())
+            if k == 0:
+                doc["annotations"][0]["keypoints"][3] = True  # a boolean coordinate
+                doc["annotations"][1]["scores"] = "high"
+            bundle.writestr(path.name, json.dumps(doc))
+    return buffer.getvalue()

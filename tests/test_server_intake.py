@@ -7,18 +7,16 @@ duplicate submission."""
 
 from __future__ import annotations
 
-import io
-import json
 import os
 import signal
 import time
-import zipfile
 
 import httpx
 import pytest
 from conftest import data_path
 from server_helpers import (
     api_server,
+    broken_upload,
     celery_worker,
     fresh_postgres_database,
     fresh_redis_db,
@@ -51,18 +49,6 @@ def servers(tmp_path_factory):
                 api_server(env, work / "intake.log", embedded=False) as pooled, \
                 api_server({**env, "POSETRACK_INTAKE_PROCESSES": "0"}, work / "thread.log", embedded=False) as threaded:
             yield {"pooled": pooled, "threaded": threaded, "token": token, "basic": basic, "worker": worker}
-
-
-def _broken_upload(basic) -> bytes:
-    buffer = io.BytesIO()
-    with zipfile.ZipFile(buffer, "w") as bundle:
-        for k, path in enumerate(sorted((basic / "pred").glob("*.json"))):
-            doc = json.loads(path.read_text())
-            if k == 0:
-                doc["annotations"][0]["keypoints"][3] = True  # a boolean coordinate
-                doc["annotations"][1]["scores"] = "high"
-            bundle.writestr(path.name, json.dumps(doc))
-    return buffer.getvalue()
 
 
 def _nice(pid: int) -> int:
@@ -113,13 +99,13 @@ def test_invalid_uploads_get_the_same_answer_with_and_without_intake_processes(s
     basic = servers["basic"]
     not_a_zip = b"PK\x03\x04 not really a zip"
     with httpx.Client(timeout=60) as client:
-        for payload, status in ((_broken_upload(basic), 422), (not_a_zip, 422)):
+        for payload, status in ((broken_upload(basic), 422), (not_a_zip, 422)):
             answers = [submit(client, servers[name], servers["token"], CHALLENGE, TASK, SPLIT, payload)
                        for name in ("pooled", "threaded")]
             assert [a.status_code for a in answers] == [status, status], [a.text for a in answers]
             assert answers[0].json() == answers[1].json()
         paths = {e["path"] for e in submit(client, servers["pooled"], servers["token"], CHALLENGE, TASK, SPLIT,
-                                           _broken_upload(basic)).json()["errors"]}
+                                           broken_upload(basic)).json()["errors"]}
     assert {"annotations[0].keypoints[3]", "annotations[1].scores"} <= paths
 
 

@@ -4,13 +4,12 @@ same 422 problem list -- for 2D and 3D tasks, and a pool whose process died is r
 
 from __future__ import annotations
 
-import json
 import os
 import signal
 
 import pytest
 from conftest import data_path
-from server_helpers import embedded_env, offline_results, submit, wait_status, zip_folder
+from server_helpers import broken_upload, embedded_env, offline_results, submit, wait_status, zip_folder
 
 from server.services import validation_pool
 
@@ -29,21 +28,6 @@ def envs(tmp_path_factory, basic):
     validation_pool.shutdown()
 
 
-def _broken_upload(basic) -> bytes:
-    import io
-    import zipfile
-
-    buffer = io.BytesIO()
-    with zipfile.ZipFile(buffer, "w") as bundle:
-        for k, path in enumerate(sorted((basic / "pred").glob("*.json"))):
-            doc = json.loads(path.read_text())
-            if k == 0:
-                doc["annotations"][0]["keypoints"][3] = True  # a boolean coordinate
-                doc["annotations"][1]["scores"] = "high"
-            bundle.writestr(path.name, json.dumps(doc))
-    return buffer.getvalue()
-
-
 def test_pooled_validation_accepts_and_evaluates_like_the_offline_evaluator(envs, basic, tmp_path):
     pooled, _ = envs
     response = submit(pooled.client, "", pooled.user_token, "pool", "pose-tracking", "test", zip_folder(basic / "pred"))
@@ -57,7 +41,7 @@ def test_pooled_validation_accepts_and_evaluates_like_the_offline_evaluator(envs
 def test_pooled_and_in_thread_validation_report_the_same_problems(envs, basic):
     answers = []
     for env in envs:
-        response = submit(env.client, "", env.user_token, "pool", "pose-tracking", "test", _broken_upload(basic))
+        response = submit(env.client, "", env.user_token, "pool", "pose-tracking", "test", broken_upload(basic))
         assert response.status_code == 422, response.text
         answers.append(response.json())
     assert answers[0] == answers[1]
@@ -74,5 +58,5 @@ def test_a_pool_whose_process_died_is_replaced(envs, basic, tmp_path):
     response = submit(pooled.client, "", pooled.user_token, "pool", "pose-tracking", "test", zip_folder(basic / "pred"))
     assert response.status_code == 202, response.text  # validated in the API process this once
     assert validation_pool._executor(1) is not pool  # and a fresh pool serves the next upload
-    response = submit(pooled.client, "", pooled.user_token, "pool", "pose-tracking", "test", _broken_upload(basic))
+    response = submit(pooled.client, "", pooled.user_token, "pool", "pose-tracking", "test", broken_upload(basic))
     assert response.status_code == 422

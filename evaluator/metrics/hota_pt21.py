@@ -182,12 +182,13 @@ SUMMARY_ORDER = ("DetPr", "DetRe", "DetA", "AssPr", "AssRe", "AssA", "LocA", "Fr
                  "HOTA_TP(0)", "HOTA_FP(0)", "HOTA_FN(0)")
 
 
-def pt21_hota_fields(stats: Pt21HotaStats) -> dict[str, np.ndarray]:
-    """The kit's combined fields: (19, 16) arrays for the array fields, (16,) for the others."""
-    tp, fn, fp = stats.tp, stats.fn, stats.fp
-    res = {name: getattr(stats, key) / np.maximum(1.0, tp) for name, key in
+def _kit_ratios(stats: Pt21HotaStats, part) -> dict[str, np.ndarray]:
+    """The kit's ratio fields (AssA ... FA-RHOTA) of ``stats``' arrays indexed by ``part``:
+    combined (every column) or one sequence's joints."""
+    tp, fn, fp = stats.tp[part], stats.fn[part], stats.fp[part]
+    res = {name: getattr(stats, key)[part] / np.maximum(1.0, tp) for name, key in
            (("AssA", "assa"), ("AssRe", "assre"), ("AssPr", "asspr"), ("FragA", "fraga"))}
-    res["LocA"] = np.maximum(1e-10, stats.loca) / np.maximum(1e-10, tp)
+    res["LocA"] = np.maximum(1e-10, stats.loca[part]) / np.maximum(1e-10, tp)
     res["DetRe"] = tp / np.maximum(1, tp + fn)
     res["DetPr"] = tp / np.maximum(1, tp + fp)
     res["DetA"] = tp / np.maximum(1, tp + fn + fp)
@@ -195,6 +196,13 @@ def pt21_hota_fields(stats: Pt21HotaStats) -> dict[str, np.ndarray]:
     res["RHOTA"] = np.sqrt(res["DetRe"] * res["AssA"])
     res["FA-HOTA"] = np.sqrt(res["DetA"] * np.sqrt(res["AssA"] * res["FragA"]))
     res["FA-RHOTA"] = np.sqrt(res["DetRe"] * np.sqrt(res["AssA"] * res["FragA"]))
+    return res
+
+
+def pt21_hota_fields(stats: Pt21HotaStats) -> dict[str, np.ndarray]:
+    """The kit's combined fields: (19, 16) arrays for the array fields, (16,) for the others."""
+    tp, fn, fp = stats.tp, stats.fn, stats.fp
+    res = _kit_ratios(stats, slice(None))
     res["HOTA_TP"], res["HOTA_FN"], res["HOTA_FP"] = tp, fn, fp
     res["HOTA(0)"], res["LocA(0)"] = res["HOTA"][0], res["LocA"][0]
     res["HOTALocA(0)"] = res["HOTA(0)"] * res["LocA(0)"]
@@ -211,16 +219,7 @@ def pt21_sequence_row(stats: Pt21HotaStats) -> dict[str, float | int]:
     which for every float field is the mean over the 15 joints of the per-joint values (DetA and
     HOTA included), counts summed; float fields in percent, array fields averaged over alphas."""
     tp, fn, fp = (getattr(stats, f)[:, :NUM_JOINTS] for f in ("tp", "fn", "fp"))
-    res = {name: getattr(stats, key)[:, :NUM_JOINTS] / np.maximum(1.0, tp) for name, key in
-           (("AssA", "assa"), ("AssRe", "assre"), ("AssPr", "asspr"), ("FragA", "fraga"))}
-    res["LocA"] = np.maximum(1e-10, stats.loca[:, :NUM_JOINTS]) / np.maximum(1e-10, tp)
-    res["DetRe"] = tp / np.maximum(1, tp + fn)
-    res["DetPr"] = tp / np.maximum(1, tp + fp)
-    res["DetA"] = tp / np.maximum(1, tp + fn + fp)
-    res["HOTA"] = np.sqrt(res["DetA"] * res["AssA"])
-    res["RHOTA"] = np.sqrt(res["DetRe"] * res["AssA"])
-    res["FA-HOTA"] = np.sqrt(res["DetA"] * np.sqrt(res["AssA"] * res["FragA"]))
-    res["FA-RHOTA"] = np.sqrt(res["DetRe"] * np.sqrt(res["AssA"] * res["FragA"]))
+    res = _kit_ratios(stats, np.s_[:, :NUM_JOINTS])
     row: dict[str, float | int] = {}
     for name in SEQUENCE_ORDER:
         if name in FLOAT_ARRAY_FIELDS:
