@@ -126,14 +126,20 @@ def test_duplicate_delivery_writes_one_result(redis_stack):
     dispatcher = CeleryDispatcher(make_celery(stack["settings"]))
     for delivery in ("duplicate-a", "duplicate-b", "duplicate-c"):  # plus the original outbox message
         dispatcher.publish(evaluation_id, delivery)
-    with celery_worker(stack["env"], stack["dir"] / "duplicates.log", concurrency=2) as worker:
+    with celery_worker(stack["env"], stack["dir"] / "duplicates.log", concurrency=2):
         body = wait_status(stack["client"], "", submission_id, token=stack["token"], timeout=90)
-        deadline = time.monotonic() + 30
-        while worker.log().count("succeeded") < 4 and time.monotonic() < deadline:
+        # Every delivery taken and acknowledged: nothing queued, nothing unacknowledged (the Redis
+        # transport keeps taken-but-unacknowledged messages in the "unacked" hash).
+        deadline = time.monotonic() + 60
+        while (left := stack["broker"].queued() + stack["broker"].unacked()) and time.monotonic() < deadline:
             time.sleep(0.2)
-        log = worker.log()
     assert body["status"] == "finished"
-    assert log.count(f"[{'duplicate-a'}] succeeded") == 1 and log.count("succeeded in") >= 4
+    assert left == 0, f"{left} of the 4 deliveries still queued or unacknowledged"
+    with stack["db"].read_session() as session:
+        attempts, claimed_by = session.execute(select(Evaluation.attempts, Evaluation.claimed_by)
+                                               .where(Evaluation.id == evaluation_id)).one()
+    # One delivery claimed it (whichever came first); the other three found it owned and stopped.
+    assert attempts == 1 and claimed_by, (attempts, claimed_by)
     assert [status for status, _ in evaluations_of(stack["db"], submission_id)] == ["finished"]
     assert duplicated_rows(stack["db"]) == []
 

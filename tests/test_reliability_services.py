@@ -53,6 +53,13 @@ class OwnRedis:
 
         return redis.Redis(host="127.0.0.1", port=self.port).llen(queue)
 
+    def unacked(self) -> int:
+        """Messages a worker took and has not acknowledged (kombu's Redis transport keeps them in
+        the ``unacked`` hash until the ack)."""
+        import redis
+
+        return redis.Redis(host="127.0.0.1", port=self.port).hlen("unacked")
+
 
 class OwnPostgres:
     """A throw-away PostgreSQL cluster (initdb + pg_ctl) run as the ``postgres`` system user when

@@ -43,7 +43,8 @@ def stack(tmp_path_factory):
             settings, [("f", "pose-tracking", "test", basic / "gt", "posetrack")])
         env = server_env(data_dir, database_url, broker, **limits)
         with TestClient(create_app(settings)) as client:
-            yield {"client": client, "db": db, "token": user_token, "env": env, "dir": data_dir, "basic": basic}
+            yield {"client": client, "db": db, "token": user_token, "env": env, "dir": data_dir, "basic": basic,
+                   "settings": settings}
         db.dispose()
 
 
@@ -55,6 +56,22 @@ def taken_by_a_worker(broker_url: str, delivery: str) -> bool:
     client = redis.Redis.from_url(broker_url)
     try:
         return any(f'"{delivery}"'.encode() in value for value in client.hvals("unacked"))
+    finally:
+        client.close()
+
+
+def hold_restore_lock_as_if_killed_mid_scan(settings) -> None:
+    """Take the lock a worker holds while it scans for messages to restore, with the expiry the
+    workers are configured with, and never release it: what a worker SIGKILLed mid-scan leaves.
+    (With kombu's default expiry, 300 s, nothing was restored for 5 minutes.)"""
+    import redis
+
+    from server.worker.celery_app import make_celery
+
+    expire = make_celery(settings).conf.broker_transport_options["unacked_mutex_expire"]
+    client = redis.Redis.from_url(settings.broker_url)
+    try:
+        assert client.lock("unacked_mutex", timeout=expire).acquire(blocking=True, blocking_timeout=10)
     finally:
         client.close()
 
@@ -86,6 +103,7 @@ def test_worker_killed_after_taking_the_message_loses_nothing_and_writes_once(st
         while not taken_by_a_worker(stack["env"]["POSETRACK_BROKER_URL"], delivery):
             assert time.monotonic() < deadline, f"no worker took {delivery} within 30 s"
             time.sleep(0.02)
+        hold_restore_lock_as_if_killed_mid_scan(stack["settings"])
         worker.kill()
     with celery_worker(stack["env"], stack["dir"] / "w3.log"):
         body = wait_status(stack["client"], "", submission_id, token=stack["token"], timeout=90)

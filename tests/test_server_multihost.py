@@ -120,11 +120,17 @@ def test_a_chord_runs_its_chunks_on_machines_that_fetch_their_files(hosts, basic
     assert body["results"] == offline_results(basic / "gt", basic / "pred", "posetrack", "pose-tracking",
                                               tmp_path / "r.json")
     assert chunks(hosts["env"], body["id"]) == (3, 3)  # a chord of 3 chunks, all reported
-    ran_chunks = [name for name in ("worker1", "worker2")
-                  if "server.evaluate_chunk" in (hosts["dirs"][name].parent / f"{name}.log").read_text()]
-    assert ran_chunks
+    # A worker that ran a chunk fetched this GT and these predictions from the store into its own
+    # directory. Which of the two ran the chunks is up to the broker, and the log is no witness
+    # (its banner lists every task), so the witnesses are the fetched folders.
     gt_names = sorted(p.name for p in (basic / "gt").glob("*.json"))
-    for name in ran_chunks:  # each chunk's worker holds the GT and predictions, fetched from the store
-        folders = [sorted(p.name for p in d.iterdir()) for sub in ("gt", "submissions")
-                   for d in (hosts["dirs"][name] / sub).iterdir() if not d.name.startswith(".")]
-        assert folders.count(gt_names) >= 2, (name, folders)  # the GT and a prediction folder of the same names
+
+    def folders(name: str, sub: str) -> list[list[str]]:
+        top = hosts["dirs"][name] / sub
+        return [sorted(p.name for p in d.iterdir()) for d in top.iterdir()
+                if not d.name.startswith(".")] if top.is_dir() else []
+
+    ran_chunks = [name for name in ("worker1", "worker2") if gt_names in folders(name, "gt")]
+    assert ran_chunks, "no worker fetched the GT of the chord"
+    for name in ran_chunks:  # ... and the predictions of the same sequences
+        assert gt_names in folders(name, "submissions"), (name, folders(name, "submissions"))

@@ -41,12 +41,16 @@ def make_celery(settings: Settings) -> Celery:
         task_soft_time_limit=settings.task_soft_time_limit or None,  # 0: no soft limit
         task_time_limit=settings.task_hard_time_limit,
         # A killed worker's unacknowledged message becomes visible again after the visibility
-        # timeout; workers scan for such messages every restore interval (no throttling).
+        # timeout; workers scan for such messages every restore interval (no throttling). A scan
+        # holds a Redis lock: kombu's default lock expiry (300 s) kept every worker from restoring
+        # anything for 5 minutes after one was SIGKILLed mid-scan. A scan takes milliseconds, and
+        # two overlapping scans restore each message once (each restore is a WATCH transaction).
         # Bounded socket waits: a frozen Redis accepts connections (the kernel does) but never
         # answers, and without a timeout a publish waits as long as it stays frozen.
         broker_transport_options={"visibility_timeout": settings.broker_visibility_timeout,
                                   "unacked_restore_interval": settings.broker_restore_interval_seconds,
                                   "unacked_restore_throttle": 1,
+                                  "unacked_mutex_expire": 10,
                                   "socket_timeout": settings.broker_socket_timeout,
                                   "socket_connect_timeout": settings.broker_connect_timeout},
         broker_connection_timeout=settings.broker_connect_timeout,
