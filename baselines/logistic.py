@@ -15,6 +15,8 @@ import math
 
 import numpy as np
 
+from . import fpmath
+
 MAX_NEWTON_STEPS = 100
 STEP_TOL = 1e-12  # stop when no parameter moves by more than this (relative to 1 + |value|)
 
@@ -34,7 +36,7 @@ def _sigmoid(z: np.ndarray) -> np.ndarray:
 def _objective(z: np.ndarray, y: np.ndarray, coef: np.ndarray, c: float) -> float:
     # log(1 + exp(-t z)) with t = +-1, written to not overflow; the penalty excludes the intercept.
     t = np.where(y, z, -z)
-    loss = np.maximum(-t, 0.0) + np.log1p(np.exp(-np.abs(t)))
+    loss = np.maximum(-t, 0.0) + fpmath.log1p(fpmath.exp(-np.abs(t)))
     return c * float(np.sum(loss)) + 0.5 * float(np.sum(coef * coef))
 
 

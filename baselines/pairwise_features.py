@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from . import fpmath
+
 SPATIAL_DIM = 9
 TEMPORAL_DIM = 10
 UNARY_DIM = 2
@@ -12,7 +14,7 @@ UNARY_DIM = 2
 
 def _logit(p: np.ndarray) -> np.ndarray:
     p = np.clip(p, 1e-6, 1 - 1e-6)
-    return np.log(p) - np.log1p(-p)
+    return fpmath.log(p) - fpmath.log1p(-p)
 
 
 def unary_features(score: np.ndarray) -> np.ndarray:

@@ -23,6 +23,8 @@ from scipy.spatial import cKDTree
 
 from evaluator.pose3d.skeletons import SKELETONS
 
+from .. import fpmath
+
 ELEVATIONS_DEG = np.arange(0.0, 61.0, 15.0)
 AZIMUTHS_DEG = np.arange(0.0, 360.0, 15.0)
 UP = np.array([0.0, 1.0, 0.0])
@@ -41,7 +43,7 @@ def facing_angles(poses: np.ndarray, skeleton: str) -> np.ndarray:
     across = (poses[:, left] - poses[:, right]).sum(axis=1)
     across[:, 1] = 0.0
     forward = np.cross(across, UP)
-    return np.arctan2(forward[:, 2], forward[:, 0])
+    return fpmath.arctan2(forward[:, 2], forward[:, 0])
 
 
 def yaw_rotations(psi: np.ndarray) -> np.ndarray:

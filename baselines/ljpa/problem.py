@@ -6,13 +6,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .. import fpmath
+
 PROB_CLIP = 1e-6
 
 
 def cost_from_probability(p: np.ndarray) -> np.ndarray:
     """``log((1 - p) / p)``, with p clipped to [1e-6, 1 - 1e-6] so costs stay finite."""
     p = np.clip(np.asarray(p, dtype=np.float64), PROB_CLIP, 1.0 - PROB_CLIP)
-    return np.log1p(-p) - np.log(p)
+    return fpmath.log1p(-p) - fpmath.log(p)
 
 
 @dataclass(frozen=True, eq=False)

@@ -16,6 +16,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .. import fpmath
+
 # PoseTrack videos are mostly 16:9 at these sizes (YouTube sources).
 IMAGE_SIZES = ((1280, 720), (1920, 1080), (854, 480), (1280, 720), (640, 360))
 FPS = 25.0
@@ -38,7 +40,7 @@ class CameraPath:
         # Zoom: half of the shots zoom smoothly in or out by up to 35%.
         zoom_amount = rng.uniform(-0.35, 0.35) if rng.random() < 0.5 else 0.0
         ramp = np.clip((t - t[-1] * rng.uniform(0, 0.5)) / max(t[-1] * 0.5, 1e-6), 0, 1)
-        focal = f0 * (1 + zoom_amount * (3 * ramp**2 - 2 * ramp**3))
+        focal = f0 * (1 + zoom_amount * (3 * ramp**2 - 2 * fpmath.power(ramp, 3.0)))
         # Pan: a slow sweep (following people) plus drift.
         pan_rate = rng.normal(0, 0.08) if rng.random() < 0.6 else 0.0
         pan = pan_rate * t + 0.02 * np.sin(2 * np.pi * rng.uniform(0.05, 0.2) * t + rng.uniform(0, 6))

@@ -40,6 +40,7 @@ import numpy as np
 
 from evaluator.joints import JOINT_INDEX, MIRROR, NUM_JOINTS
 
+from .. import fpmath
 from ..evidence import MAX_CORRESPONDENCE_GAP, Evidence, quantise_cue
 from .scene import Scene
 
@@ -55,7 +56,7 @@ MIN_CORRESPONDENCE = 0.05  # weaker cues are noise (DeepMatching finds no suppor
 
 
 def _sigmoid(x):
-    return 1.0 / (1.0 + np.exp(-x))
+    return 1.0 / (1.0 + fpmath.exp(-x))
 
 
 def _small_factor(s):
@@ -92,7 +93,7 @@ def _candidates(scene: Scene, rng: np.random.Generator) -> Candidates:
     occ = scene.occluded[f, p, j].astype(np.float64)
     small = _small_factor(s)
     detected = rng.random(f.size) < DETECT[j] * np.where(occ > 0, 0.7, 1.0) * small
-    difficulty = np.exp(rng.normal(0, 0.3, size=scene.present.shape))[f, p]
+    difficulty = fpmath.exp(rng.normal(0, 0.3, size=scene.present.shape))[f, p]
     sigma = np.hypot(SIGMA[j] * s * (1 + 0.8 * occ) * difficulty, 1.5)
     gross = rng.random(f.size) < np.where(occ > 0, 0.08, 0.03)
     sigma = np.where(gross, 4 * sigma, sigma)
@@ -293,7 +294,7 @@ def _correspondences(scene: Scene, cand: Candidates, rng: np.random.Generator):
             0, None,
         ).prod(1)
         iou = overlap / (side[a] ** 2 + side[b] ** 2 - overlap)
-        q = 0.9 * 0.93 ** (gap - 1) * np.where((kind[a] == OCCLUDED_JOINT) | (kind[b] == OCCLUDED_JOINT), 0.6, 1.0)
+        q = 0.9 * fpmath.power(0.93, gap - 1.0) * np.where((kind[a] == OCCLUDED_JOINT) | (kind[b] == OCCLUDED_JOINT), 0.6, 1.0)
         q = q * np.where((kind[a] == CLUTTER) | (kind[b] == CLUTTER), 0.5, 1.0)
         q = np.where(same_shot[ia], q, 0.08)
         value = iou * q * rng.uniform(0.75, 1.0, a.size) + rng.normal(0, 0.03, a.size)

@@ -12,12 +12,14 @@ frames of its own shot while in front of the camera.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from evaluator.joints import JOINT_INDEX
 
+from .. import fpmath
 from .camera import FPS, IMAGE_SIZES, CameraPath
 from .motion import ACTIVITIES, ACTIVITY_WEIGHTS, MOVING, activity_motion
 from .occlusion import occlusion_flags
@@ -132,10 +134,10 @@ def _sample_shot(rng, T, image_size, spec: SceneSpec):
     n = min(hi, int(rng.triangular(lo, lo + 0.25 * (hi - lo), hi + 1)))
     n_groups = int(rng.integers(1, 5))
     group_u = rng.uniform(0.15, 0.85, n_groups) * width
-    group_depth = np.exp(rng.uniform(np.log(3.5), np.log(14.0), n_groups))
+    group_depth = fpmath.exp(rng.uniform(math.log(3.5), math.log(14.0), n_groups))
     for _ in range(n):
         g = int(rng.integers(n_groups))
-        depth = float(np.clip(group_depth[g] * np.exp(rng.normal(0, 0.2)), 2.5, 20.0))
+        depth = float(np.clip(group_depth[g] * math.exp(rng.normal(0, 0.2)), 2.5, 20.0))
         activity = str(rng.choice(ACTIVITIES, p=ACTIVITY_WEIGHTS))
         u = group_u[g] + rng.normal(0, 0.16 * width)
         t_mid = int(rng.integers(0, T))
@@ -218,8 +220,8 @@ def sample_scene(rng: np.random.Generator, spec: SceneSpec) -> Scene:
         yaw = np.stack([p.yaw for p in people], 1)
         root_x = world[:, :, [J["right_hip"], J["left_hip"]], 0].mean(-1)
         root_z = world[:, :, [J["right_hip"], J["left_hip"]], 2].mean(-1)
-        ray = np.arctan2(root_x, root_z) + cam.pan[:, None]
-        yaw_to_camera[s:e, cols] = np.abs(np.angle(np.exp(1j * (yaw - ray - np.pi))))
+        ray = fpmath.arctan2(root_x, root_z) + cam.pan[:, None]
+        yaw_to_camera[s:e, cols] = np.abs(fpmath.wrapped_angle(yaw - ray - np.pi))
         shot_of_person[cols] = shot
         crowd = np.array([p.crowd for p in people])
         crowd_group[cols] = np.where(crowd, shot, -1)
