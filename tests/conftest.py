@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import gc
 import os
 from pathlib import Path
 
@@ -15,9 +16,55 @@ DATA_ROOT = REPO_ROOT / "tests" / "data"
 os.environ.setdefault("NUMBA_CACHE_DIR", str(REPO_ROOT / ".venv" / "numba-cache"))
 
 
+# The suite's processes keep many long-lived objects (apps, clients, compiled kernels), which the
+# default thresholds walk again every few hundred allocations: a tenth of the in-process tests'
+# CPU time (tests/test_security_access.py and two parser files: 50.6 s -> 45.5 s user).
+gc.set_threshold(100_000, 50, 100)
+
+
 def data_path(*parts: str) -> Path:
     """Path inside ``tests/data``. The data is part of the repository, so a missing path is an error."""
     path = DATA_ROOT.joinpath(*parts)
     if not path.exists():
         raise FileNotFoundError(f"test data missing from the repository: {path}")
     return path
+
+
+# --- longest files first ---------------------------------------------------------------------
+# scripts/test spreads whole files over processes (xdist --dist loadfile), handing them out in
+# collection order; a few files wait on servers for a minute or more, and started last they ran
+# alone for the last two minutes of the run. Each run records every file's time in pytest's cache
+# and the next run collects the longest first (longest-processing-time scheduling); without a
+# record (a fresh clone) the order is pytest's.
+DURATIONS_KEY = "posetrack/file-seconds"
+
+
+def pytest_collection_modifyitems(session, config, items):
+    cache = getattr(config, "cache", None)
+    seconds = cache.get(DURATIONS_KEY, {}) if cache is not None else {}
+    if not seconds:
+        return
+    first_seen = {}
+    for index, item in enumerate(items):
+        first_seen.setdefault(item.nodeid.split("::", 1)[0], index)
+    items.sort(key=lambda item: (-seconds.get(item.nodeid.split("::", 1)[0], 0.0),
+                                 first_seen[item.nodeid.split("::", 1)[0]]))
+
+
+_file_seconds: dict[str, float] = {}  # this run's time per file (setup, call and teardown)
+
+
+def pytest_runtest_logreport(report):
+    # With xdist, the controller's hook sees every phase of every worker's tests.
+    path = report.nodeid.split("::", 1)[0]
+    _file_seconds[path] = _file_seconds.get(path, 0.0) + report.duration
+
+
+def pytest_sessionfinish(session, exitstatus):
+    config = session.config
+    cache = getattr(config, "cache", None)
+    if cache is None or hasattr(config, "workerinput") or not _file_seconds:  # xdist workers: the controller records
+        return
+    seconds = dict(cache.get(DURATIONS_KEY, {}))
+    seconds.update({path: round(total, 2) for path, total in _file_seconds.items()})
+    cache.set(DURATIONS_KEY, seconds)
