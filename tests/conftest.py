@@ -34,16 +34,20 @@ def data_path(*parts: str) -> Path:
 # scripts/test spreads whole files over processes (xdist --dist loadfile), handing them out in
 # collection order; a few files wait on servers for a minute or more, and started last they ran
 # alone for the last two minutes of the run. Each run records every file's time in pytest's cache
-# and the next run collects the longest first (longest-processing-time scheduling); without a
-# record (a fresh clone) the order is pytest's.
+# and the next run collects the longest first (longest-processing-time scheduling). A fresh clone
+# has no record and uses tests/file_seconds.json, a copy of one (refresh it with
+# `cp .pytest_cache/v/posetrack/file-seconds tests/file_seconds.json`).
 DURATIONS_KEY = "posetrack/file-seconds"
+COMMITTED_DURATIONS = REPO_ROOT / "tests" / "file_seconds.json"
 
 
 def pytest_collection_modifyitems(session, config, items):
+    import json
+
     cache = getattr(config, "cache", None)
     seconds = cache.get(DURATIONS_KEY, {}) if cache is not None else {}
-    if not seconds:
-        return
+    if not seconds and COMMITTED_DURATIONS.is_file():
+        seconds = json.loads(COMMITTED_DURATIONS.read_text())
     first_seen = {}
     for index, item in enumerate(items):
         first_seen.setdefault(item.nodeid.split("::", 1)[0], index)
