@@ -24,7 +24,14 @@ bearer = HTTPBearer(auto_error=False, scheme_name="token", bearerFormat="pt_..."
 Credentials = Annotated[HTTPAuthorizationCredentials | None, Depends(bearer)]
 
 
-def runtime(request: Request) -> Runtime:
+async def runtime(request: Request) -> Runtime:
+    """The dependency. Async on purpose: FastAPI runs a sync dependency in the request thread
+    pool, and a leaderboard read (whose route needs nothing else) must not wait for a thread
+    while uploads hold them."""
+    return runtime_of(request)
+
+
+def runtime_of(request: Request) -> Runtime:
     return request.app.state.runtime
 
 
@@ -37,7 +44,7 @@ def _authorization(request: Request, credentials: HTTPAuthorizationCredentials |
 
 
 def _authenticate(request: Request, authorization: str | None) -> Principal:
-    with runtime(request).db.read_session() as session:
+    with runtime_of(request).db.read_session() as session:
         return auth_limits.authenticate(session, authorization)
 
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import asyncio
+import contextvars
 import time
 from typing import Annotated
 
@@ -89,7 +90,7 @@ def quota(challenge: str, task: str, split: str, rt: Annotated[Runtime, Depends(
           response_model=schemas.SubmissionAccepted,
           responses={202: {"headers": schemas.REPLAYED}, **AUTHENTICATED, **errors(403, 409),
                      **errors(422, examples=schemas.UPLOAD_INVALID)})
-def submit(challenge: str, task: str, split: str, rt: Annotated[Runtime, Depends(runtime)],
+async def submit(challenge: str, task: str, split: str, rt: Annotated[Runtime, Depends(runtime)],
            caller: Annotated[Principal, Depends(principal)],
            file: Annotated[UploadFile, File(description=".zip of per-sequence JSON files, or one .json")],
            method_name: Annotated[str, Form(examples=["My tracker"])],
@@ -103,15 +104,19 @@ def submit(challenge: str, task: str, split: str, rt: Annotated[Runtime, Depends
                                                           "submission the first upload created")] = None):
     rt.limiter.check(f"user:{caller.user_id}")
     card = submissions.MethodCard(method_name, description, paper_url, code_url, extra_data, public)
-    if rt.settings.resolved_intake_processes > 0:  # everything but receiving it, in an intake process
-        accepted = intake.accept(rt.settings, caller, (challenge, task, split), file.file, file.filename or "upload",
+
+    def accept():
+        if rt.settings.resolved_intake_processes > 0:  # everything but receiving it, in an intake process
+            return intake.accept(rt.settings, caller, (challenge, task, split), file.file, file.filename or "upload",
                                  card, is_baseline=is_baseline, idempotency_key=idempotency_key)
-    else:
         with rt.db.read_session() as session:
             ref = catalog.find_split(session, challenge, task, split)
-        accepted = submissions.accept_upload(rt.db, rt.settings, rt.dispatcher, caller, ref, file.file,
-                                             file.filename or "upload", card, is_baseline=is_baseline,
-                                             idempotency_key=idempotency_key)
+        return submissions.accept_upload(rt.db, rt.settings, rt.dispatcher, caller, ref, file.file,
+                                         file.filename or "upload", card, is_baseline=is_baseline,
+                                         idempotency_key=idempotency_key)
+
+    accepted = await asyncio.get_running_loop().run_in_executor(rt.upload_pool, contextvars.copy_context().run,
+                                                                accept)
     return json_response({"id": accepted.id, "status": accepted.status}, 202,
                          headers={"Idempotent-Replayed": "true"} if accepted.replayed else None)
 

@@ -47,10 +47,17 @@ class Runtime:
     # Leaderboard renders and refreshes run here, never on the event loop (they wait for the
     # database) and not in the request thread pool (uploads may fill it).
     board_pool: ThreadPoolExecutor | None = None
+    # Uploads are stored and handed to the intake here: a few threads keep the intake processes
+    # busy, and the rest of the uploads wait on the event loop, not in the request thread pool
+    # (40 threads), where they used to hold every thread for seconds and stall the sync routes.
+    upload_pool: ThreadPoolExecutor | None = None
 
     def __post_init__(self):
         if self.board_pool is None:
             self.board_pool = ThreadPoolExecutor(max_workers=2, thread_name_prefix="leaderboard")
+        if self.upload_pool is None:
+            self.upload_pool = ThreadPoolExecutor(max_workers=max(4, 2 * self.settings.resolved_intake_processes),
+                                                  thread_name_prefix="upload")
         if self.leaderboards is None:
             self.leaderboards = LeaderboardCache(self.settings.leaderboard_cache_seconds,
                                                  self.settings.leaderboard_stale_seconds,
