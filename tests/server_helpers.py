@@ -63,6 +63,23 @@ def _skip_unavailable(context):
         yield value
 
 
+def run_cli_here(args: list[str], env: dict) -> subprocess.CompletedProcess:
+    """:func:`run_cli` without the process: the same ``posetrack-server`` command (click, its
+    settings from ``env``'s ``POSETRACK_*`` variables) run in this process. For the set-up steps
+    of the service tests (migrate, create-user, load-gt): a process start costs about 1 s of CPU,
+    and tests/test_server_cli.py runs the commands themselves as processes."""
+    import os
+
+    from click.testing import CliRunner
+
+    from server.cli import cli
+
+    ours = {k: v for k, v in env.items() if k.startswith("POSETRACK_")}
+    others = {k: None for k in os.environ if k.startswith("POSETRACK_") and k not in ours}
+    result = CliRunner().invoke(cli, args, env={**others, **ours}, catch_exceptions=False)
+    return subprocess.CompletedProcess(["posetrack-server", *args], result.exit_code, result.stdout, result.stderr)
+
+
 def evaluation_shape(env: dict, submission_id: int) -> tuple[str, int | None, int]:
     """(status, chunks_total, chunks_done) of the submission's newest evaluation, as the database
     holds them: ``chunks_total`` is None for one ``server.evaluate`` task and the chunk count for a

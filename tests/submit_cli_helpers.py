@@ -8,7 +8,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-from server_helpers import REPO_ROOT, run_cli
+from server_helpers import REPO_ROOT, run_cli_here
 
 
 class Participant:
@@ -41,10 +41,10 @@ def ok(done: subprocess.CompletedProcess) -> subprocess.CompletedProcess:
 def setup_server(env: dict, basic: Path) -> str:
     """A user and the conformance GT as val (downloadable) and test of challenge ``conf``,
     protocol poseval (so ``validate`` has to learn the protocol from the server). The token."""
-    created = run_cli(["create-user", "alice", "--team", "team-a"], env)
+    created = run_cli_here(["create-user", "alice", "--team", "team-a"], env)
     assert created.returncode == 0, created.stderr
     for split in ("val", "test"):
-        loaded = run_cli(["load-gt", "--challenge", "conf", "--task", "pose-tracking", "--split", split,
+        loaded = run_cli_here(["load-gt", "--challenge", "conf", "--task", "pose-tracking", "--split", split,
                           "--protocol", "poseval", str(basic / "gt")], env)
         assert loaded.returncode == 0, loaded.stderr
     return created.stdout.strip().splitlines()[-1]

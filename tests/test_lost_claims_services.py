@@ -26,7 +26,7 @@ from server_helpers import (
     fresh_postgres_database,
     fresh_redis_db,
     offline_results,
-    run_cli,
+    run_cli_here,
     server_env,
     submit,
     wait_status,
@@ -52,10 +52,10 @@ def many(tmp_path_factory):
 
 
 def _prepare(env, many) -> str:
-    assert run_cli(["migrate"], env).returncode == 0
-    created = run_cli(["create-user", "carol", "--team", "team-c"], env)
+    assert run_cli_here(["migrate"], env).returncode == 0
+    created = run_cli_here(["create-user", "carol", "--team", "team-c"], env)
     assert created.returncode == 0, created.stderr
-    loaded = run_cli(["load-gt", "--challenge", "lost", "--task", "pose-tracking", "--split", "test",
+    loaded = run_cli_here(["load-gt", "--challenge", "lost", "--task", "pose-tracking", "--split", "test",
                       str(many / "gt")], env)
     assert loaded.returncode == 0, loaded.stderr
     return created.stdout.strip().splitlines()[-1]

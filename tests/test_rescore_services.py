@@ -26,6 +26,7 @@ from server_helpers import (
     fresh_redis_db,
     offline_results,
     run_cli,
+    run_cli_here,
     server_env,
     submit,
     wait_status,
@@ -108,12 +109,12 @@ def test_gt_reload_and_evaluator_bump_rescore_everything_once(tmp_path, medium):
     with fresh_postgres_database() as database_url, fresh_redis_db() as broker:
         env = server_env(tmp_path, database_url, broker, sweep_interval_seconds=1, daily_quota=100,
                          write_rate_per_minute=0)
-        assert run_cli(["migrate"], env).returncode == 0
-        created = run_cli(["create-user", "root", "--team", "hosts", "--admin"], env)
+        assert run_cli_here(["migrate"], env).returncode == 0
+        created = run_cli_here(["create-user", "root", "--team", "hosts", "--admin"], env)
         admin_token = created.stdout.strip().splitlines()[-1]
-        token = run_cli(["create-user", "carol", "--team", "team-c"], env).stdout.strip().splitlines()[-1]
+        token = run_cli_here(["create-user", "carol", "--team", "team-c"], env).stdout.strip().splitlines()[-1]
         for challenge, gt in (("big", medium / "gt"), ("small", basic / "gt")):
-            loaded = run_cli(["load-gt", "--challenge", challenge, "--task", "pose-tracking", "--split", "test",
+            loaded = run_cli_here(["load-gt", "--challenge", challenge, "--task", "pose-tracking", "--split", "test",
                               str(gt)], env)
             assert loaded.returncode == 0, loaded.stderr
         admin = {"Authorization": f"Bearer {admin_token}"}

@@ -13,7 +13,7 @@ from server_helpers import (
     fresh_postgres_database,
     fresh_redis_db,
     normalised,
-    run_cli,
+    run_cli_here,
     server_env,
     submit,
     wait_status,
@@ -30,14 +30,14 @@ def stack(tmp_path_factory, data):
     with fresh_postgres_database() as database_url, fresh_redis_db() as broker:
         env = server_env(data_dir, database_url, broker, chord_min_sequences=1, chord_chunk_sequences=1,
                          daily_quota=100, write_rate_per_minute=0)
-        assert run_cli(["migrate"], env).returncode == 0
+        assert run_cli_here(["migrate"], env).returncode == 0
         tokens = {}
         for name, extra in (("carol", []), ("root", ["--admin"])):
-            created = run_cli(["create-user", name, "--team", f"team-{name}", *extra], env)
+            created = run_cli_here(["create-user", name, "--team", f"team-{name}", *extra], env)
             assert created.returncode == 0, created.stderr
             tokens[name] = created.stdout.strip().splitlines()[-1]
         for task in TASKS:
-            loaded = run_cli(["load-gt", "--challenge", CHALLENGE, "--task", task, "--split", "test",
+            loaded = run_cli_here(["load-gt", "--challenge", CHALLENGE, "--task", task, "--split", "test",
                               str(data[(task, "test")] / "gt")], env)
             assert loaded.returncode == 0, loaded.stderr
         with celery_worker(env, data_dir / "worker.log") as worker, \

@@ -18,7 +18,7 @@ from server_helpers import (
     fresh_postgres_database,
     fresh_redis_db,
     offline_results,
-    run_cli,
+    run_cli_here,
     server_env,
     submit,
     wait_status,
@@ -52,8 +52,8 @@ def stack(tmp_path_factory, basic, two_sequences):
     with fresh_postgres_database() as database_url, fresh_redis_db() as broker:
         env = server_env(data_dir, database_url, broker, chord_min_sequences=3, chord_chunk_sequences=2, daily_quota=100,
                          write_rate_per_minute=0)
-        assert run_cli(["migrate"], env).returncode == 0
-        created = run_cli(["create-user", "carol", "--team", "team-c"], env)
+        assert run_cli_here(["migrate"], env).returncode == 0
+        created = run_cli_here(["create-user", "carol", "--team", "team-c"], env)
         assert created.returncode == 0, created.stderr
         token = created.stdout.strip().splitlines()[-1]
         for args in (["--challenge", "conf", "--task", "pose-tracking", "--split", "test", "--protocol", "poseval",
@@ -61,7 +61,7 @@ def stack(tmp_path_factory, basic, two_sequences):
                      ["--challenge", "conf", "--task", "pose-estimation", "--split", "test", "--protocol", "poseval",
                       str(basic / "gt")],
                      ["--challenge", "small", "--task", "pose-tracking", "--split", "test", str(two_sequences / "gt")]):
-            loaded = run_cli(["load-gt", *args], env)
+            loaded = run_cli_here(["load-gt", *args], env)
             assert loaded.returncode == 0, loaded.stderr
         with celery_worker(env, data_dir / "worker.log") as worker, \
                 api_server(env, data_dir / "api.log", embedded=False) as base, httpx.Client(timeout=30) as client:

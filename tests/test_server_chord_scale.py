@@ -18,7 +18,7 @@ from server_helpers import (
     fresh_postgres_database,
     fresh_redis_db,
     normalised,
-    run_cli,
+    run_cli_here,
     server_env,
     submit,
     wait_status,
@@ -62,11 +62,11 @@ def test_a_chord_over_1700_sequences_equals_the_single_task_result(scaled, tmp_p
     assert defaults.chord_min_sequences <= SEQUENCES  # the default configuration takes the chord path
     with fresh_postgres_database() as database_url, fresh_redis_db() as broker:
         env = server_env(tmp_path / "data", database_url, broker, write_rate_per_minute=0)
-        assert run_cli(["migrate"], env).returncode == 0
-        created = run_cli(["create-user", "erin", "--team", "team-e"], env)
+        assert run_cli_here(["migrate"], env).returncode == 0
+        created = run_cli_here(["create-user", "erin", "--team", "team-e"], env)
         assert created.returncode == 0, created.stderr
-        loaded = run_cli(["load-gt", "--challenge", "scale", "--task", "pose-tracking", "--split", "val", str(gt)], env,
-                         timeout=300)
+        loaded = run_cli_here(["load-gt", "--challenge", "scale", "--task", "pose-tracking", "--split", "val", str(gt)],
+                              env)
         assert loaded.returncode == 0, loaded.stderr
         token = created.stdout.strip().splitlines()[-1]
         with celery_worker(env, tmp_path / "worker.log", concurrency=2), \

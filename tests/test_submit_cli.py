@@ -22,7 +22,7 @@ from server_helpers import (
     api_server,
     normalised,
     offline_results,
-    run_cli,
+    run_cli_here,
     server_env,
     shifted_3d,
     submit,
@@ -74,12 +74,12 @@ def embedded(tmp_path_factory, basic):
     data_dir = tmp_path_factory.mktemp("submit-embedded")
     env = server_env(data_dir, embedded="true", write_rate_per_minute=0, daily_quota=20)
     token = setup_server(env, basic)
-    admin = run_cli(["create-user", "host", "--team", "hosts", "--admin"], env)
+    admin = run_cli_here(["create-user", "host", "--team", "hosts", "--admin"], env)
     assert admin.returncode == 0, admin.stderr
     body = synth3d_split("body-3d", data_dir / "body3d", seed=2, sequences=2, frames=10)
     for args in (["--challenge", "tight", "--task", "pose-tracking", "--split", "test", str(basic / "gt")],
                  ["--challenge", "three", "--task", "body-3d", "--split", "val", str(body / "gt")]):
-        loaded = run_cli(["load-gt", *args], env)
+        loaded = run_cli_here(["load-gt", *args], env)
         assert loaded.returncode == 0, loaded.stderr
     with api_server(env, data_dir / "api.log", embedded=True) as base:
         yield {"base": base, "token": token, "admin_token": admin.stdout.strip().splitlines()[-1],

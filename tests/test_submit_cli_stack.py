@@ -23,7 +23,7 @@ from server_helpers import (
     fresh_postgres_database,
     fresh_redis_db,
     offline_results,
-    run_cli,
+    run_cli_here,
     server_env,
 )
 from submit_cli_helpers import Participant, ok, setup_server
@@ -108,7 +108,7 @@ def test_celery_stack_submit_to_leaderboard(tmp_path_factory, basic, tmp_path):
     data_dir = tmp_path_factory.mktemp("submit-celery")
     with fresh_postgres_database() as database_url, fresh_redis_db() as broker:
         env = server_env(data_dir, database_url, broker, write_rate_per_minute=0)
-        assert run_cli(["migrate"], env).returncode == 0
+        assert run_cli_here(["migrate"], env).returncode == 0
         token = setup_server(env, basic)
         with celery_worker(env, data_dir / "worker.log"), api_server(env, data_dir / "api.log", embedded=False) as base:
             person = Participant(tmp_path / "home")

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import io
 import re
+import time
 import zipfile
 import zlib
 from collections import deque
@@ -129,8 +130,14 @@ def app(tmp_path_factory):
                                   paper_url="https://example.org/paper")
                 assert response.status_code == 202, response.text
                 env.ids[(task, who)] = response.json()["id"]
-        for submission_id in env.ids.values():
-            wait_status(env.client, "", submission_id, timeout=120, token=env.admin_token)
+        for key, submission_id in env.ids.items():
+            view = wait_status(env.client, "", submission_id, timeout=120, token=env.admin_token)
+            assert view["status"] == "finished", (key, view)
+        for task in TASKS:  # a board section built before the last result is served, marked as
+            deadline = time.monotonic() + 60  # updating, while its rebuild runs (slow on a busy machine)
+            while 'class="updating"' in env.client.get(f"/challenges/{CHALLENGE}?task={task}&split=test").text:
+                assert time.monotonic() < deadline, f"the {task} board stayed 'updating' for 60 s"
+                time.sleep(0.05)
         env.root = root
         yield env
 
@@ -170,7 +177,7 @@ def test_every_page_is_valid_html_and_every_internal_link_returns_200(app):
             if target.netloc == "testserver" and local not in seen:
                 queue.append(local)
     # index, 2 boards x every column x both directions, 6 submissions, token and submit forms
-    assert checked >= 50, checked
+    assert checked >= 50, (checked, sorted(seen))
     app.client.cookies.clear()
 
 
