@@ -138,13 +138,12 @@ async def paced_board(board: Board, rate: float, duration: float) -> tuple[list[
     return latencies, statuses, time.perf_counter() - t0
 
 
-def upload(base: str, token: str, payload: bytes, name: str) -> tuple[float, int, int | None, float]:
+def upload(client: httpx.Client, base: str, token: str, payload: bytes, name: str) -> tuple[float, int, int | None, float]:
     """(request latency, status, submission id, start time)."""
     started = time.perf_counter()
-    with httpx.Client(timeout=300) as client:
-        response = client.post(f"{base}/api/v1/challenges/{CHALLENGE}/tasks/{TASK}/splits/{SPLIT}/submissions",
-                               headers={"Authorization": f"Bearer {token}"}, data={"method_name": name},
-                               files={"file": ("submission.zip", payload)})
+    response = client.post(f"{base}/api/v1/challenges/{CHALLENGE}/tasks/{TASK}/splits/{SPLIT}/submissions",
+                           headers={"Authorization": f"Bearer {token}"}, data={"method_name": name},
+                           files={"file": ("submission.zip", payload)})
     body = response.json() if response.status_code == 202 else {}
     return time.perf_counter() - started, response.status_code, body.get("id"), started
 
@@ -200,8 +199,11 @@ def api_cpu(port: int, api_processes: int) -> tuple[float, float]:
 def upload_burst(base: str, token: str, payload: bytes, count: int, drain_timeout: float) -> tuple[list, dict]:
     """In the client process: ``count`` uploads at once (a thread and a connection each), then
     poll them until evaluated. Returns (upload results, {id: (status, time seen terminal)})."""
-    with ThreadPoolExecutor(max_workers=count) as pool:
-        futures = [pool.submit(upload, base, token, payload, f"load {i}") for i in range(count)]
+    # One client for all threads (a connection each): a client per upload built an SSL context
+    # each, about 1 s of CPU for 50, taken from the two cores the server runs on.
+    limits = httpx.Limits(max_connections=count, max_keepalive_connections=count)
+    with httpx.Client(timeout=300, limits=limits) as client, ThreadPoolExecutor(max_workers=count) as pool:
+        futures = [pool.submit(upload, client, base, token, payload, f"load {i}") for i in range(count)]
         results = [f.result() for f in futures]
     done = wait_finished(base, token, [r[2] for r in results if r[2] is not None], drain_timeout)
     return results, done
@@ -229,7 +231,8 @@ def run(args) -> dict:
                 celery_worker(env, work / "worker.log", concurrency=2):
             board = Board(base)
             # 1. reference on the idle server
-            ref_upload, status, ref_id, ref_start = upload(base, token, payload, "reference")
+            with httpx.Client(timeout=300) as client:
+                ref_upload, status, ref_id, ref_start = upload(client, base, token, payload, "reference")
             assert status == 202, status
             ref_done = wait_finished(base, token, [ref_id], 120)
             ref_finish = ref_done[ref_id][1] - ref_start if ref_id in ref_done else float("nan")
