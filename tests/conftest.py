@@ -33,10 +33,12 @@ def data_path(*parts: str) -> Path:
 # --- longest files first ---------------------------------------------------------------------
 # scripts/test spreads whole files over processes (xdist --dist loadfile), handing them out in
 # collection order; a few files wait on servers for a minute or more, and started last they ran
-# alone for the last two minutes of the run. Each run records every file's time in pytest's cache
-# and the next run collects the longest first (longest-processing-time scheduling). A fresh clone
-# has no record and uses tests/file_seconds.json, a copy of one (refresh it with
-# `cp .pytest_cache/v/posetrack/file-seconds tests/file_seconds.json`).
+# alone for the last two minutes of the run. So files are collected longest first (longest-
+# processing-time scheduling), by the times in tests/file_seconds.json, the same order on every
+# machine. A file it does not list takes its time from pytest's cache, where every run records
+# each file's time. The record of a cold run (numba compiling, a new .venv) is not a good order:
+# a clone's second run ordered by it took 6 min 14 s, by the committed times 5 min 1 s. Refresh
+# the committed times from a warm run: `cp .pytest_cache/v/posetrack/file-seconds tests/file_seconds.json`.
 DURATIONS_KEY = "posetrack/file-seconds"
 COMMITTED_DURATIONS = REPO_ROOT / "tests" / "file_seconds.json"
 
@@ -45,9 +47,11 @@ def pytest_collection_modifyitems(session, config, items):
     import json
 
     cache = getattr(config, "cache", None)
-    seconds = cache.get(DURATIONS_KEY, {}) if cache is not None else {}
-    if not seconds and COMMITTED_DURATIONS.is_file():
-        seconds = json.loads(COMMITTED_DURATIONS.read_text())
+    seconds = dict(cache.get(DURATIONS_KEY, {})) if cache is not None else {}
+    if COMMITTED_DURATIONS.is_file():
+        seconds.update(json.loads(COMMITTED_DURATIONS.read_text()))
+    if not seconds:
+        return
     first_seen = {}
     for index, item in enumerate(items):
         first_seen.setdefault(item.nodeid.split("::", 1)[0], index)
