@@ -1,12 +1,13 @@
 """exp, log, log1p, arctan2 and power with the same bits on every x86-64 CPU.
 
 numpy chooses its float64 loops for these functions by the CPU it runs on: with AVX-512 it uses
-SVML-derived kernels whose last bit differs from the C library's on 0.2-10 % of the inputs
-(``tests/test_fpmath.py`` measures it), without AVX-512 it calls the C library. The synthetic
-benchmark and the baselines must be the same files on every machine, so they call these instead:
-the C library's function (glibc's libm, what :mod:`math` calls) on each element, compiled with
-numba, about 5x slower than numpy's SIMD loop and 20x faster than a Python loop. ``sin``, ``cos``,
-``tanh``, ``sqrt`` and ``hypot`` were measured CPU-independent and stay numpy's.
+SVML-derived kernels whose last bit differs from the C library's on some of the inputs, without
+AVX-512 it calls the C library (``python bench/fpmath_cpu.py`` prints how often they differ on
+the machine it runs on, and what these functions cost against numpy's). The synthetic benchmark
+and the baselines must be the same files on every machine, so they call these instead: the C
+library's function (glibc's libm, what :mod:`math` calls) on each element, compiled with numba.
+``tests/test_fpmath.py`` checks the bits against :mod:`math` and keeps numpy's versions out of
+``baselines/``.
 """
 
 from __future__ import annotations

@@ -2,9 +2,10 @@
 
 from __future__ import annotations
 
-import gc
 import os
 from pathlib import Path
+
+import server  # noqa: F401  (sets the server's garbage-collector thresholds: the tests run its code)
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
 DATA_ROOT = REPO_ROOT / "tests" / "data"
@@ -14,12 +15,6 @@ DATA_ROOT = REPO_ROOT / "tests" / "data"
 # kernels takes about a minute). Set before any test module imports numba, which reads it on
 # import; inherited by the server and worker subprocesses. scripts/test sets the same directory.
 os.environ.setdefault("NUMBA_CACHE_DIR", str(REPO_ROOT / ".venv" / "numba-cache"))
-
-
-# The suite's processes keep many long-lived objects (apps, clients, compiled kernels), which the
-# default thresholds walk again every few hundred allocations: a tenth of the in-process tests'
-# CPU time (tests/test_security_access.py and two parser files: 50.6 s -> 45.5 s user).
-gc.set_threshold(100_000, 50, 100)
 
 
 def data_path(*parts: str) -> Path:
@@ -50,13 +45,12 @@ def pytest_collection_modifyitems(session, config, items):
     seconds = dict(cache.get(DURATIONS_KEY, {})) if cache is not None else {}
     if COMMITTED_DURATIONS.is_file():
         seconds.update(json.loads(COMMITTED_DURATIONS.read_text()))
-    if not seconds:
-        return
-    first_seen = {}
-    for index, item in enumerate(items):
-        first_seen.setdefault(item.nodeid.split("::", 1)[0], index)
-    items.sort(key=lambda item: (-seconds.get(item.nodeid.split("::", 1)[0], 0.0),
-                                 first_seen[item.nodeid.split("::", 1)[0]]))
+    # A stable sort: a file's tests keep their order, and files of equal time theirs.
+    items.sort(key=lambda item: -seconds.get(_file_of(item.nodeid), 0.0))
+
+
+def _file_of(nodeid: str) -> str:
+    return nodeid.split("::", 1)[0]
 
 
 _file_seconds: dict[str, float] = {}  # this run's time per file (setup, call and teardown)
@@ -64,7 +58,7 @@ _file_seconds: dict[str, float] = {}  # this run's time per file (setup, call an
 
 def pytest_runtest_logreport(report):
     # With xdist, the controller's hook sees every phase of every worker's tests.
-    path = report.nodeid.split("::", 1)[0]
+    path = _file_of(report.nodeid)
     _file_seconds[path] = _file_seconds.get(path, 0.0) + report.duration
 
 

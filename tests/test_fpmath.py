@@ -13,8 +13,8 @@ import pytest
 from baselines import fpmath
 
 BASELINES = Path(fpmath.__file__).resolve().parent
-# numpy float64 loops measured to differ from the C library with AVX-512 (bench/fpmath_cpu.py),
-# and the ones that call them (angle: arctan2).
+# numpy's float64 functions with AVX-512 (SVML-derived) loops, and np.angle, which calls arctan2;
+# bench/fpmath_cpu.py measures the ones the baselines used.
 CPU_DEPENDENT = {"exp", "exp2", "expm1", "log", "log2", "log10", "log1p", "power", "float_power", "arctan2",
                  "arctan", "arcsin", "arccos", "arcsinh", "arccosh", "arctanh", "sinh", "cosh", "tan", "cbrt",
                  "angle", "logaddexp", "logaddexp2"}
