@@ -48,16 +48,11 @@ def stack(tmp_path_factory):
         db.dispose()
 
 
-def taken_by_a_worker(broker_url: str, delivery: str) -> bool:
+def taken_by_a_worker(client, delivery: str) -> bool:
     """The message is in the broker's unacknowledged set (acks_late: a worker took it and has not
-    finished): kombu's Redis transport keeps it in the ``unacked`` hash until the ack."""
-    import redis
-
-    client = redis.Redis.from_url(broker_url)
-    try:
-        return any(f'"{delivery}"'.encode() in value for value in client.hvals("unacked"))
-    finally:
-        client.close()
+    finished): kombu's Redis transport keeps it in the ``unacked`` hash until the ack. ``client``:
+    a redis client kept open, so that polling it catches a task that runs a few tenths of a second."""
+    return any(f'"{delivery}"'.encode() in value for value in client.hvals("unacked"))
 
 
 def hold_restore_lock_as_if_killed_mid_scan(settings) -> None:
@@ -98,11 +93,15 @@ def test_worker_killed_after_taking_the_message_loses_nothing_and_writes_once(st
     response = submit(stack["client"], "", stack["token"], "f", "pose-tracking", "test", zip_folder(stack["basic"] / "pred"))
     submission_id = response.json()["id"]
     delivery = f"outbox-{submission_id}"  # one outbox row per submission here
+    import redis
+
+    broker = redis.Redis.from_url(stack["env"]["POSETRACK_BROKER_URL"])
     with celery_worker(stack["env"], stack["dir"] / "w2.log") as worker:
         deadline = time.monotonic() + 30
-        while not taken_by_a_worker(stack["env"]["POSETRACK_BROKER_URL"], delivery):
+        while not taken_by_a_worker(broker, delivery):
             assert time.monotonic() < deadline, f"no worker took {delivery} within 30 s"
-            time.sleep(0.02)
+            time.sleep(0.002)
+        broker.close()
         hold_restore_lock_as_if_killed_mid_scan(stack["settings"])
         worker.kill()
     with celery_worker(stack["env"], stack["dir"] / "w3.log"):
