@@ -9,8 +9,9 @@ separate client process, so that the 50 upload threads do not hold up the leader
 event loop, which measures.
 
 Phases
-1. reference, measured in the same run on the idle server: 200 sequential leaderboard requests,
-   and one upload (request latency and upload -> finished);
+1. reference, measured in the same run on the idle server: 200 sequential leaderboard requests
+   (one connection, each sent when the last is answered), the same open-loop reads as in phase 2
+   for 5 s, and one upload (request latency and upload -> finished);
 2. load: ``--uploads`` uploads started at once (threads, one connection each) while leaderboard
    GETs are scheduled open-loop at ``--rate`` per second for ``--duration`` seconds over 20
    keep-alive connections; a request's latency counts from its scheduled time, so queueing
@@ -20,7 +21,9 @@ Phases
 
 Prints p50/p99 of leaderboard and upload latency with their ratios to the idle reference, the
 achieved request rate, the time until all uploads were evaluated, the evaluation throughput, and
-whether the target holds (leaderboard p99 <= 50 ms and <= 5x the idle p99 of the same run).
+whether the target holds: leaderboard p99 <= 50 ms and <= 5x the p99 of the same open-loop reads
+on the idle server. (The sequential reference is printed too; it has no wake-ups, so under any
+paced load, uploads or not, its ratio is larger.)
 Exit code 1 if an upload was not evaluated or any response was an error (not for a missed target).
 
 Usage: python bench/load.py [--uploads 50] [--rate 200] [--duration 60] [--short] [--api-processes N]
@@ -59,6 +62,7 @@ REPO = Path(__file__).resolve().parent.parent
 
 CHALLENGE, TASK, SPLIT = "load", "pose-tracking", "test"
 CONNECTIONS = 20
+IDLE_PACED_SECONDS = 5.0
 
 
 def percentile(values: list[float], q: float) -> float:
@@ -112,16 +116,18 @@ async def idle_board(board: Board, count: int) -> list[float]:
     return times
 
 
-async def paced_board(board: Board, rate: float, duration: float) -> tuple[list[float], list[int], float]:
-    """Open loop: request i is due at t0 + i / rate; latency = completion - due time."""
+async def paced_board(board: Board, rate: float, duration: float) -> tuple[list[float], list[int], float, list]:
+    """Open loop: request i is due at t0 + i / rate; latency = completion - due time. Also
+    returns (due time - t0, latency) of each request, for where in the load the slow ones fall."""
     queue: asyncio.Queue = asyncio.Queue()
-    latencies, statuses = [], []
+    latencies, statuses, timeline = [], [], []
 
     async def connection():
         reader, writer = await board.connect()
         while (due := await queue.get()) is not None:
             statuses.append(await board.get(reader, writer))
             latencies.append(time.perf_counter() - due)
+            timeline.append((due - t0, latencies[-1]))
         writer.close()
 
     workers = [asyncio.create_task(connection()) for _ in range(CONNECTIONS)]
@@ -135,7 +141,16 @@ async def paced_board(board: Board, rate: float, duration: float) -> tuple[list[
     for _ in workers:
         queue.put_nowait(None)
     await asyncio.gather(*workers)
-    return latencies, statuses, time.perf_counter() - t0
+    return latencies, statuses, time.perf_counter() - t0, timeline
+
+
+def slow_by_second(timeline: list, threshold: float) -> list[list]:
+    """[[second of the load, requests over ``threshold`` s, the slowest in ms]] for seconds with any."""
+    seconds: dict[int, list[float]] = {}
+    for offset, latency in timeline:
+        if latency > threshold:
+            seconds.setdefault(int(offset), []).append(latency)
+    return [[second, len(slow), round(max(slow) * 1e3, 1)] for second, slow in sorted(seconds.items())]
 
 
 def upload(client: httpx.Client, base: str, token: str, payload: bytes, name: str) -> tuple[float, int, int | None, float]:
@@ -237,6 +252,9 @@ def run(args) -> dict:
             ref_done = wait_finished(base, token, [ref_id], 120)
             ref_finish = ref_done[ref_id][1] - ref_start if ref_id in ref_done else float("nan")
             idle = asyncio.run(idle_board(board, 200))
+            # the same open-loop reads as under load, on the idle server: what the uploads add
+            idle_paced, idle_statuses, _, _ = asyncio.run(paced_board(board, args.rate, IDLE_PACED_SECONDS))
+            assert set(idle_statuses) == {200}, sorted(set(idle_statuses))
             # 2. load; the client process is started (and its imports done) before the clock runs.
             # perf_counter is CLOCK_MONOTONIC, comparable across the two processes.
             with ProcessPoolExecutor(max_workers=1, mp_context=multiprocessing.get_context("spawn")) as client:
@@ -245,7 +263,7 @@ def run(args) -> dict:
                 cpu_before = api_cpu(port, args.api_processes)
                 t0 = time.perf_counter()
                 burst = client.submit(upload_burst, base, token, payload, args.uploads, args.drain_timeout)
-                latencies, statuses, elapsed = asyncio.run(paced_board(board, args.rate, args.duration))
+                latencies, statuses, elapsed, timeline = asyncio.run(paced_board(board, args.rate, args.duration))
                 results, done = burst.result()  # once every upload is evaluated (or the drain timed out)
                 cpu = [b - a for a, b in zip(cpu_before, api_cpu(port, args.api_processes))]
             ids = [r[2] for r in results if r[2] is not None]  # 3. drained in the client process
@@ -260,12 +278,15 @@ def run(args) -> dict:
         "board_rate_target": args.rate, "board_rate_achieved": len(latencies) / elapsed,
         "board_p50_ms": percentile(latencies, 0.5) * 1e3, "board_p99_ms": percentile(latencies, 0.99) * 1e3,
         "board_idle_p50_ms": percentile(idle, 0.5) * 1e3, "board_idle_p99_ms": percentile(idle, 0.99) * 1e3,
+        "board_idle_paced_p50_ms": percentile(idle_paced, 0.5) * 1e3,
+        "board_idle_paced_p99_ms": percentile(idle_paced, 0.99) * 1e3,
         "upload_p50_s": percentile(upload_times, 0.5), "upload_p99_s": percentile(upload_times, 0.99),
         "upload_idle_s": ref_upload,
         "finished_p50_s": percentile(to_finished, 0.5), "finished_p99_s": percentile(to_finished, 0.99),
         "all_evaluated_after_s": drained, "evaluations_per_s": finished / drained if drained == drained else 0.0,
         "reference_upload_to_finished_s": ref_finish,
         "api_serving_cpu_s": cpu[0], "api_spawned_cpu_s": cpu[1],
+        "board_over_50ms_by_second": slow_by_second(timeline, 0.05),
     }
     return summary
 
@@ -303,11 +324,17 @@ def main() -> None:
           f"{s['board_rate_achieved']:.0f}/s of {s['board_rate_target']:.0f}/s target; "
           f"p50 / p99 {s['board_p50_ms']:.1f} / {s['board_p99_ms']:.1f} ms = "
           f"{s['board_p50_ms'] / s['board_idle_p50_ms']:.1f}x / {s['board_p99_ms'] / s['board_idle_p99_ms']:.1f}x "
-          f"idle ({s['board_idle_p50_ms']:.1f} / {s['board_idle_p99_ms']:.1f} ms)")
+          f"the sequential idle reads ({s['board_idle_p50_ms']:.1f} / {s['board_idle_p99_ms']:.1f} ms)")
+    print(f"leaderboard on the idle server at the same rate ({IDLE_PACED_SECONDS:g} s, same open loop): p50 / p99 "
+          f"{s['board_idle_paced_p50_ms']:.1f} / {s['board_idle_paced_p99_ms']:.1f} ms; under load "
+          f"{s['board_p50_ms'] / s['board_idle_paced_p50_ms']:.1f}x / {s['board_p99_ms'] / s['board_idle_paced_p99_ms']:.1f}x that")
     print(f"CPU used during the load: serving process(es) {s['api_serving_cpu_s']:.1f} s, "
           f"their intake/validation processes {s['api_spawned_cpu_s']:.1f} s")
-    met = s["board_p99_ms"] <= 50 and s["board_p99_ms"] <= 5 * s["board_idle_p99_ms"]
-    print(f"target (leaderboard p99 <= 50 ms and <= 5x idle p99) {'met' if met else 'NOT met'}: "
+    slow = s["board_over_50ms_by_second"]
+    print("leaderboard requests over 50 ms by second of the load (second: count, slowest ms): "
+          + (", ".join(f"{sec}: {n}, {worst}" for sec, n, worst in slow) or "none"))
+    met = s["board_p99_ms"] <= 50 and s["board_p99_ms"] <= 5 * s["board_idle_paced_p99_ms"]
+    print(f"target (leaderboard p99 <= 50 ms and <= 5x the idle p99 at the same rate) {'met' if met else 'NOT met'}: "
           f"p99 {s['board_p99_ms']:.1f} ms beside upload p99 {s['upload_p99_s']:.2f} s "
           f"({args.api_processes} API process(es){''.join(', ' + item for item in args.set)}"
           f"{f', worker nice {args.worker_nice}' if args.worker_nice else ''}"

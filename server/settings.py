@@ -80,9 +80,14 @@ class Settings(BaseSettings):
     # (0: in the request's thread, which holds the GIL while it parses).
     validation_processes: int = Field(default=0, ge=0)
 
+    # Threads of an API process's request pool (sync routes and dependencies; AnyIO's default is
+    # 40). Its work holds the GIL, so more threads add no throughput but each one started during
+    # a burst stalls the event loop; requests beyond it wait on the loop for a thread.
+    request_threads: int = Field(default=6, ge=1)
+
     # A cached leaderboard is served without a look at the database for this many seconds; then
     # its version is re-checked in the background, and the previous body is served meanwhile
-    # (readers wait at most 50 ms for the re-check) -- but never a body whose version was read
+    # (readers do not wait for the re-check) -- but never a body whose version was read
     # more than leaderboard_stale_seconds ago: a change committed by any process (a worker
     # finishing, another API process) shows on every API process's board within that bound.
     leaderboard_cache_seconds: float = Field(default=0.5, ge=0)

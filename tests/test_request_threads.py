@@ -12,6 +12,8 @@ import pytest
 from conftest import data_path
 from server_helpers import embedded_env, submit, wait_status, zip_folder
 
+from server.settings import Settings
+
 BOARD = "/api/v1/challenges/c/leaderboard?task=pose-tracking&split=test"
 
 
@@ -65,3 +67,14 @@ def test_uploads_are_accepted_on_the_upload_pool_not_in_request_threads(env, mon
     assert response.status_code == 202, response.text
     assert wait_status(env.client, "", response.json()["id"], token=env.user_token)["status"] == "finished"
     assert len(threads) == 1 and threads[0].startswith("upload"), threads
+
+
+def test_the_request_pool_has_the_configured_number_of_threads(tmp_path):
+    # AnyIO's default is 40; each thread it starts during a burst of uploads stalls the loop
+    basic = data_path("poseval", "basic")
+    with embedded_env(tmp_path, [("c", "pose-tracking", "test", basic / "gt", "posetrack")],
+                      request_threads=3) as environment:
+        limiter = environment.client.portal.call(anyio.to_thread.current_default_thread_limiter)
+        assert limiter.total_tokens == 3
+    assert Settings().request_threads == 6
+

@@ -105,9 +105,9 @@ def test_poseval_conformance_numbers_through_celery(stack, basic, task, metric, 
 
 
 def test_leaderboard_lists_finished_submissions_with_team_and_metrics(stack):
-    # A board changed by another process (the worker) may be served from before the change while
-    # its refresh takes longer than the readers' budget (STALE_AFTER); the refresh then finishes
-    # in the background and a later read has the rows (docs/server.md, POSETRACK_LEADERBOARD_CACHE_SECONDS).
+    # A board changed by another process (the worker) is served from before the change while its
+    # background re-check runs (within the staleness bound); a later read has the rows
+    # (docs/server.md, POSETRACK_LEADERBOARD_CACHE_SECONDS).
     deadline = time.monotonic() + 5
     while True:
         board = stack["client"].get(f"{stack['base']}/api/v1/challenges/small/leaderboard",

@@ -248,12 +248,12 @@ def test_write_rate_limit_is_429(tmp_path, basic):
 
 
 def test_a_slow_leaderboard_recheck_serves_the_previous_body_and_refreshes_in_the_background(env, monkeypatch):
-    """After the TTL a board is re-checked on the board pool, never on the event loop; a reader
-    waits at most STALE_AFTER for it and then gets the previous body."""
+    """After the TTL a board is re-checked on the board pool, never on the event loop, and a
+    reader does not wait for it: within the staleness bound it gets the previous body at once
+    (stale-while-revalidate), and the re-check it started finishes in the background."""
     import threading
     import time
 
-    from server.api import routes
     from server.services import leaderboard
 
     url = "/api/v1/challenges/synth/leaderboard?task=pose-tracking&split=val"
@@ -264,8 +264,11 @@ def test_a_slow_leaderboard_recheck_serves_the_previous_body_and_refreshes_in_th
     original = leaderboard.LeaderboardCache.checked_render
 
     def slow_render(self, *args, **kwargs):
+        rechecks.append(1)
         release.wait(10)
         return original(self, *args, **kwargs)
+
+    rechecks = []
 
     monkeypatch.setattr(leaderboard.LeaderboardCache, "checked_render", slow_render)
     monkeypatch.setattr(cache, "ttl", 0.0)  # every request is past the TTL
@@ -273,7 +276,12 @@ def test_a_slow_leaderboard_recheck_serves_the_previous_body_and_refreshes_in_th
     stale = env.client.get(url)
     waited = time.monotonic() - start
     assert stale.status_code == 200 and stale.content == first.content
-    assert routes.STALE_AFTER <= waited < 2.0, waited  # waited for the refresh, not for the render
+    assert waited < 2.0, waited  # not for the re-check, held for 10 s
+    assert rechecks == [1] and cache._refreshing  # which this read started
+    # nor for a part of it: 20 more reads while it is held (readers used to wait 50 ms each)
+    start = time.monotonic()
+    assert all(env.client.get(url).content == first.content for _ in range(20))
+    assert time.monotonic() - start < 0.9 and rechecks == [1]
     release.set()
     deadline = time.monotonic() + 5
     while cache._refreshing and time.monotonic() < deadline:  # the background refresh completes

@@ -9,6 +9,7 @@ import logging
 from contextlib import asynccontextmanager
 from urllib.parse import parse_qsl
 
+import anyio.to_thread
 from fastapi import Depends, FastAPI
 
 import evaluator
@@ -77,36 +78,41 @@ class SecurityHeaders:
         await self.app(scope, receive, send_with_headers)
 
 
-class LeaderboardFastPath:
-    """Serves cached leaderboards straight from the ASGI layer (no routing, no dependency
-    injection, no database): under many concurrent readers this is most requests. Misses and
-    anything unusual fall through to the regular route, which renders and fills the cache."""
+class ServingApp(FastAPI):
+    """The API, with cached leaderboards served before the middleware stack is entered: no
+    routing, no dependency injection, no database and none of the middlewares' frames. Under
+    many concurrent readers this is most requests. A body past its TTL but within the staleness
+    bound is served too, while its re-check runs in the background. A miss, and anything
+    unusual, goes through the whole stack to the regular route, which renders and fills the
+    cache. The responses carry the headers SecurityHeaders gives every other response."""
 
     PREFIX, SUFFIX = "/api/v1/challenges/", "/leaderboard"
-
-    def __init__(self, app, runtime: Runtime):
-        self.app, self.runtime = app, runtime
 
     async def __call__(self, scope, receive, send):
         path = scope.get("path", "")
         if scope["type"] == "http" and scope["method"] == "GET" and path.startswith(self.PREFIX) \
-                and path.endswith(self.SUFFIX):
-            challenge = path[len(self.PREFIX):-len(self.SUFFIX)]
-            query = dict(parse_qsl(scope.get("query_string", b"").decode("latin-1")))
-            if "/" not in challenge and query.get("task"):
-                fmt = query.get("format", "json")
-                body = self.runtime.leaderboards.peek(challenge, query["task"], query.get("split", "test"),
-                                                      query.get("sort"), fmt)
-                if body is not None:
-                    headers = [(b"content-type", b"text/csv" if fmt == "csv" else b"application/json"),
-                               (b"content-length", str(len(body)).encode())]
-                    if fmt == "csv":
-                        name = f"{challenge}-{query['task']}-{query.get('split', 'test')}.csv"
-                        headers.append((b"content-disposition", f'attachment; filename="{name}"'.encode()))
-                    await send({"type": "http.response.start", "status": 200, "headers": headers})
-                    await send({"type": "http.response.body", "body": body})
-                    return
-        await self.app(scope, receive, send)
+                and path.endswith(self.SUFFIX) and await self._cached(scope, send, path):
+            return
+        await super().__call__(scope, receive, send)
+
+    async def _cached(self, scope, send, path: str) -> bool:
+        challenge = path[len(self.PREFIX):-len(self.SUFFIX)]
+        query = dict(parse_qsl(scope.get("query_string", b"").decode("latin-1")))
+        if "/" in challenge or not query.get("task"):
+            return False
+        rt: Runtime = self.state.runtime
+        fmt, split = query.get("format", "json"), query.get("split", "test")
+        body = rt.leaderboards.serve(rt.board_pool, rt.db, challenge, query["task"], split, query.get("sort"), fmt)
+        if body is None:
+            return False
+        headers = [(b"content-type", b"text/csv" if fmt == "csv" else b"application/json"),
+                   (b"content-length", str(len(body)).encode()), *SecurityHeaders.COMMON]
+        if fmt == "csv":
+            name = f"{challenge}-{query['task']}-{split}.csv"
+            headers.append((b"content-disposition", f'attachment; filename="{name}"'.encode()))
+        await send({"type": "http.response.start", "status": 200, "headers": headers})
+        await send({"type": "http.response.body", "body": body})
+        return True
 
 
 def make_runtime(settings: Settings) -> Runtime:
@@ -144,6 +150,10 @@ def create_app(settings: Settings | None = None, *, runtime: Runtime | None = No
                 web_module.warm_boards(rt)
             except Exception:
                 log.exception("warming the leaderboard pages failed")
+        # The request thread pool runs sync routes and dependencies. AnyIO starts its threads on
+        # demand, on the event loop, which waits for each to start: a burst of uploads used to
+        # start up to 40 of them while reads queued (docs/reliability.md, "Request threads").
+        anyio.to_thread.current_default_thread_limiter().total_tokens = settings.request_threads
         try:
             yield
         finally:
@@ -154,9 +164,9 @@ def create_app(settings: Settings | None = None, *, runtime: Runtime | None = No
                 rt.worker.stop()
                 rt.worker = None
 
-    app = FastAPI(title="posetrack-bench evaluation server", version=evaluator.__version__, lifespan=lifespan,
-                  description=DESCRIPTION, openapi_tags=TAGS, docs_url=None, redoc_url=None,
-                  swagger_ui_oauth2_redirect_url=None, dependencies=[Depends(middleware.reject_in_body)])
+    app = ServingApp(title="posetrack-bench evaluation server", version=evaluator.__version__, lifespan=lifespan,
+                     description=DESCRIPTION, openapi_tags=TAGS, docs_url=None, redoc_url=None,
+                     swagger_ui_oauth2_redirect_url=None, dependencies=[Depends(middleware.reject_in_body)])
     app.state.runtime = rt
     errors.install(app)
     app.include_router(routes.router)
@@ -169,7 +179,6 @@ def create_app(settings: Settings | None = None, *, runtime: Runtime | None = No
     if web is not None:
         app.include_router(web)
     app.add_middleware(BodySizeLimit, max_bytes=settings.max_upload_bytes + 64 * 1024)  # multipart overhead
-    app.add_middleware(LeaderboardFastPath, runtime=rt)
     app.add_middleware(middleware.ControlCharacters)  # before anything looks a name up
     app.add_middleware(auth_limits.ClientAddress, limit=settings.failed_logins_per_minute)
     app.add_middleware(SecurityHeaders)

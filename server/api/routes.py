@@ -137,9 +137,6 @@ def cancel_submission(submission_id: int, rt: Annotated[Runtime, Depends(runtime
     return json_response(submissions.cancel(rt.db, submission_id, caller))
 
 
-STALE_AFTER = 0.05  # seconds a reader waits for a refresh before it gets the previous body
-
-
 def _task_kinds(rt: Runtime, challenge: str) -> list[str]:
     with rt.db.read_session() as session:
         return sorted({kind for kind, _ in available_tasks(session, challenge)})
@@ -154,11 +151,11 @@ async def leaderboard(challenge: str, rt: Annotated[Runtime, Depends(runtime)],
                       sort: Annotated[str | None, Query(description="KEY, KEY:asc or KEY:desc (keys above)",
                                                         examples=["mota", "mpjpe:asc"])] = None,
                       format: Annotated[str, Query(pattern="^(json|csv)$")] = "json"):
-    # Fresh cache hits never get here (LeaderboardFastPath). Anything that needs the database
-    # runs on the board pool, never on the event loop. A board whose TTL passed is re-checked
-    # there; if that takes longer than STALE_AFTER (a database busy with uploads), the previous
-    # body is served and the refresh finishes in the background -- unless that body's version
-    # was read more than the staleness bound ago: then the reader waits for the re-check.
+    # Cache hits within the staleness bound rarely get here (ServingApp serves them,
+    # re-checking in the background); this serves the rest the same way. Anything that needs the
+    # database runs on the board pool, never on the event loop. With no body within the bound
+    # the reader waits for the re-check, and for a second one if the running re-check began too
+    # long before this request to satisfy the bound.
     started = time.monotonic()
     loop = asyncio.get_running_loop()
     if task is None:
@@ -167,19 +164,13 @@ async def leaderboard(challenge: str, rt: Annotated[Runtime, Depends(runtime)],
             raise NotFound(f"no challenge {challenge!r} with tasks")
         task = kinds[0]
     boards = rt.leaderboards
-    stale = boards.peek(challenge, task, split, sort, format, stale_ok=True)
-    refresh = asyncio.wrap_future(boards.refresh(rt.board_pool, rt.db, challenge, task, split, sort, format))
-    if stale is None:
-        body, checked = await refresh
+    body = boards.serve(rt.board_pool, rt.db, challenge, task, split, sort, format)
+    if body is None:
+        body, checked = await asyncio.wrap_future(boards.refresh(rt.board_pool, rt.db, challenge, task, split,
+                                                                 sort, format))
         if checked < started - boards.stale:  # a refresh that began too long before this request
             body, _ = await asyncio.wrap_future(boards.refresh(rt.board_pool, rt.db, challenge, task, split, sort,
                                                                format))
-    else:
-        try:
-            # shield: a time-out must not cancel the shared refresh
-            body, _ = await asyncio.wait_for(asyncio.shield(refresh), STALE_AFTER)
-        except TimeoutError:
-            body = stale
     if format == "csv":
         return Response(body, media_type="text/csv",
                         headers={"Content-Disposition": f'attachment; filename="{challenge}-{task}-{split}.csv"'})

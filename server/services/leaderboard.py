@@ -252,8 +252,8 @@ class LeaderboardCache:
     """Per-process cache of rendered leaderboards, valid while the split's version is unchanged.
 
     Each body remembers when its version was read (``checked``, taken before the query). It is
-    served unchecked for ``ttl`` seconds, served while a re-check runs until ``stale`` seconds,
-    and never after that: a change any process committed at time t is in every body served
+    served unchecked for ``ttl`` seconds, then served while a background re-check runs until
+    ``stale`` seconds (:meth:`serve`), and never after that: a change any process committed at time t is in every body served
     from t + ``stale`` on. ``shared`` (a :class:`board_store.SharedBoards`) supplies bodies
     other processes rendered at the version the database shows, and receives the ones rendered
     here."""
@@ -289,6 +289,19 @@ class LeaderboardCache:
             return None
         return cached[1]
 
+    def serve(self, executor, db: Database, challenge: str, task: str, split: str, sort: str | None,
+              fmt: str) -> bytes | None:
+        """A body to serve now without waiting, or None (the caller must wait for a refresh).
+        Within the TTL the cached body; after it, up to the staleness bound, the cached body
+        too, while a re-check starts in the background (stale-while-revalidate): a reader never
+        waits for the database while a body within the bound exists."""
+        body = self.peek(challenge, task, split, sort, fmt)
+        if body is None:
+            body = self.peek(challenge, task, split, sort, fmt, stale_ok=True)
+            if body is not None:
+                self.refresh(executor, db, challenge, task, split, sort, fmt)
+        return body
+
     def refresh(self, executor, db: Database, challenge: str, task: str, split: str, sort: str | None,
                 fmt: str) -> Future:
         """Re-check (and if need be re-render) a board on ``executor``; the future's result is
@@ -303,6 +316,11 @@ class LeaderboardCache:
             def refresh() -> tuple[bytes, float]:
                 try:
                     return self.checked_render(db, challenge, task, split, sort, fmt)
+                except Exception:
+                    # a background re-check has no reader to tell: say it here (a waiting reader
+                    # gets the error too); the stale body stops being served at the bound
+                    log.warning("re-checking leaderboard %s/%s/%s failed", challenge, task, split, exc_info=True)
+                    raise
                 finally:
                     with self._lock:
                         self._refreshing.pop(key, None)
