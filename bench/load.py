@@ -16,8 +16,10 @@ Phases
    GETs are scheduled open-loop at ``--rate`` per second for ``--duration`` seconds over 20
    keep-alive connections; a request's latency counts from its scheduled time, so queueing
    under overload is measured, not hidden;
-3. drain: every upload is polled (every 0.25 s, from the end of the upload burst, also while
-   the leaderboard load runs) until it is finished, bounded by ``--drain-timeout``.
+3. drain: each uploader polls its submission as ``posetrack-submit upload --wait`` does (at
+   once, then after 0.25 s, each wait 1.5 times longer, at most 5 s; also while the leaderboard
+   load runs) until it is final, bounded by ``--drain-timeout``. Upload -> finished comes from
+   the evaluations' ``finished_at`` in the database, so the polling interval is not in it.
 
 Prints p50/p99 of leaderboard and upload latency with their ratios to the idle reference, the
 achieved request rate, the time until all uploads were evaluated, the evaluation throughput, and
@@ -27,7 +29,7 @@ paced load, uploads or not, its ratio is larger.)
 Exit code 1 if an upload was not evaluated or any response was an error (not for a missed target).
 
 Usage: python bench/load.py [--uploads 50] [--rate 200] [--duration 60] [--short] [--api-processes N]
-                            [--validation-processes N] [--json out.json]
+                            [--validation-processes N] [--identity] [--json out.json]
 ``--short`` (CI): 20 s at the same rate with the same 50 uploads.
 """
 
@@ -46,6 +48,8 @@ from pathlib import Path
 
 import httpx
 
+from server.client.context import FINAL
+from server.client.submitting import POLL_FIRST, next_poll
 from server.devstack import (
     api_server,
     celery_worker,
@@ -81,13 +85,15 @@ def prepare(data_dir: Path, database_url: str, broker: str, gt: Path) -> str:
 
 
 class Board:
-    """Raw keep-alive HTTP/1.1 GETs (a client library would cost more CPU than the server)."""
+    """Raw keep-alive HTTP/1.1 GETs (a client library would cost more CPU than the server). They
+    accept gzip, as browsers and httpx do, unless ``identity``; bodies are read, not decoded."""
 
-    def __init__(self, base: str):
+    def __init__(self, base: str, identity: bool = False):
         self.host, port = base.removeprefix("http://").split(":")
         self.port = int(port)
         self.request = (f"GET /api/v1/challenges/{CHALLENGE}/leaderboard?task={TASK}&split={SPLIT} HTTP/1.1\r\n"
-                        f"Host: {self.host}:{self.port}\r\n\r\n").encode()
+                        f"Host: {self.host}:{self.port}\r\n"
+                        f"Accept-Encoding: {'identity' if identity else 'gzip, deflate'}\r\n\r\n").encode()
 
     async def connect(self):
         return await asyncio.open_connection(self.host, self.port)
@@ -101,6 +107,7 @@ class Board:
             if line.lower().startswith(b"content-length:"):
                 length = int(line.split(b":", 1)[1])
         await reader.readexactly(length)
+        self.last_length = length
         return int(head[9:12])
 
 
@@ -125,9 +132,10 @@ async def paced_board(board: Board, rate: float, duration: float) -> tuple[list[
     async def connection():
         reader, writer = await board.connect()
         while (due := await queue.get()) is not None:
+            sent = time.perf_counter()
             statuses.append(await board.get(reader, writer))
             latencies.append(time.perf_counter() - due)
-            timeline.append((due - t0, latencies[-1]))
+            timeline.append((due - t0, latencies[-1], sent - due))
         writer.close()
 
     workers = [asyncio.create_task(connection()) for _ in range(CONNECTIONS)]
@@ -147,37 +155,56 @@ async def paced_board(board: Board, rate: float, duration: float) -> tuple[list[
 def slow_by_second(timeline: list, threshold: float) -> list[list]:
     """[[second of the load, requests over ``threshold`` s, the slowest in ms]] for seconds with any."""
     seconds: dict[int, list[float]] = {}
-    for offset, latency in timeline:
+    for offset, latency, _ in timeline:
         if latency > threshold:
             seconds.setdefault(int(offset), []).append(latency)
     return [[second, len(slow), round(max(slow) * 1e3, 1)] for second, slow in sorted(seconds.items())]
 
 
-def upload(client: httpx.Client, base: str, token: str, payload: bytes, name: str) -> tuple[float, int, int | None, float]:
-    """(request latency, status, submission id, start time)."""
-    started = time.perf_counter()
+def upload(client: httpx.Client, base: str, token: str, payload: bytes, name: str) -> tuple[float, int, int | None, float, float]:
+    """(request latency, status, submission id, start time (perf_counter), start time (wall clock))."""
+    started, wall = time.perf_counter(), time.time()
     response = client.post(f"{base}/api/v1/challenges/{CHALLENGE}/tasks/{TASK}/splits/{SPLIT}/submissions",
                            headers={"Authorization": f"Bearer {token}"}, data={"method_name": name},
                            files={"file": ("submission.zip", payload)})
     body = response.json() if response.status_code == 202 else {}
-    return time.perf_counter() - started, response.status_code, body.get("id"), started
+    return time.perf_counter() - started, response.status_code, body.get("id"), started, wall
 
 
-def wait_finished(base: str, token: str, ids: list[int], timeout: float) -> dict[int, tuple[str, float]]:
-    """{id: (final status, time it was first seen terminal)}; polls every 0.25 s."""
-    done: dict[int, tuple[str, float]] = {}
-    deadline = time.perf_counter() + timeout
-    with httpx.Client(timeout=60) as client:
-        while len(done) < len(ids) and time.perf_counter() < deadline:
-            for submission_id in ids:
-                if submission_id in done:
-                    continue
-                body = client.get(f"{base}/api/v1/submissions/{submission_id}",
-                                  headers={"Authorization": f"Bearer {token}"}).json()
-                if body["status"] in ("finished", "failed", "cancelled"):
-                    done[submission_id] = (body["status"], time.perf_counter())
-            time.sleep(0.25)
-    return done
+def wait_final(client: httpx.Client, base: str, token: str, submission_id: int, deadline: float) -> str:
+    """Poll one submission as ``posetrack-submit upload --wait`` does (at once, then after 0.25 s,
+    each wait 1.5 times longer, at most 5 s) until it is final; its status ('timeout' if not)."""
+    delay = POLL_FIRST
+    while True:
+        status = client.get(f"{base}/api/v1/submissions/{submission_id}",
+                            headers={"Authorization": f"Bearer {token}"}).json()["status"]
+        if status in FINAL or time.perf_counter() > deadline:
+            return status if status in FINAL else "timeout"
+        time.sleep(delay)
+        delay = next_poll(delay)
+
+
+def upload_and_wait(client: httpx.Client, base: str, token: str, payload: bytes, name: str, drain_timeout: float):
+    """What one participant does: upload, then wait for the result."""
+    result = upload(client, base, token, payload, name)
+    final = wait_final(client, base, token, result[2], time.perf_counter() + drain_timeout) \
+        if result[2] is not None else "refused"
+    return (*result, final)
+
+
+def finished_times(database_url: str) -> dict[int, float]:
+    """{submission id: wall-clock time its evaluation finished}, from the database: upload ->
+    finished without the uploader's polling interval in it."""
+    from sqlalchemy import create_engine, text
+
+    engine = create_engine(database_url)
+    try:
+        with engine.connect() as connection:
+            rows = connection.execute(text("SELECT submission_id, finished_at FROM evaluations "
+                                           "WHERE status = 'finished'")).all()
+    finally:
+        engine.dispose()
+    return {submission_id: at.timestamp() for submission_id, at in rows}
 
 
 def _processes() -> dict[int, tuple[int, str, float]]:
@@ -211,17 +238,16 @@ def api_cpu(port: int, api_processes: int) -> tuple[float, float]:
     return sum(table[p][2] for p in serving), sum(table[p][2] for p in spawned(serving))
 
 
-def upload_burst(base: str, token: str, payload: bytes, count: int, drain_timeout: float) -> tuple[list, dict]:
-    """In the client process: ``count`` uploads at once (a thread and a connection each), then
-    poll them until evaluated. Returns (upload results, {id: (status, time seen terminal)})."""
+def upload_burst(base: str, token: str, payload: bytes, count: int, drain_timeout: float) -> list:
+    """In the client process: ``count`` participants at once (a thread and a connection each),
+    each uploading and then waiting for its result as posetrack-submit does."""
     # One client for all threads (a connection each): a client per upload built an SSL context
     # each, about 1 s of CPU for 50, taken from the two cores the server runs on.
     limits = httpx.Limits(max_connections=count, max_keepalive_connections=count)
     with httpx.Client(timeout=300, limits=limits) as client, ThreadPoolExecutor(max_workers=count) as pool:
-        futures = [pool.submit(upload, client, base, token, payload, f"load {i}") for i in range(count)]
-        results = [f.result() for f in futures]
-    done = wait_finished(base, token, [r[2] for r in results if r[2] is not None], drain_timeout)
-    return results, done
+        futures = [pool.submit(upload_and_wait, client, base, token, payload, f"load {i}", drain_timeout)
+                   for i in range(count)]
+        return [f.result() for f in futures]
 
 
 def ready() -> bool:
@@ -244,13 +270,12 @@ def run(args) -> dict:
         serve_args = ["--processes", str(args.api_processes)] if args.api_processes != 1 else []
         with api_server(env, work / "api.log", embedded=False, extra_args=serve_args) as base, \
                 celery_worker(env, work / "worker.log", concurrency=2):
-            board = Board(base)
+            board = Board(base, identity=args.identity)
             # 1. reference on the idle server
             with httpx.Client(timeout=300) as client:
-                ref_upload, status, ref_id, ref_start = upload(client, base, token, payload, "reference")
-            assert status == 202, status
-            ref_done = wait_finished(base, token, [ref_id], 120)
-            ref_finish = ref_done[ref_id][1] - ref_start if ref_id in ref_done else float("nan")
+                ref_upload, status, ref_id, _, ref_wall, ref_final = upload_and_wait(client, base, token, payload,
+                                                                                     "reference", 120)
+            assert (status, ref_final) == (202, "finished"), (status, ref_final)
             idle = asyncio.run(idle_board(board, 200))
             # the same open-loop reads as under load, on the idle server: what the uploads add
             idle_paced, idle_statuses, _, _ = asyncio.run(paced_board(board, args.rate, IDLE_PACED_SECONDS))
@@ -261,19 +286,21 @@ def run(args) -> dict:
                 client.submit(ready).result()
                 port = int(base.rsplit(":", 1)[1])
                 cpu_before = api_cpu(port, args.api_processes)
-                t0 = time.perf_counter()
+                t0_wall = time.time()
                 burst = client.submit(upload_burst, base, token, payload, args.uploads, args.drain_timeout)
                 latencies, statuses, elapsed, timeline = asyncio.run(paced_board(board, args.rate, args.duration))
-                results, done = burst.result()  # once every upload is evaluated (or the drain timed out)
+                results = burst.result()  # once every upload is evaluated (or the drain timed out)
                 cpu = [b - a for a, b in zip(cpu_before, api_cpu(port, args.api_processes))]
-            ids = [r[2] for r in results if r[2] is not None]  # 3. drained in the client process
-            drained = (max(t for _, t in done.values()) - t0) if done else float("nan")
-    finished = sum(1 for s, _ in done.values() if s == "finished")
+            finished_at = finished_times(database_url)  # 3. drained in the client process
+    ids = [r[2] for r in results if r[2] is not None]
+    finished = sum(1 for r in results if r[5] == "finished")
     upload_times = [r[0] for r in results]
-    to_finished = [done[r[2]][1] - r[3] for r in results if r[2] in done]
+    to_finished = [finished_at[r[2]] - r[4] for r in results if r[2] in finished_at]
+    drained = max(finished_at[i] for i in ids if i in finished_at) - t0_wall if finished else float("nan")
+    ref_finish = finished_at[ref_id] - ref_wall
     summary = {
         "uploads": args.uploads, "uploads_accepted": len(ids), "uploads_finished": finished,
-        "upload_statuses": sorted({r[1] for r in results}),
+        "upload_statuses": sorted({r[1] for r in results}), "final_statuses": sorted({r[5] for r in results}),
         "board_requests": len(latencies), "board_errors": sum(s != 200 for s in statuses),
         "board_rate_target": args.rate, "board_rate_achieved": len(latencies) / elapsed,
         "board_p50_ms": percentile(latencies, 0.5) * 1e3, "board_p99_ms": percentile(latencies, 0.99) * 1e3,
@@ -287,6 +314,10 @@ def run(args) -> dict:
         "reference_upload_to_finished_s": ref_finish,
         "api_serving_cpu_s": cpu[0], "api_spawned_cpu_s": cpu[1],
         "board_over_50ms_by_second": slow_by_second(timeline, 0.05),
+        # how late the client itself sent: the part of a latency that is the load generator's
+        "board_send_late_p50_ms": percentile([late for *_, late in timeline], 0.5) * 1e3,
+        "board_send_late_p99_ms": percentile([late for *_, late in timeline], 0.99) * 1e3,
+        "board_body_bytes": board.last_length, "board_encoding": "identity" if args.identity else "gzip",
     }
     return summary
 
@@ -305,6 +336,8 @@ def main() -> None:
                         help="POSETRACK_WORKER_NICE of the Celery worker (its processes yield the cores to the API)")
     parser.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
                         help="another server setting, e.g. --set intake_processes=0 --set board_cache_url=off")
+    parser.add_argument("--identity", action="store_true",
+                        help="leaderboard reads ask for uncompressed bodies (default: Accept-Encoding: gzip, deflate)")
     parser.add_argument("--json", type=Path, default=None, help="also write the figures here")
     args = parser.parse_args()
     if args.short:
@@ -321,7 +354,8 @@ def main() -> None:
           f"the idle upload ({s['upload_idle_s']:.3f} s)")
     print(f"upload -> finished p50 / p99: {s['finished_p50_s']:.1f} / {s['finished_p99_s']:.1f} s")
     print(f"leaderboard: {s['board_requests']} requests, {s['board_errors']} errors, "
-          f"{s['board_rate_achieved']:.0f}/s of {s['board_rate_target']:.0f}/s target; "
+          f"{s['board_rate_achieved']:.0f}/s of {s['board_rate_target']:.0f}/s target, "
+          f"{s['board_body_bytes']} bytes each at the end ({s['board_encoding']}); "
           f"p50 / p99 {s['board_p50_ms']:.1f} / {s['board_p99_ms']:.1f} ms = "
           f"{s['board_p50_ms'] / s['board_idle_p50_ms']:.1f}x / {s['board_p99_ms'] / s['board_idle_p99_ms']:.1f}x "
           f"the sequential idle reads ({s['board_idle_p50_ms']:.1f} / {s['board_idle_p99_ms']:.1f} ms)")
@@ -330,6 +364,8 @@ def main() -> None:
           f"{s['board_p50_ms'] / s['board_idle_paced_p50_ms']:.1f}x / {s['board_p99_ms'] / s['board_idle_paced_p99_ms']:.1f}x that")
     print(f"CPU used during the load: serving process(es) {s['api_serving_cpu_s']:.1f} s, "
           f"their intake/validation processes {s['api_spawned_cpu_s']:.1f} s")
+    print(f"leaderboard requests sent late by the client itself (from its due time): p50 / p99 "
+          f"{s['board_send_late_p50_ms']:.1f} / {s['board_send_late_p99_ms']:.1f} ms")
     slow = s["board_over_50ms_by_second"]
     print("leaderboard requests over 50 ms by second of the load (second: count, slowest ms): "
           + (", ".join(f"{sec}: {n}, {worst}" for sec, n, worst in slow) or "none"))
@@ -338,6 +374,7 @@ def main() -> None:
           f"p99 {s['board_p99_ms']:.1f} ms beside upload p99 {s['upload_p99_s']:.2f} s "
           f"({args.api_processes} API process(es){''.join(', ' + item for item in args.set)}"
           f"{f', worker nice {args.worker_nice}' if args.worker_nice else ''}"
+          f"{', uncompressed reads' if args.identity else ''}"
           f"{'' if args.validation_processes is None else f', validation processes {args.validation_processes}'})")
     if args.json:
         args.json.write_text(json.dumps(s, indent=2))

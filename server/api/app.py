@@ -15,6 +15,7 @@ from fastapi import Depends, FastAPI
 import evaluator
 
 from .. import auth_limits, headers
+from ..headers import accepts_gzip
 from ..db import Database
 from ..settings import Settings, get_settings
 from . import admin, docs, errors, middleware, rescore, routes
@@ -102,14 +103,14 @@ class ServingApp(FastAPI):
             return False
         rt: Runtime = self.state.runtime
         fmt, split = query.get("format", "json"), query.get("split", "test")
-        body = rt.leaderboards.serve(rt.board_pool, rt.db, challenge, query["task"], split, query.get("sort"), fmt)
+        encodings = [value for name, value in scope.get("headers", ()) if name == b"accept-encoding"]
+        gzipped = accepts_gzip(b",".join(encodings).decode("latin-1"))
+        body = rt.leaderboards.serve(rt.board_pool, rt.db, challenge, query["task"], split, query.get("sort"), fmt,
+                                     gzipped=gzipped)
         if body is None:
             return False
-        headers = [(b"content-type", b"text/csv" if fmt == "csv" else b"application/json"),
+        headers = [*routes.board_headers(challenge, query["task"], split, fmt, gzipped),
                    (b"content-length", str(len(body)).encode()), *SecurityHeaders.COMMON]
-        if fmt == "csv":
-            name = f"{challenge}-{query['task']}-{split}.csv"
-            headers.append((b"content-disposition", f'attachment; filename="{name}"'.encode()))
         await send({"type": "http.response.start", "status": 200, "headers": headers})
         await send({"type": "http.response.body", "body": body})
         return True

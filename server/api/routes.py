@@ -7,9 +7,10 @@ import contextvars
 import time
 from typing import Annotated
 
-from fastapi import APIRouter, Depends, File, Form, Header, Query, UploadFile
+from fastapi import APIRouter, Depends, File, Form, Header, Query, Request, UploadFile
 from fastapi.responses import Response
 
+from ..headers import accepts_gzip
 from ..services import catalog, quotas, submissions
 from ..services.accounts import Principal
 from ..services.errors import NotFound
@@ -144,7 +145,7 @@ def _task_kinds(rt: Runtime, challenge: str) -> list[str]:
 
 @api.get("/challenges/{challenge}/leaderboard", summary="Ranked public results (JSON or CSV)",
          response_model=schemas.Leaderboard, responses={200: CSV}, description=_leaderboard_description())
-async def leaderboard(challenge: str, rt: Annotated[Runtime, Depends(runtime)],
+async def leaderboard(challenge: str, request: Request, rt: Annotated[Runtime, Depends(runtime)],
                       task: Annotated[str | None, Query(description="the task; default: the first of the "
                                                                      "challenge's tasks by name")] = None,
                       split: str = "test",
@@ -164,14 +165,28 @@ async def leaderboard(challenge: str, rt: Annotated[Runtime, Depends(runtime)],
             raise NotFound(f"no challenge {challenge!r} with tasks")
         task = kinds[0]
     boards = rt.leaderboards
-    body = boards.serve(rt.board_pool, rt.db, challenge, task, split, sort, format)
+    gzipped = accepts_gzip(request.headers.get("accept-encoding"))
+    body = boards.serve(rt.board_pool, rt.db, challenge, task, split, sort, format, gzipped=gzipped)
     if body is None:
         body, checked = await asyncio.wrap_future(boards.refresh(rt.board_pool, rt.db, challenge, task, split,
                                                                  sort, format))
         if checked < started - boards.stale:  # a refresh that began too long before this request
             body, _ = await asyncio.wrap_future(boards.refresh(rt.board_pool, rt.db, challenge, task, split, sort,
                                                                format))
-    if format == "csv":
-        return Response(body, media_type="text/csv",
-                        headers={"Content-Disposition": f'attachment; filename="{challenge}-{task}-{split}.csv"'})
-    return Response(body, media_type="application/json")
+        # the refresh stored it compressed too; None if this process committed a change since
+        packed = boards.peek(challenge, task, split, sort, format, stale_ok=True, gzipped=True) if gzipped else None
+        body, gzipped = (packed, True) if packed is not None else (body, False)
+    return Response(body, headers=dict((k.decode(), v.decode()) for k, v in board_headers(challenge, task, split,
+                                                                                          format, gzipped)))
+
+
+def board_headers(challenge: str, task: str, split: str, fmt: str, gzipped: bool) -> list[tuple[bytes, bytes]]:
+    """The headers of a leaderboard response but its length, the same from the route and from
+    ServingApp's cache hits. ``Vary`` on every one: a cache in between keeps the two encodings apart."""
+    headers = [(b"content-type", b"text/csv; charset=utf-8" if fmt == "csv" else b"application/json"),
+               (b"vary", b"Accept-Encoding")]
+    if gzipped:
+        headers.append((b"content-encoding", b"gzip"))
+    if fmt == "csv":
+        headers.append((b"content-disposition", f'attachment; filename="{challenge}-{task}-{split}.csv"'.encode()))
+    return headers

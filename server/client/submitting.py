@@ -14,6 +14,15 @@ from .api import EXIT_INVALID, EXIT_REFUSED, EXIT_SERVER, Api, ClientError
 from .context import FINAL, SPLITS, TASKS, Context, handled, pass_context, print_results, raise_for_status
 from .output import LiveLine, echo_err
 
+# How often ``wait`` asks for a submission's status: at once, then after POLL_FIRST seconds, each
+# wait POLL_GROWTH times longer, at most POLL_MAX (bench/load.py's uploaders poll the same way).
+POLL_FIRST, POLL_GROWTH, POLL_MAX = 0.25, 1.5, 5.0
+
+
+def next_poll(delay: float) -> float:
+    return min(delay * POLL_GROWTH, POLL_MAX)
+
+
 # --- validate ---------------------------------------------------------------------------------
 
 @click.command()
@@ -190,7 +199,7 @@ def _wait(api: Api, submission_id: int, timeout: float, *, network_patience: flo
     """Poll until the submission is finished, failed or cancelled; a live status line on
     stderr. Network trouble while waiting is retried for ``network_patience`` seconds (the
     submission is safe on the server whatever happens here)."""
-    live, started, delay, trouble_since = LiveLine(), time.monotonic(), 0.25, None
+    live, started, delay, trouble_since = LiveLine(), time.monotonic(), POLL_FIRST, None
     try:
         while True:
             elapsed = time.monotonic() - started
@@ -208,7 +217,7 @@ def _wait(api: Api, submission_id: int, timeout: float, *, network_patience: flo
                 live.show(f"submission {submission_id}: server unreachable or failing (HTTP {error.status_code or '-'}), "
                           f"retrying ({elapsed:.0f} s)", "trouble")
                 time.sleep(delay)
-                delay = min(delay * 1.5, 5.0)
+                delay = next_poll(delay)
                 continue
             live.show(f"submission {submission_id}: {view['status']} ({elapsed:.1f} s)", view["status"])
             if view["status"] in FINAL:
@@ -218,7 +227,7 @@ def _wait(api: Api, submission_id: int, timeout: float, *, network_patience: flo
                                                f"{timeout:.0f} s", [],
                                   f"it keeps going on the server; check later with `posetrack-submit status {submission_id}`")
             time.sleep(delay)
-            delay = min(delay * 1.5, 5.0)
+            delay = next_poll(delay)
     finally:
         live.done()
 

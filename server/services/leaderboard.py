@@ -13,6 +13,7 @@ refresh); changes committed by this process invalidate at once.
 from __future__ import annotations
 
 import csv
+import gzip
 import io
 import logging
 import threading
@@ -263,7 +264,8 @@ class LeaderboardCache:
         self.stale = max(ttl, stale if stale is not None else 4 * ttl)
         self.shared = shared
         self._splits: dict[tuple[str, str, str], int] = {}  # splits are never deleted
-        self._bodies: dict[tuple, tuple[int, bytes, float, int]] = {}  # version, body, checked, generation
+        # version, body, checked, generation, the body gzipped (once per body, off the event loop)
+        self._bodies: dict[tuple, tuple[int, bytes, float, int, bytes]] = {}
         self._lock = threading.Lock()
         self._refreshing: dict[tuple, Future] = {}  # board -> its running refresh
 
@@ -277,27 +279,28 @@ class LeaderboardCache:
             return None
 
     def peek(self, challenge: str, task: str, split: str, sort: str | None, fmt: str, *,
-             stale_ok: bool = False) -> bytes | None:
+             stale_ok: bool = False, gzipped: bool = False) -> bytes | None:
         """A cached body, without touching the database: within its TTL (the fast path), or with
         ``stale_ok`` also after it, up to the staleness bound, as long as this process committed
-        no change since (a local change always re-renders, so a writer reads its own writes)."""
+        no change since (a local change always re-renders, so a writer reads its own writes).
+        ``gzipped``: the body gzip-compressed (for a client that accepts it)."""
         key = self._key(challenge, task, split, sort, fmt)
         cached = self._bodies.get(key) if key is not None else None
         if cached is None or cached[3] != _local_generation[0]:
             return None
         if time.monotonic() - cached[2] > (self.stale if stale_ok else self.ttl):
             return None
-        return cached[1]
+        return cached[4] if gzipped else cached[1]
 
     def serve(self, executor, db: Database, challenge: str, task: str, split: str, sort: str | None,
-              fmt: str) -> bytes | None:
+              fmt: str, *, gzipped: bool = False) -> bytes | None:
         """A body to serve now without waiting, or None (the caller must wait for a refresh).
         Within the TTL the cached body; after it, up to the staleness bound, the cached body
         too, while a re-check starts in the background (stale-while-revalidate): a reader never
         waits for the database while a body within the bound exists."""
-        body = self.peek(challenge, task, split, sort, fmt)
+        body = self.peek(challenge, task, split, sort, fmt, gzipped=gzipped)
         if body is None:
-            body = self.peek(challenge, task, split, sort, fmt, stale_ok=True)
+            body = self.peek(challenge, task, split, sort, fmt, stale_ok=True, gzipped=gzipped)
             if body is not None:
                 self.refresh(executor, db, challenge, task, split, sort, fmt)
         return body
@@ -370,10 +373,13 @@ class LeaderboardCache:
         return body, checked
 
     def _store(self, key: tuple, version: int, body: bytes, checked: float, generation: int) -> None:
+        current = self._bodies.get(key)
+        # a re-check that found the same version keeps the same body object: compress it once
+        packed = current[4] if current is not None and current[1] is body else gzip.compress(body, 6, mtime=0)
         with self._lock:
             current = self._bodies.get(key)
             if current is None or current[2] <= checked:  # a slower, older refresh never wins
-                self._bodies[key] = (version, body, checked, generation)
+                self._bodies[key] = (version, body, checked, generation, packed)
 
 
 def _ci_block(session: Session, wanted: bool):
