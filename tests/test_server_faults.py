@@ -51,7 +51,7 @@ def stack(tmp_path_factory):
 def taken_by_a_worker(client, delivery: str) -> bool:
     """The message is in the broker's unacknowledged set (acks_late: a worker took it and has not
     finished): kombu's Redis transport keeps it in the ``unacked`` hash until the ack. ``client``:
-    a redis client kept open, so that polling it catches a task that runs a few tenths of a second."""
+    a redis client kept open."""
     return any(f'"{delivery}"'.encode() in value for value in client.hvals("unacked"))
 
 
@@ -96,14 +96,20 @@ def test_worker_killed_after_taking_the_message_loses_nothing_and_writes_once(st
     import redis
 
     broker = redis.Redis.from_url(stack["env"]["POSETRACK_BROKER_URL"])
-    with celery_worker(stack["env"], stack["dir"] / "w2.log") as worker:
-        deadline = time.monotonic() + 30
-        while not taken_by_a_worker(broker, delivery):
-            assert time.monotonic() < deadline, f"no worker took {delivery} within 30 s"
-            time.sleep(0.002)
-        broker.close()
-        hold_restore_lock_as_if_killed_mid_scan(stack["settings"])
-        worker.kill()
+    # The evaluation's row locked, so the worker that takes the message waits in its claim and
+    # is still running it when it is killed (a task of 0.3 s once finished between two polls).
+    # The kill drops its connection; PostgreSQL rolls the claim back.
+    with stack["db"].engine.connect() as holder:
+        holder.execute(select(Evaluation.id).where(Evaluation.submission_id == submission_id).with_for_update())
+        with celery_worker(stack["env"], stack["dir"] / "w2.log") as worker:
+            deadline = time.monotonic() + 30
+            while not taken_by_a_worker(broker, delivery):
+                assert time.monotonic() < deadline, f"no worker took {delivery} within 30 s"
+                time.sleep(0.02)
+            broker.close()
+            hold_restore_lock_as_if_killed_mid_scan(stack["settings"])
+            worker.kill()
+        holder.rollback()
     with celery_worker(stack["env"], stack["dir"] / "w3.log"):
         body = wait_status(stack["client"], "", submission_id, token=stack["token"], timeout=90)
     assert (body["status"], body["error"]) == ("finished", None)
