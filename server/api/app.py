@@ -15,8 +15,8 @@ from fastapi import Depends, FastAPI
 import evaluator
 
 from .. import auth_limits, headers
-from ..headers import accepts_gzip
 from ..db import Database
+from ..headers import accepts_gzip
 from ..settings import Settings, get_settings
 from . import admin, docs, errors, middleware, rescore, routes
 from .runtime import Runtime
