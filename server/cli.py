@@ -1,4 +1,4 @@
-"""``posetrack-server``: serve, worker, migrate, create-user, load-gt, rescore, demo.
+"""``posetrack-server``: serve, worker, migrate, create-user, load-gt, rescore, store-gc, demo.
 
 Every command takes ``--embedded``: SQLite in ``POSETRACK_DATA_DIR`` and an in-process worker,
 no Redis or PostgreSQL needed. Exit codes: 0 ok, 1 error, 2 invalid input (every problem printed).
@@ -192,6 +192,33 @@ def rescore(settings: Settings, action: str, as_json: bool) -> None:
     for entry in progress["splits"]:
         click.echo(f"  {entry['challenge']}/{entry['task']}/{entry['split']}: " +
                    ", ".join(f"{entry[s]} {s}" for s in total if entry[s]))
+
+
+@cli.command("store-gc")
+@click.option("--older-than-hours", type=click.FloatRange(min=0), default=24.0, show_default=True,
+              help="Grace period: keys written more recently stay (an upload is published seconds before "
+                   "its row commits).")
+@click.option("--dry-run", is_flag=True, help="List what would be removed; remove nothing.")
+@common
+def store_gc(settings: Settings, older_than_hours: float, dry_run: bool) -> None:
+    """Remove from the file store what no submission or GT version names (uploads published before
+    a commit that never came, GT loads cut short), once older than the grace period."""
+    from . import filestore
+    from .services import store_gc as gc
+
+    _require_schema(settings)
+    try:
+        orphans = gc.find_orphans(_database(settings), settings, older_than_hours * 3600)
+        for orphan in orphans:
+            click.echo(f"{orphan.key}  ({orphan.age_seconds / 3600:.1f} h old)")
+        click.echo(f"{len(orphans)} unnamed keys older than {older_than_hours:g} h in the "
+                   f"{filestore.store_for(settings).name} store" + ("; would remove them (--dry-run)" if dry_run else ""))
+        if not dry_run and orphans:
+            gc.remove(settings, orphans)
+            click.echo(f"removed {len(orphans)}")
+    except filestore.StoreError as exc:
+        click.echo(f"error: the file store: {exc}", err=True)
+        sys.exit(1)
 
 
 @cli.command()

@@ -61,6 +61,10 @@ class FileStore(Protocol):
     def discard(self, key: str) -> None:
         """Remove what was published under ``key`` (a folder or a file); missing is fine."""
 
+    def list_keys(self, area: str) -> dict[str, float]:
+        """Every key directly under ``area`` (``submissions``, ``uploads``, ``gt``), published or
+        cut short, with the time (epoch seconds) its newest object was written."""
+
 
 def check_key(key: str) -> str:
     """Keys are generated relative paths; anything else is a bug, never a path to follow."""
@@ -93,6 +97,18 @@ class LocalStore:
             shutil.rmtree(path, ignore_errors=True)
         else:
             path.unlink(missing_ok=True)
+
+    def list_keys(self, area: str) -> dict[str, float]:
+        root = self.data_dir / check_key(area)
+        found = {}
+        for entry in (root.iterdir() if root.is_dir() else ()):
+            if entry.name.startswith("."):  # an S3 download's staging directory: renamed or removed
+                continue
+            times = [entry.lstat().st_mtime]
+            if entry.is_dir():
+                times += [child.lstat().st_mtime for child in entry.iterdir()]
+            found[f"{area}/{entry.name}"] = max(times)
+        return found
 
 
 def _sha256(path: Path) -> str:
@@ -219,6 +235,18 @@ class S3Store:
         for start in range(0, len(names), 1000):
             self._call("deleting", client.delete_objects, Bucket=self.bucket,
                        Delete={"Objects": [{"Key": n} for n in names[start:start + 1000]], "Quiet": True})
+
+
+    def list_keys(self, area: str) -> dict[str, float]:
+        start = self.object_key(area) + "/"
+        pages = self._call("listing", lambda: list(self.client.get_paginator("list_objects_v2").paginate(
+            Bucket=self.bucket, Prefix=start)))
+        found: dict[str, float] = {}
+        for page in pages:
+            for item in page.get("Contents", []):
+                key = f"{area}/{item['Key'][len(start):].split('/', 1)[0]}"
+                found[key] = max(found.get(key, 0.0), item["LastModified"].timestamp())
+        return found
 
 
 _STORES: dict[tuple, FileStore] = {}

@@ -247,6 +247,17 @@ def test_write_rate_limit_is_429(tmp_path, basic):
     assert codes == [422, 422, 429]
 
 
+def no_recheck_running(cache, timeout: float = 10.0) -> None:
+    """Wait for the background re-checks earlier reads started (a read past the TTL starts one;
+    on a busy machine it may still run when the next step patches the render)."""
+    import time
+
+    deadline = time.monotonic() + timeout
+    while cache._refreshing:
+        assert time.monotonic() < deadline, "a background re-check did not finish"
+        time.sleep(0.01)
+
+
 def test_a_slow_leaderboard_recheck_serves_the_previous_body_and_refreshes_in_the_background(env, monkeypatch):
     """After the TTL a board is re-checked on the board pool, never on the event loop, and a
     reader does not wait for it: within the staleness bound it gets the previous body at once
@@ -269,20 +280,22 @@ def test_a_slow_leaderboard_recheck_serves_the_previous_body_and_refreshes_in_th
         return original(self, *args, **kwargs)
 
     rechecks = []
-
+    no_recheck_running(cache)
     monkeypatch.setattr(leaderboard.LeaderboardCache, "checked_render", slow_render)
     monkeypatch.setattr(cache, "ttl", 0.0)  # every request is past the TTL
-    start = time.monotonic()
-    stale = env.client.get(url)
-    waited = time.monotonic() - start
-    assert stale.status_code == 200 and stale.content == first.content
-    assert waited < 2.0, waited  # not for the re-check, held for 10 s
-    assert rechecks == [1] and cache._refreshing  # which this read started
-    # nor for a part of it: 20 more reads while it is held (readers used to wait 50 ms each)
-    start = time.monotonic()
-    assert all(env.client.get(url).content == first.content for _ in range(20))
-    assert time.monotonic() - start < 0.9 and rechecks == [1]
-    release.set()
+    try:
+        start = time.monotonic()
+        stale = env.client.get(url)
+        waited = time.monotonic() - start
+        assert stale.status_code == 200 and stale.content == first.content
+        assert waited < 2.0, waited  # not for the re-check, held for 10 s
+        assert rechecks == [1] and cache._refreshing  # which this read started
+        # nor for a part of it: 20 more reads while it is held (readers used to wait 50 ms each)
+        start = time.monotonic()
+        assert all(env.client.get(url).content == first.content for _ in range(20))
+        assert time.monotonic() - start < 0.9 and rechecks == [1]
+    finally:
+        release.set()
     deadline = time.monotonic() + 5
     while cache._refreshing and time.monotonic() < deadline:  # the background refresh completes
         time.sleep(0.01)
@@ -308,15 +321,18 @@ def test_a_body_older_than_the_staleness_bound_is_never_served(env, monkeypatch)
         release.wait(10)
         return original(self, *args, **kwargs)
 
+    no_recheck_running(cache)
     monkeypatch.setattr(leaderboard.LeaderboardCache, "checked_render", held_render)
     monkeypatch.setattr(cache, "ttl", 0.0)
     monkeypatch.setattr(cache, "stale", 0.0)  # every cached body is past the bound
     answers = []
     reader = threading.Thread(target=lambda: answers.append(env.client.get(url)))
     reader.start()
-    assert entered.wait(10)
-    reader.join(0.5)
-    assert reader.is_alive() and not answers  # still waiting for the re-check: no stale body
-    release.set()
+    try:
+        assert entered.wait(10)
+        reader.join(0.5)
+        assert reader.is_alive() and not answers  # still waiting for the re-check: no stale body
+    finally:
+        release.set()
     reader.join(10)
     assert answers[0].status_code == 200 and answers[0].content == first.content
