@@ -289,7 +289,12 @@ def test_a_slow_leaderboard_recheck_serves_the_previous_body_and_refreshes_in_th
         waited = time.monotonic() - start
         assert stale.status_code == 200 and stale.content == first.content
         assert waited < 2.0, waited  # not for the re-check, held for 10 s
-        assert rechecks == [1] and cache._refreshing  # which this read started
+        assert cache._refreshing  # which this read started; it runs on the board pool, soon:
+        deadline = time.monotonic() + 10
+        while not rechecks:
+            assert time.monotonic() < deadline, "the re-check did not start"
+            time.sleep(0.01)
+        assert rechecks == [1]
         # nor for a part of it: 20 more reads while it is held (readers used to wait 50 ms each)
         start = time.monotonic()
         assert all(env.client.get(url).content == first.content for _ in range(20))
