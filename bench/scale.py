@@ -118,11 +118,14 @@ def descendants(pid: int) -> list[int]:
     return found
 
 
-def _upload(client, base: str, token: str, payload: bytes) -> tuple[float, int]:
+def _upload(client, base: str, token: str, payload: Path) -> tuple[float, int]:
+    """Upload -> finished. The zip is sent from its file, as posetrack-submit sends it: httpx
+    sending a 514 MB bytes object took 17 s where the file took about 1 s (see docs/server.md)."""
     started = time.perf_counter()
-    response = client.post(f"{base}/api/v1/challenges/{CHALLENGE}/tasks/{TASK}/splits/{SPLIT}/submissions",
-                           headers={"Authorization": f"Bearer {token}"}, data={"method_name": "scale"},
-                           files={"file": ("sub.zip", payload)})
+    with open(payload, "rb") as archive:
+        response = client.post(f"{base}/api/v1/challenges/{CHALLENGE}/tasks/{TASK}/splits/{SPLIT}/submissions",
+                               headers={"Authorization": f"Bearer {token}"}, data={"method_name": "scale"},
+                               files={"file": ("sub.zip", archive, "application/zip")})
     response.raise_for_status()
     submission_id = response.json()["id"]
     while True:
@@ -149,7 +152,7 @@ def _chunks(database_url: str, submission_id: int) -> int | None:
         db.dispose()
 
 
-def online(gt: Path, pred: Path, work: Path, payload: bytes) -> Online:
+def online(gt: Path, pred: Path, work: Path, payload: Path) -> Online:
     import httpx
 
     from server.devstack import api_server, celery_worker, fresh_postgres_database, fresh_redis_db, run_cli, server_env
@@ -214,9 +217,13 @@ def run(scale: int, cache: Path, skip_server: bool = False) -> None:
         off = offline(gt, pred)
         on = None
         if not reason:
-            payload = zip_folder(pred)
+            payload = cache / "server" / f"x{factor}.zip"  # kept beside the set it zips
+            if not payload.exists() or payload.stat().st_mtime < pred.stat().st_mtime:
+                payload.parent.mkdir(parents=True, exist_ok=True)
+                partial = payload.with_suffix(".part")
+                partial.write_bytes(zip_folder(pred))
+                partial.rename(payload)
             on = online(gt, pred, cache / "server" / f"x{factor}", payload)
-            del payload
         results[factor] = (off, on, size)
         line = (f"{factor:3d}x: {VAL_SEQUENCES * factor} sequences, {size / 1e6:.0f} MB JSON | offline {off.cpu:.1f} s CPU, "
                 f"peak {off.peak / 1e6:.0f} MB = {off.peak / size:.2f}x JSON")
