@@ -91,6 +91,7 @@ class Board:
     def __init__(self, base: str, identity: bool = False):
         self.host, port = base.removeprefix("http://").split(":")
         self.port = int(port)
+        self.last_length = 0  # the body length of the latest response
         self.request = (f"GET /api/v1/challenges/{CHALLENGE}/leaderboard?task={TASK}&split={SPLIT} HTTP/1.1\r\n"
                         f"Host: {self.host}:{self.port}\r\n"
                         f"Accept-Encoding: {'identity' if identity else 'gzip, deflate'}\r\n\r\n").encode()
@@ -125,7 +126,8 @@ async def idle_board(board: Board, count: int) -> list[float]:
 
 async def paced_board(board: Board, rate: float, duration: float) -> tuple[list[float], list[int], float, list]:
     """Open loop: request i is due at t0 + i / rate; latency = completion - due time. Also
-    returns (due time - t0, latency) of each request, for where in the load the slow ones fall."""
+    returns (due time - t0, latency, how late the client sent it) of each request, for where in
+    the load the slow ones fall."""
     queue: asyncio.Queue = asyncio.Queue()
     latencies, statuses, timeline = [], [], []
 
@@ -161,14 +163,14 @@ def slow_by_second(timeline: list, threshold: float) -> list[list]:
     return [[second, len(slow), round(max(slow) * 1e3, 1)] for second, slow in sorted(seconds.items())]
 
 
-def upload(client: httpx.Client, base: str, token: str, payload: bytes, name: str) -> tuple[float, int, int | None, float, float]:
-    """(request latency, status, submission id, start time (perf_counter), start time (wall clock))."""
+def upload(client: httpx.Client, base: str, token: str, payload: bytes, name: str) -> tuple[float, int, int | None, float]:
+    """(request latency, status, submission id, start time (wall clock, as the database's))."""
     started, wall = time.perf_counter(), time.time()
     response = client.post(f"{base}/api/v1/challenges/{CHALLENGE}/tasks/{TASK}/splits/{SPLIT}/submissions",
                            headers={"Authorization": f"Bearer {token}"}, data={"method_name": name},
                            files={"file": ("submission.zip", payload)})
     body = response.json() if response.status_code == 202 else {}
-    return time.perf_counter() - started, response.status_code, body.get("id"), started, wall
+    return time.perf_counter() - started, response.status_code, body.get("id"), wall
 
 
 def wait_final(client: httpx.Client, base: str, token: str, submission_id: int, deadline: float) -> str:
@@ -273,7 +275,7 @@ def run(args) -> dict:
             board = Board(base, identity=args.identity)
             # 1. reference on the idle server
             with httpx.Client(timeout=300) as client:
-                ref_upload, status, ref_id, _, ref_wall, ref_final = upload_and_wait(client, base, token, payload,
+                ref_upload, status, ref_id, ref_wall, ref_final = upload_and_wait(client, base, token, payload,
                                                                                      "reference", 120)
             assert (status, ref_final) == (202, "finished"), (status, ref_final)
             idle = asyncio.run(idle_board(board, 200))
@@ -293,14 +295,14 @@ def run(args) -> dict:
                 cpu = [b - a for a, b in zip(cpu_before, api_cpu(port, args.api_processes))]
             finished_at = finished_times(database_url)  # 3. drained in the client process
     ids = [r[2] for r in results if r[2] is not None]
-    finished = sum(1 for r in results if r[5] == "finished")
+    finished = sum(1 for r in results if r[4] == "finished")
     upload_times = [r[0] for r in results]
-    to_finished = [finished_at[r[2]] - r[4] for r in results if r[2] in finished_at]
+    to_finished = [finished_at[r[2]] - r[3] for r in results if r[2] in finished_at]
     drained = max(finished_at[i] for i in ids if i in finished_at) - t0_wall if finished else float("nan")
     ref_finish = finished_at[ref_id] - ref_wall
     summary = {
         "uploads": args.uploads, "uploads_accepted": len(ids), "uploads_finished": finished,
-        "upload_statuses": sorted({r[1] for r in results}), "final_statuses": sorted({r[5] for r in results}),
+        "upload_statuses": sorted({r[1] for r in results}), "final_statuses": sorted({r[4] for r in results}),
         "board_requests": len(latencies), "board_errors": sum(s != 200 for s in statuses),
         "board_rate_target": args.rate, "board_rate_achieved": len(latencies) / elapsed,
         "board_p50_ms": percentile(latencies, 0.5) * 1e3, "board_p99_ms": percentile(latencies, 0.99) * 1e3,

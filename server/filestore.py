@@ -236,7 +236,6 @@ class S3Store:
             self._call("deleting", client.delete_objects, Bucket=self.bucket,
                        Delete={"Objects": [{"Key": n} for n in names[start:start + 1000]], "Quiet": True})
 
-
     def list_keys(self, area: str) -> dict[str, float]:
         start = self.object_key(area) + "/"
         pages = self._call("listing", lambda: list(self.client.get_paginator("list_objects_v2").paginate(

@@ -103,8 +103,8 @@ class ServingApp(FastAPI):
             return False
         rt: Runtime = self.state.runtime
         fmt, split = query.get("format", "json"), query.get("split", "test")
-        encodings = [value for name, value in scope.get("headers", ()) if name == b"accept-encoding"]
-        gzipped = accepts_gzip(b",".join(encodings).decode("latin-1"))
+        encodings = [value.decode("latin-1") for name, value in scope.get("headers", ()) if name == b"accept-encoding"]
+        gzipped = accepts_gzip(", ".join(encodings))
         body = rt.leaderboards.serve(rt.board_pool, rt.db, challenge, query["task"], split, query.get("sort"), fmt,
                                      gzipped=gzipped)
         if body is None:

@@ -165,17 +165,15 @@ async def leaderboard(challenge: str, request: Request, rt: Annotated[Runtime, D
             raise NotFound(f"no challenge {challenge!r} with tasks")
         task = kinds[0]
     boards = rt.leaderboards
-    gzipped = accepts_gzip(request.headers.get("accept-encoding"))
+    gzipped = accepts_gzip(", ".join(request.headers.getlist("accept-encoding")))
     body = boards.serve(rt.board_pool, rt.db, challenge, task, split, sort, format, gzipped=gzipped)
     if body is None:
-        body, checked = await asyncio.wrap_future(boards.refresh(rt.board_pool, rt.db, challenge, task, split,
-                                                                 sort, format))
+        body, packed, checked = await asyncio.wrap_future(boards.refresh(rt.board_pool, rt.db, challenge, task,
+                                                                         split, sort, format))
         if checked < started - boards.stale:  # a refresh that began too long before this request
-            body, _ = await asyncio.wrap_future(boards.refresh(rt.board_pool, rt.db, challenge, task, split, sort,
-                                                               format))
-        # the refresh stored it compressed too; None if this process committed a change since
-        packed = boards.peek(challenge, task, split, sort, format, stale_ok=True, gzipped=True) if gzipped else None
-        body, gzipped = (packed, True) if packed is not None else (body, False)
+            body, packed, _ = await asyncio.wrap_future(boards.refresh(rt.board_pool, rt.db, challenge, task,
+                                                                       split, sort, format))
+        body = packed if gzipped else body
     return Response(body, headers=dict((k.decode(), v.decode()) for k, v in board_headers(challenge, task, split,
                                                                                           format, gzipped)))
 

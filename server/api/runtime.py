@@ -49,7 +49,8 @@ class Runtime:
     board_pool: ThreadPoolExecutor | None = None
     # Uploads are stored and handed to the intake here: a few threads keep the intake processes
     # busy, and the rest of the uploads wait on the event loop, not in the request thread pool
-    # (40 threads), where they used to hold every thread for seconds and stall the sync routes.
+    # (POSETRACK_REQUEST_THREADS), where they would hold every thread for seconds and stall the
+    # sync routes.
     upload_pool: ThreadPoolExecutor | None = None
 
     def __post_init__(self):

@@ -254,8 +254,8 @@ class LeaderboardCache:
 
     Each body remembers when its version was read (``checked``, taken before the query). It is
     served unchecked for ``ttl`` seconds, then served while a background re-check runs until
-    ``stale`` seconds (:meth:`serve`), and never after that: a change any process committed at time t is in every body served
-    from t + ``stale`` on. ``shared`` (a :class:`board_store.SharedBoards`) supplies bodies
+    ``stale`` seconds (:meth:`serve`), and never after that: a change any process committed at
+    time t is in every body served from t + ``stale`` on. ``shared`` (a :class:`board_store.SharedBoards`) supplies bodies
     other processes rendered at the version the database shows, and receives the ones rendered
     here."""
 
@@ -308,15 +308,15 @@ class LeaderboardCache:
     def refresh(self, executor, db: Database, challenge: str, task: str, split: str, sort: str | None,
                 fmt: str) -> Future:
         """Re-check (and if need be re-render) a board on ``executor``; the future's result is
-        ``(body, checked)``, ``checked`` the monotonic time before its version was read. At most
-        one refresh per board runs at a time: a second caller gets the same future."""
+        ``(body, gzipped body, checked)``, ``checked`` the monotonic time before its version was
+        read. At most one refresh per board runs at a time: a second caller gets the same future."""
         key = self._key(challenge, task, split, sort, fmt)
         with self._lock:
             running = self._refreshing.get(key)
             if running is not None:
                 return running
 
-            def refresh() -> tuple[bytes, float]:
+            def refresh() -> tuple[bytes, bytes, float]:
                 try:
                     return self.checked_render(db, challenge, task, split, sort, fmt)
                 except Exception:
@@ -336,8 +336,9 @@ class LeaderboardCache:
         return self.checked_render(db, challenge, task, split, sort, fmt)[0]
 
     def checked_render(self, db: Database, challenge: str, task: str, split: str, sort: str | None,
-                       fmt: str) -> tuple[bytes, float]:
-        """(body at the split's current version, monotonic time before that version was read)."""
+                       fmt: str) -> tuple[bytes, bytes, float]:
+        """(body at the split's current version, that body gzipped, monotonic time before that
+        version was read)."""
         if fmt not in ("json", "csv"):
             raise InvalidUpload("invalid format", [Problem("query", "format", repr(fmt), "'json' or 'csv'")])
         key_sort = SortKey.parse(task, sort)
@@ -352,12 +353,10 @@ class LeaderboardCache:
             key = (split_id, key_sort, fmt)
             cached = self._bodies.get(key)
             if cached is not None and cached[0] == version:
-                self._store(key, version, cached[1], checked, generation)
-                return cached[1], checked
+                return cached[1], self._store(key, version, cached[1], checked, generation), checked
             body = self.shared.get(key, version) if self.shared is not None else None
             if body is not None:
-                self._store(key, version, body, checked, generation)
-                return body, checked
+                return body, self._store(key, version, body, checked, generation), checked
             rows = sort_rows(build_rows(session, split_id, task), key_sort)
         if fmt == "csv":
             body = to_csv(rows, task).encode()
@@ -369,10 +368,10 @@ class LeaderboardCache:
                                  "columns": column_descriptions(task), "rows": rows})
         if self.shared is not None:
             self.shared.put(key, version, body)
-        self._store(key, version, body, checked, generation)
-        return body, checked
+        return body, self._store(key, version, body, checked, generation), checked
 
-    def _store(self, key: tuple, version: int, body: bytes, checked: float, generation: int) -> None:
+    def _store(self, key: tuple, version: int, body: bytes, checked: float, generation: int) -> bytes:
+        """Keep ``body`` unless a later re-check stored one; returns it gzipped."""
         current = self._bodies.get(key)
         # a re-check that found the same version keeps the same body object: compress it once
         packed = current[4] if current is not None and current[1] is body else gzip.compress(body, 6, mtime=0)
@@ -380,6 +379,7 @@ class LeaderboardCache:
             current = self._bodies.get(key)
             if current is None or current[2] <= checked:  # a slower, older refresh never wins
                 self._bodies[key] = (version, body, checked, generation, packed)
+        return packed
 
 
 def _ci_block(session: Session, wanted: bool):
