@@ -111,6 +111,16 @@ def submit(client, base: str, token: str, challenge: str, task: str, split: str,
                        files={"file": (filename, payload, "application/octet-stream")})
 
 
+def fresh_board(read, ready, timeout: float = 10.0):
+    """``read()`` until ``ready(its result)`` or ``timeout``; the last result. A board changed by
+    another process (a Celery worker finishing) may be served from before the change for up to
+    POSETRACK_LEADERBOARD_STALE_SECONDS while its re-check runs in the background."""
+    deadline = time.monotonic() + timeout
+    while not ready(result := read()) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    return result
+
+
 def wait_status(client, base: str, submission_id: int, statuses=("finished", "failed"), timeout: float = 60,
                 token: str | None = None) -> dict:
     headers = {"Authorization": f"Bearer {token}"} if token else {}

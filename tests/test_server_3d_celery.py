@@ -10,6 +10,7 @@ from server_helpers import (
     api_server,
     celery_worker,
     evaluation_shape,
+    fresh_board,
     fresh_postgres_database,
     fresh_redis_db,
     normalised,
@@ -85,7 +86,10 @@ def test_celery_leaderboard_and_forced_rescore(stack, data):
     finished = wait_status(client, base, worse, token=carol)
     assert finished["status"] == "finished"
     assert wait_status(client, base, better, token=carol)["status"] == "finished"
-    rows = client.get(f"{base}/api/v1/challenges/{CHALLENGE}/leaderboard", params={"task": "body-3d"}).json()["rows"]
+    # the board may be served from before the worker's commit for up to the staleness bound
+    rows = fresh_board(lambda: client.get(f"{base}/api/v1/challenges/{CHALLENGE}/leaderboard",
+                                          params={"task": "body-3d"}).json()["rows"],
+                       lambda found: len(found) >= 2)
     values = [r["metrics"]["mpjpe"] for r in rows]
     assert len(rows) >= 2 and values == sorted(values) and rows[-1]["submission_id"] == worse
     response = client.post(f"{base}/api/v1/admin/submissions/{worse}/reevaluate?force=true", headers=auth(root))

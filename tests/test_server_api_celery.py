@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import json
 import shutil
-import time
 
 import httpx
 import pytest
@@ -15,6 +14,7 @@ from server_helpers import (
     api_server,
     celery_worker,
     evaluation_shape,
+    fresh_board,
     fresh_postgres_database,
     fresh_redis_db,
     offline_results,
@@ -108,13 +108,9 @@ def test_leaderboard_lists_finished_submissions_with_team_and_metrics(stack):
     # A board changed by another process (the worker) is served from before the change while its
     # background re-check runs (within the staleness bound); a later read has the rows
     # (docs/server.md, POSETRACK_LEADERBOARD_CACHE_SECONDS).
-    deadline = time.monotonic() + 5
-    while True:
-        board = stack["client"].get(f"{stack['base']}/api/v1/challenges/small/leaderboard",
-                                    params={"task": "pose-tracking", "split": "test"}).json()
-        if board["rows"] or time.monotonic() > deadline:
-            break
-        time.sleep(0.1)
+    board = fresh_board(lambda: stack["client"].get(f"{stack['base']}/api/v1/challenges/small/leaderboard",
+                                                    params={"task": "pose-tracking", "split": "test"}).json(),
+                        lambda found: found["rows"], timeout=5)
     assert board["rows"] and all(row["team"] == "team-c" for row in board["rows"])
     assert list(board["rows"][0]["metrics"]) == [m.key for m in TASKS["pose-tracking"].metrics]
     assert {"mota", "motp", "precision", "recall", "hota", "idf1", "mota.Head"} <= set(board["rows"][0]["metrics"])

@@ -20,6 +20,7 @@ from server_helpers import (
     api_server,
     celery_worker,
     free_port,
+    fresh_board,
     fresh_postgres_database,
     fresh_redis_db,
     offline_results,
@@ -122,7 +123,10 @@ def test_celery_stack_submit_to_leaderboard(tmp_path_factory, basic, tmp_path):
             results = json.loads(ok(person.run("results", str(submission_id), "--json")).stdout)
             assert results == offline_results(basic / "gt", basic / "pred", "poseval", "pose-tracking",
                                               tmp_path / "r.json")
-            board = json.loads(ok(person.run("leaderboard", "conf", "--task", "pose-tracking", "--json")).stdout)
+            # served from before the worker's commit for up to the staleness bound
+            board = fresh_board(lambda: json.loads(ok(person.run("leaderboard", "conf", "--task", "pose-tracking",
+                                                                  "--json")).stdout),
+                                lambda found: any(r["submission_id"] == submission_id for r in found["rows"]))
             row = next(r for r in board["rows"] if r["submission_id"] == submission_id)
             assert (row["method_name"], row["team"], row["rank"]) == ("celery cli", "team-a", 1)
             assert row["metrics"]["mota"] == pytest.approx(results["pose_tracking"]["mota"]["total"])
